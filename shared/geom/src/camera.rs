@@ -64,7 +64,9 @@ impl CameraIntrinsics {
     pub fn is_valid(&self) -> bool {
         self.width > 0
             && self.height > 0
-            && [self.fx, self.fy, self.cx, self.cy].iter().all(|v| v.is_finite())
+            && [self.fx, self.fy, self.cx, self.cy]
+                .iter()
+                .all(|v| v.is_finite())
             && self.fx > 0.0
             && self.fy > 0.0
     }

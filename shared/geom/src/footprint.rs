@@ -26,7 +26,11 @@ pub struct Mask2 {
 impl Mask2 {
     /// A mask with every cell set to `value`.
     pub fn filled(width: u32, height: u32, value: bool) -> Self {
-        Mask2 { width, height, cells: vec![value; width as usize * height as usize] }
+        Mask2 {
+            width,
+            height,
+            cells: vec![value; width as usize * height as usize],
+        }
     }
 
     /// The value of cell `(i, j)`; cells outside the mask read as `outside`.
@@ -91,7 +95,10 @@ impl Mask2 {
         let mut out = Vec::new();
         for j in 0..self.height as i64 {
             for i in 0..self.width as i64 {
-                if offsets.iter().all(|&(di, dj)| !self.get_or(i + di, j + dj, true)) {
+                if offsets
+                    .iter()
+                    .all(|&(di, dj)| !self.get_or(i + di, j + dj, true))
+                {
                     out.push((i as u32, j as u32));
                 }
             }
@@ -125,7 +132,9 @@ mod tests {
 
     #[test]
     fn box_kernel_is_odd_centred_and_conservative() {
-        let s = Shape::Box { size: [0.04, 0.02, 0.1] };
+        let s = Shape::Box {
+            size: [0.04, 0.02, 0.1],
+        };
         let k = Mask2::footprint(&s, 0.0, 0.01, 0);
         assert_eq!(k.width % 2, 1);
         let c = (k.width / 2) as i64;
@@ -139,7 +148,10 @@ mod tests {
 
     #[test]
     fn padding_grows_kernel() {
-        let s = Shape::Cylinder { radius: 0.015, height: 0.1 };
+        let s = Shape::Cylinder {
+            radius: 0.015,
+            height: 0.1,
+        };
         let a = Mask2::footprint(&s, 0.0, 0.01, 0).count();
         let b = Mask2::footprint(&s, 0.0, 0.01, 2).count();
         assert!(b > a);
@@ -153,7 +165,9 @@ mod tests {
         assert_eq!(ws.free_placements(&kernel).len(), 64);
         ws.set(5, 5, true);
         let free = ws.free_placements(&kernel);
-        assert!(free.iter().all(|&(i, j)| (i as i64 - 5).abs() > 1 || (j as i64 - 5).abs() > 1));
+        assert!(free
+            .iter()
+            .all(|&(i, j)| (i as i64 - 5).abs() > 1 || (j as i64 - 5).abs() > 1));
         assert_eq!(free.len(), 64 - 9);
         let blocked = Mask2::filled(10, 10, true);
         assert!(blocked.free_placements(&kernel).is_empty());
@@ -161,8 +175,11 @@ mod tests {
 
     #[test]
     fn footprint_contains_rotated_box() {
-        let s = Shape::Box { size: [0.1, 0.02, 0.05] };
-        let pose = crate::Pose::from_xyz_yaw([1.0, 0.0, 0.9], std::f64::consts::FRAC_PI_2).to_isometry();
+        let s = Shape::Box {
+            size: [0.1, 0.02, 0.05],
+        };
+        let pose =
+            crate::Pose::from_xyz_yaw([1.0, 0.0, 0.9], std::f64::consts::FRAC_PI_2).to_isometry();
         assert!(footprint_contains(&s, &pose, 1.0, 0.04));
         assert!(!footprint_contains(&s, &pose, 1.04, 0.0));
     }

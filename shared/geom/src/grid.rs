@@ -55,9 +55,17 @@ impl GridSpec {
         let mut dims = [0u32; 3];
         for a in 0..3 {
             let n = ((max[a] - min[a]) / resolution - 1e-9).ceil();
-            dims[a] = if n.is_finite() && n >= 1.0 && n < u32::MAX as f64 { n as u32 } else { 0 };
+            dims[a] = if n.is_finite() && n >= 1.0 && n < u32::MAX as f64 {
+                n as u32
+            } else {
+                0
+            };
         }
-        let g = GridSpec { origin: min, resolution, dims };
+        let g = GridSpec {
+            origin: min,
+            resolution,
+            dims,
+        };
         g.validate()?;
         Ok(g)
     }
@@ -72,7 +80,10 @@ impl GridSpec {
         }
         let n = self.dims.iter().map(|&d| d as u64).product::<u64>();
         if self.dims.contains(&0) || n > MAX_VOXELS {
-            return Err(GridError::BadDims { dims: self.dims, max: MAX_VOXELS });
+            return Err(GridError::BadDims {
+                dims: self.dims,
+                max: MAX_VOXELS,
+            });
         }
         Ok(())
     }
@@ -104,7 +115,11 @@ impl GridSpec {
     pub fn ijk(&self, idx: usize) -> VoxelIndex {
         let nx = self.dims[0] as usize;
         let ny = self.dims[1] as usize;
-        [(idx % nx) as u32, ((idx / nx) % ny) as u32, (idx / (nx * ny)) as u32]
+        [
+            (idx % nx) as u32,
+            ((idx / nx) % ny) as u32,
+            (idx / (nx * ny)) as u32,
+        ]
     }
 
     /// World position of the centre of voxel `ijk`.
@@ -151,8 +166,12 @@ impl GridSpec {
         let mut lo = [0u32; 3];
         let mut hi = [0u32; 3];
         for a in 0..3 {
-            let l = ((min[a] - self.origin[a]) / self.resolution).floor().max(0.0);
-            let h = ((max[a] - self.origin[a]) / self.resolution).ceil().min(self.dims[a] as f64);
+            let l = ((min[a] - self.origin[a]) / self.resolution)
+                .floor()
+                .max(0.0);
+            let h = ((max[a] - self.origin[a]) / self.resolution)
+                .ceil()
+                .min(self.dims[a] as f64);
             if !(l < h) {
                 return None;
             }
@@ -192,16 +211,26 @@ mod tests {
     #[test]
     fn rejects_bad_specs() {
         assert!(GridSpec::covering([0.0; 3], [1.0; 3], 0.0).is_err());
-        let huge = GridSpec { origin: [0.0; 3], resolution: 0.01, dims: [u32::MAX, 2, 2] };
+        let huge = GridSpec {
+            origin: [0.0; 3],
+            resolution: 0.01,
+            dims: [u32::MAX, 2, 2],
+        };
         assert!(huge.validate().is_err());
-        let nan = GridSpec { origin: [f64::NAN, 0.0, 0.0], resolution: 0.01, dims: [1, 1, 1] };
+        let nan = GridSpec {
+            origin: [f64::NAN, 0.0, 0.0],
+            resolution: 0.01,
+            dims: [1, 1, 1],
+        };
         assert!(nan.validate().is_err());
     }
 
     #[test]
     fn index_range_clamps() {
         let g = paper_grid();
-        let (lo, hi) = g.index_range([0.0, -1.0, 0.0], [0.695, -0.34, 0.915]).unwrap();
+        let (lo, hi) = g
+            .index_range([0.0, -1.0, 0.0], [0.695, -0.34, 0.915])
+            .unwrap();
         assert_eq!(lo, [0, 0, 0]);
         assert_eq!(hi, [3, 1, 2]);
         assert!(g.index_range([2.0, 0.0, 1.0], [3.0, 0.1, 1.1]).is_none());

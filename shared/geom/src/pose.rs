@@ -44,7 +44,10 @@ impl Pose {
     /// A pose from position and roll, pitch, yaw (radians, fixed axes x, y, z).
     pub fn from_xyz_rpy(position: [f64; 3], rpy: [f64; 3]) -> Self {
         let q = UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]);
-        Pose::from_isometry(&Isometry3::from_parts(Translation3::from(Vector3::from(position)), q))
+        Pose::from_isometry(&Isometry3::from_parts(
+            Translation3::from(Vector3::from(position)),
+            q,
+        ))
     }
 
     /// Converts a nalgebra isometry into a pose.
@@ -73,7 +76,11 @@ impl Pose {
     /// True when every component is finite and the quaternion is within
     /// 1e-3 of unit length.
     pub fn is_valid(&self) -> bool {
-        let finite = self.position.iter().chain(self.orientation.iter()).all(|v| v.is_finite());
+        let finite = self
+            .position
+            .iter()
+            .chain(self.orientation.iter())
+            .all(|v| v.is_finite());
         let n: f64 = self.orientation.iter().map(|v| v * v).sum::<f64>().sqrt();
         finite && (n - 1.0).abs() < 1e-3
     }
@@ -156,7 +163,10 @@ mod tests {
 
     #[test]
     fn bad_quaternion_is_invalid_but_usable() {
-        let p = Pose { position: [0.0; 3], orientation: [0.0; 4] };
+        let p = Pose {
+            position: [0.0; 3],
+            orientation: [0.0; 4],
+        };
         assert!(!p.is_valid());
         assert_eq!(p.to_isometry().rotation, UnitQuaternion::identity());
     }

@@ -98,7 +98,9 @@ impl Shape {
         let h = self.half_extents();
         match *self {
             Shape::Box { .. } => p.x.abs() <= h.x && p.y.abs() <= h.y && p.z.abs() <= h.z,
-            Shape::Cylinder { radius, .. } => p.z.abs() <= h.z && p.x * p.x + p.y * p.y <= radius * radius,
+            Shape::Cylinder { radius, .. } => {
+                p.z.abs() <= h.z && p.x * p.x + p.y * p.y <= radius * radius
+            }
         }
     }
 
@@ -112,11 +114,17 @@ impl Shape {
     /// appended to the object's pose (`pose * local`).
     pub fn to_parry(&self) -> (SharedShape, Isometry3<f64>) {
         match *self {
-            Shape::Box { .. } => (SharedShape::new(Cuboid::new(self.half_extents())), Isometry3::identity()),
+            Shape::Box { .. } => (
+                SharedShape::new(Cuboid::new(self.half_extents())),
+                Isometry3::identity(),
+            ),
             Shape::Cylinder { radius, height } => {
                 let local = Isometry3::from_parts(
                     Default::default(),
-                    UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+                    UnitQuaternion::from_axis_angle(
+                        &Vector3::x_axis(),
+                        std::f64::consts::FRAC_PI_2,
+                    ),
                 );
                 (SharedShape::new(Cylinder::new(height * 0.5, radius)), local)
             }
@@ -137,7 +145,10 @@ mod tests {
 
     #[test]
     fn cylinder_parry_axis_is_z() {
-        let s = Shape::Cylinder { radius: 0.02, height: 0.1 };
+        let s = Shape::Cylinder {
+            radius: 0.02,
+            height: 0.1,
+        };
         let (p, local) = s.to_parry();
         let iso = Isometry3::identity() * local;
         // A point near the top along z is inside; the same distance along y is not.
@@ -146,20 +157,48 @@ mod tests {
         assert!(s.contains_local(&Point3::new(0.0, 0.0, 0.049)));
         assert!(!s.contains_local(&Point3::new(0.0, 0.049, 0.0)));
         let aabb = s.world_aabb(&Isometry3::identity());
-        assert!((aabb.maxs.z - 0.05).abs() < 1e-6 && (aabb.maxs.y - 0.02).abs() < 1e-6, "{aabb:?}");
+        assert!(
+            (aabb.maxs.z - 0.05).abs() < 1e-6 && (aabb.maxs.y - 0.02).abs() < 1e-6,
+            "{aabb:?}"
+        );
     }
 
     #[test]
     fn validate_rejects_bad_sizes() {
-        assert!(Shape::Box { size: [0.1, 0.0, 0.1] }.validate().is_err());
-        assert!(Shape::Cylinder { radius: f64::NAN, height: 0.1 }.validate().is_err());
-        assert!(Shape::Box { size: [0.1, 0.2, 0.3] }.validate().is_ok());
+        assert!(Shape::Box {
+            size: [0.1, 0.0, 0.1]
+        }
+        .validate()
+        .is_err());
+        assert!(Shape::Cylinder {
+            radius: f64::NAN,
+            height: 0.1
+        }
+        .validate()
+        .is_err());
+        assert!(Shape::Box {
+            size: [0.1, 0.2, 0.3]
+        }
+        .validate()
+        .is_ok());
     }
 
     #[test]
     fn volumes() {
-        assert!((Shape::Box { size: [0.1, 0.2, 0.3] }.volume() - 0.006).abs() < 1e-12);
-        let c = Shape::Cylinder { radius: 1.0, height: 2.0 }.volume();
+        assert!(
+            (Shape::Box {
+                size: [0.1, 0.2, 0.3]
+            }
+            .volume()
+                - 0.006)
+                .abs()
+                < 1e-12
+        );
+        let c = Shape::Cylinder {
+            radius: 1.0,
+            height: 2.0,
+        }
+        .volume();
         assert!((c - 2.0 * std::f64::consts::PI).abs() < 1e-12);
     }
 }
