@@ -1,1 +1,5 @@
-fn main() {}
+//! The `rummage` command: one binary for every user-facing job.
+
+fn main() -> std::process::ExitCode {
+    rummage::cli::run()
+}

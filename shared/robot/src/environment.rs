@@ -1,0 +1,177 @@
+//! The obstacles a robot is checked against (independent of the project's
+//! message types): static boxes, objects with ids, a voxel obstacle grid,
+//! and an object held in the gripper.
+
+use crate::distance_field::DistanceField;
+use nalgebra::{Isometry3, Point3, Vector3};
+use rummage_geom::{GridSpec, Pose, Shape};
+
+/// A static oriented box (table, shelf wall).
+#[derive(Clone, Debug, PartialEq)]
+pub struct WorkspaceBox {
+    /// Pose of the box centre in the world.
+    pub pose: Isometry3<f64>,
+    /// Half side lengths (m).
+    pub half_extents: Vector3<f64>,
+}
+
+impl WorkspaceBox {
+    /// An axis-aligned box between `min` and `max`.
+    pub fn aabb(min: [f64; 3], max: [f64; 3]) -> Self {
+        let c = (Vector3::from(min) + Vector3::from(max)) * 0.5;
+        WorkspaceBox {
+            pose: Isometry3::translation(c.x, c.y, c.z),
+            half_extents: (Vector3::from(max) - Vector3::from(min)).map(f64::abs) * 0.5,
+        }
+    }
+}
+
+/// An object at a pose, identified by `id`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EnvObject {
+    /// Caller's object id (reported in contacts).
+    pub id: u32,
+    /// The shape (z-up local frame, centred).
+    pub shape: Shape,
+    /// Pose of the shape's local frame in the world.
+    pub pose: Isometry3<f64>,
+}
+
+impl EnvObject {
+    /// An object from a project pose.
+    pub fn new(id: u32, shape: Shape, pose: &Pose) -> Self {
+        EnvObject { id, shape, pose: pose.to_isometry() }
+    }
+}
+
+/// An object held in the gripper: fixed to the tool frame, moving with it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HeldObject {
+    /// The object's id (it should not also be in the environment's objects;
+    /// an environment object with the same id is ignored).
+    pub id: u32,
+    /// Its shape.
+    pub shape: Shape,
+    /// Pose of the object's frame in the tool frame.
+    pub tool_from_object: Isometry3<f64>,
+}
+
+/// Blocked voxels (occupied ∪ occluded ∪ unknown) with their distance field.
+#[derive(Clone, Debug)]
+pub struct VoxelObstacles {
+    grid: GridSpec,
+    blocked: Vec<bool>,
+    field: DistanceField,
+}
+
+impl VoxelObstacles {
+    /// Builds the obstacle grid and its distance field. Panics when
+    /// `blocked.len() != grid.len()`.
+    pub fn new(grid: GridSpec, blocked: Vec<bool>) -> Self {
+        let field = DistanceField::compute(&grid, &blocked);
+        VoxelObstacles { grid, blocked, field }
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &GridSpec {
+        &self.grid
+    }
+
+    /// The blocked flags.
+    pub fn blocked(&self) -> &[bool] {
+        &self.blocked
+    }
+
+    /// The distance field.
+    pub fn field(&self) -> &DistanceField {
+        &self.field
+    }
+
+    /// The first blocked voxel whose cube intersects the sphere, if any.
+    /// Uses the distance field to skip spheres far from every blocked voxel.
+    pub fn sphere_hit(&self, c: &Point3<f64>, r: f64) -> Option<[u32; 3]> {
+        let half = self.grid.resolution * 0.5;
+        let half_diag = half * 3f64.sqrt();
+        if self.field.lower_bound(c) - half_diag > r {
+            return None;
+        }
+        let (lo, hi) = self.grid.index_range([c.x - r, c.y - r, c.z - r], [c.x + r, c.y + r, c.z + r])?;
+        for k in lo[2]..hi[2] {
+            for j in lo[1]..hi[1] {
+                for i in lo[0]..hi[0] {
+                    let ijk = [i, j, k];
+                    if !self.blocked[self.grid.linear(ijk)] {
+                        continue;
+                    }
+                    let d = (c - self.grid.center(ijk)).map(|v| (v.abs() - half).max(0.0));
+                    if d.norm_squared() <= r * r {
+                        return Some(ijk);
+                    }
+                }
+            }
+        }
+        None
+    }
+}
+
+/// Everything a configuration is checked against.
+#[derive(Clone, Debug, Default)]
+pub struct Environment {
+    /// Static boxes (reported by index).
+    pub boxes: Vec<WorkspaceBox>,
+    /// Objects (reported by id).
+    pub objects: Vec<EnvObject>,
+    /// Voxel obstacles, if any.
+    pub voxels: Option<VoxelObstacles>,
+}
+
+impl Environment {
+    /// An empty environment.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds a static box; returns its index.
+    pub fn add_box(&mut self, b: WorkspaceBox) -> usize {
+        self.boxes.push(b);
+        self.boxes.len() - 1
+    }
+
+    /// Adds an object.
+    pub fn add_object(&mut self, o: EnvObject) {
+        self.objects.push(o);
+    }
+
+    /// Sets the voxel obstacles (computes the distance field).
+    pub fn set_voxels(&mut self, grid: GridSpec, blocked: Vec<bool>) {
+        self.voxels = Some(VoxelObstacles::new(grid, blocked));
+    }
+}
+
+/// Distance from a point (in the box frame) to a box of half extents `h`.
+#[inline]
+pub(crate) fn box_distance(local: &Point3<f64>, h: &Vector3<f64>) -> f64 {
+    let d = Vector3::new((local.x.abs() - h.x).max(0.0), (local.y.abs() - h.y).max(0.0), (local.z.abs() - h.z).max(0.0));
+    d.norm()
+}
+
+/// Distance from a local point to a project shape (0 inside).
+#[inline]
+pub(crate) fn shape_distance(shape: &Shape, local: &Point3<f64>) -> f64 {
+    match *shape {
+        Shape::Box { size } => box_distance(local, &(Vector3::from(size) * 0.5)),
+        Shape::Cylinder { radius, height } => {
+            let dr = ((local.x * local.x + local.y * local.y).sqrt() - radius).max(0.0);
+            let dz = (local.z.abs() - height * 0.5).max(0.0);
+            (dr * dr + dz * dz).sqrt()
+        }
+    }
+}
+
+/// The project shape as a link shape (for sphere covers and parry).
+pub(crate) fn shape_as_link_shape(shape: &Shape) -> crate::geometry::LinkShape {
+    match *shape {
+        Shape::Box { size } => crate::geometry::LinkShape::Box { half_extents: Vector3::from(size) * 0.5 },
+        Shape::Cylinder { radius, height } => crate::geometry::LinkShape::Cylinder { radius, half_length: height * 0.5 },
+    }
+}

@@ -1,0 +1,245 @@
+//! Inverse kinematics: damped least squares with joint-limit clamping,
+//! null-space bias towards the preferred configuration and deterministic
+//! restarts.
+
+use crate::model::RobotModel;
+use crate::rng::SplitMix64;
+use nalgebra::{Isometry3, Matrix6, Vector3, Vector6};
+
+/// IK settings.
+#[derive(Clone, Debug)]
+pub struct IkConfig {
+    /// Position tolerance (m).
+    pub position_tolerance: f64,
+    /// Orientation tolerance (rad).
+    pub orientation_tolerance: f64,
+    /// Iterations per seed.
+    pub max_iterations: usize,
+    /// Number of seeds tried: the given seed, the home configuration, then
+    /// random configurations from a PRNG seeded with `rng_seed`.
+    pub max_attempts: usize,
+    /// Damping factor λ of `Jᵀ(JJᵀ + λ²I)⁻¹`.
+    pub damping: f64,
+    /// Gain of the null-space pull towards the home configuration.
+    pub nullspace_gain: f64,
+    /// Largest joint change per iteration (rad or m).
+    pub max_step: f64,
+    /// Seed of the restart PRNG.
+    pub rng_seed: u64,
+}
+
+impl Default for IkConfig {
+    fn default() -> Self {
+        IkConfig {
+            position_tolerance: 1e-3,
+            orientation_tolerance: 0.01,
+            max_iterations: 150,
+            max_attempts: 30,
+            damping: 0.02,
+            nullspace_gain: 0.05,
+            max_step: 0.25,
+            rng_seed: 0x5EED_1C0D,
+        }
+    }
+}
+
+/// An IK target: a tool pose in the world frame.
+#[derive(Clone, Copy, Debug)]
+pub struct IkTarget {
+    /// Desired tool pose.
+    pub pose: Isometry3<f64>,
+    /// When true, any rotation about the target's z axis is accepted (only
+    /// the tool's z axis must match).
+    pub free_z_rotation: bool,
+}
+
+impl IkTarget {
+    /// A full 6-D pose target.
+    pub fn pose(pose: Isometry3<f64>) -> Self {
+        IkTarget { pose, free_z_rotation: false }
+    }
+
+    /// A target whose rotation about its z axis is free.
+    pub fn free_z(pose: Isometry3<f64>) -> Self {
+        IkTarget { pose, free_z_rotation: true }
+    }
+}
+
+/// A converged IK solution.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IkSolution {
+    /// Joint values (within limits).
+    pub q: Vec<f64>,
+    /// Final position error (m).
+    pub position_error: f64,
+    /// Final orientation error (rad).
+    pub orientation_error: f64,
+    /// Seeds tried (1 = the first seed converged).
+    pub attempts: usize,
+}
+
+/// Why IK failed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum IkError {
+    /// No seed converged within the tolerances.
+    #[error("IK did not converge after {attempts} seeds (best position error {best_position_error:.4} m, orientation error {best_orientation_error:.4} rad)")]
+    NoSolution {
+        /// Seeds tried.
+        attempts: usize,
+        /// Smallest position error reached.
+        best_position_error: f64,
+        /// Orientation error at that point.
+        best_orientation_error: f64,
+    },
+    /// The seed has the wrong length.
+    #[error("IK seed has {got} values, the model has {expected} active joints")]
+    BadSeed {
+        /// Model dof.
+        expected: usize,
+        /// Seed length.
+        got: usize,
+    },
+}
+
+/// Position and orientation error (world frame) of `cur` w.r.t. the target.
+fn pose_error(cur: &Isometry3<f64>, target: &IkTarget) -> (Vector3<f64>, Vector3<f64>) {
+    let dp = target.pose.translation.vector - cur.translation.vector;
+    let dr = if target.free_z_rotation {
+        let zc = cur.rotation * Vector3::z();
+        let zt = target.pose.rotation * Vector3::z();
+        let c = zc.cross(&zt);
+        let s = c.norm();
+        let ang = s.atan2(zc.dot(&zt));
+        if s > 1e-12 {
+            c * (ang / s)
+        } else if zc.dot(&zt) < 0.0 {
+            // Antiparallel: rotate about any axis orthogonal to z.
+            (cur.rotation * Vector3::x()) * std::f64::consts::PI
+        } else {
+            Vector3::zeros()
+        }
+    } else {
+        (target.pose.rotation * cur.rotation.inverse()).scaled_axis()
+    };
+    (dp, dr)
+}
+
+impl RobotModel {
+    /// Solves IK for `target`, trying `seed` (if any), the home
+    /// configuration, then deterministic random seeds.
+    pub fn solve_ik(&self, target: &IkTarget, seed: Option<&[f64]>, cfg: &IkConfig) -> Result<IkSolution, IkError> {
+        let n = self.dof();
+        if let Some(s) = seed {
+            if s.len() != n {
+                return Err(IkError::BadSeed { expected: n, got: s.len() });
+            }
+        }
+        let mut rng = SplitMix64::new(cfg.rng_seed);
+        let mut best = (f64::INFINITY, f64::INFINITY);
+        let mut q = vec![0.0; n];
+        let mut scratch = IkScratch::new(n);
+        let mut attempt = 0;
+        while attempt < cfg.max_attempts.max(1) {
+            match (attempt, seed) {
+                (0, Some(s)) => q.copy_from_slice(s),
+                (0, None) | (1, Some(_)) => q.copy_from_slice(&self.home),
+                _ => q = self.random_config(&mut rng),
+            }
+            // Without a seed, the home seed is attempt 0; keep numbering dense.
+            attempt += 1;
+            self.clamp(&mut q);
+            let (pe, oe) = self.dls(target, &mut q, cfg, &mut scratch);
+            if pe <= cfg.position_tolerance && oe <= cfg.orientation_tolerance {
+                return Ok(IkSolution { q, position_error: pe, orientation_error: oe, attempts: attempt });
+            }
+            if pe < best.0 {
+                best = (pe, oe);
+            }
+        }
+        Err(IkError::NoSolution { attempts: attempt, best_position_error: best.0, best_orientation_error: best.1 })
+    }
+
+    /// One DLS descent from `q` (modified in place); returns the final errors.
+    fn dls(&self, target: &IkTarget, q: &mut [f64], cfg: &IkConfig, s: &mut IkScratch) -> (f64, f64) {
+        let n = self.dof();
+        let lambda2 = cfg.damping * cfg.damping;
+        let mut last = f64::INFINITY;
+        let mut stall = 0;
+        for _ in 0..cfg.max_iterations {
+            let tool = self.jacobian_into(q, &mut s.cols);
+            let (dp, dr) = pose_error(&tool, target);
+            let (pe, oe) = (dp.norm(), dr.norm());
+            if pe <= cfg.position_tolerance && oe <= cfg.orientation_tolerance {
+                return (pe, oe);
+            }
+            // Stall detection: restart from another seed early.
+            let score = pe + 0.2 * oe;
+            if score > last * 0.999 {
+                stall += 1;
+                if stall > 25 {
+                    return (pe, oe);
+                }
+            } else {
+                stall = 0;
+            }
+            last = last.min(score);
+            // Clamp the task-space step for stability.
+            let dp = if pe > 0.1 { dp * (0.1 / pe) } else { dp };
+            let dr = if oe > 0.5 { dr * (0.5 / oe) } else { dr };
+            let mut e = Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z);
+            if target.free_z_rotation {
+                // The rotation about the target z is free: drop it from the
+                // Jacobian's angular rows.
+                let zt = target.pose.rotation * Vector3::z();
+                for c in s.cols.iter_mut().take(n) {
+                    let w = Vector3::new(c[3], c[4], c[5]);
+                    let w = w - zt * zt.dot(&w);
+                    c[3] = w.x;
+                    c[4] = w.y;
+                    c[5] = w.z;
+                }
+                let w = Vector3::new(e[3], e[4], e[5]);
+                let w = w - zt * zt.dot(&w);
+                e[3] = w.x;
+                e[4] = w.y;
+                e[5] = w.z;
+            }
+            let mut a = Matrix6::identity() * lambda2;
+            for c in s.cols.iter().take(n) {
+                a += c * c.transpose();
+            }
+            let Some(chol) = a.cholesky() else { return (pe, oe) };
+            let y = chol.solve(&e);
+            // Null-space bias: z - J⁺ J z with z = k (home - q).
+            let mut jz = Vector6::zeros();
+            for i in 0..n {
+                s.z[i] = cfg.nullspace_gain * (self.home[i] - q[i]);
+                jz += s.cols[i] * s.z[i];
+            }
+            let yz = chol.solve(&jz);
+            let mut biggest: f64 = 0.0;
+            for i in 0..n {
+                s.dq[i] = s.cols[i].dot(&y) + s.z[i] - s.cols[i].dot(&yz);
+                biggest = biggest.max(s.dq[i].abs());
+            }
+            let scale = if biggest > cfg.max_step { cfg.max_step / biggest } else { 1.0 };
+            for i in 0..n {
+                q[i] = (q[i] + s.dq[i] * scale).clamp(self.lower[i], self.upper[i]);
+            }
+        }
+        let (dp, dr) = pose_error(&self.tool_pose(q), target);
+        (dp.norm(), dr.norm())
+    }
+}
+
+struct IkScratch {
+    cols: Vec<Vector6<f64>>,
+    z: Vec<f64>,
+    dq: Vec<f64>,
+}
+
+impl IkScratch {
+    fn new(n: usize) -> Self {
+        IkScratch { cols: vec![Vector6::zeros(); n], z: vec![0.0; n], dq: vec![0.0; n] }
+    }
+}

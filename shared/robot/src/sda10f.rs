@@ -1,0 +1,99 @@
+//! The project's default robot: the right arm of a Yaskawa Motoman SDA10F
+//! with a Robotiq-2F-85-like gripper (`urdf/sda10f_right.urdf`, embedded).
+
+use crate::error::RobotError;
+use crate::model::{ModelSpec, RobotModel};
+use crate::urdf_load::{load_urdf_str, LoadOptions};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+/// The embedded URDF text.
+pub const SDA10F_RIGHT_URDF: &str = include_str!("../urdf/sda10f_right.urdf");
+
+/// The experiments' start configuration of the arm (rad).
+pub const START_CONFIG: [f64; 7] = [1.75, 0.8, 0.0, -0.66, 0.0, 0.0, 0.0];
+
+/// Distance from the flange to the grasp centre along the tool z axis (m).
+pub const GRASP_DEPTH: f64 = 0.135;
+
+/// Maximum finger opening of the gripper (m); the collision model keeps
+/// the fingers fixed at this opening.
+pub const GRIPPER_MAX_OPENING: f64 = 0.085;
+
+/// Widest object the paper's fixed-finger grasps accept (m).
+pub const GRIPPER_USABLE_WIDTH: f64 = 0.044;
+
+/// Chain base link.
+pub const BASE_LINK: &str = "torso_link";
+
+/// Chain tip link (the flange).
+pub const TIP_LINK: &str = "arm_right_link_7_t";
+
+/// Default world pose of `base_link` (the floor under the robot).
+///
+/// The table workspace (x ∈ [0.67, 1.07], y ∈ [−0.35, 0.35], top at
+/// z = 0.90) is given in the robot base frame of the paper's setup. With the
+/// SDA10F's published offsets, the right shoulder sits at (0.10, −0.265,
+/// 1.20) from `base_link`, which leaves the far half of that region out of
+/// reach of an arm with 0.72 m shoulder-to-wrist reach. This default moves
+/// `base_link` forward and to the left so the right arm reaches the whole
+/// region with top-down and side grasps (measured by the reachability
+/// test); it is an assumption of this project, not a measured pose.
+pub fn default_base_pose() -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::new(DEFAULT_BASE_XYZ[0], DEFAULT_BASE_XYZ[1], DEFAULT_BASE_XYZ[2]), UnitQuaternion::identity())
+}
+
+/// Translation of [`default_base_pose`] (m).
+pub const DEFAULT_BASE_XYZ: [f64; 3] = [0.30, 0.265, 0.0];
+
+/// The tool (grasp) frame relative to the flange: `tool0` (flange rotated
+/// π about z), then [`GRASP_DEPTH`] along z. Tool z is the approach
+/// direction, tool y the finger closing direction.
+pub fn grasp_offset() -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, 0.0),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI),
+    ) * Isometry3::translation(0.0, 0.0, GRASP_DEPTH)
+}
+
+/// The model spec of the default robot with the given base pose.
+pub fn spec(base_pose: Isometry3<f64>) -> ModelSpec {
+    let mut s = ModelSpec::new(BASE_LINK, TIP_LINK);
+    s.tool_offset = grasp_offset();
+    s.base_pose = base_pose;
+    s.finger_links = Some(vec!["gripper_left_finger".into(), "gripper_right_finger".into()]);
+    s.home = Some(START_CONFIG.to_vec());
+    s
+}
+
+impl RobotModel {
+    /// The project's default robot at [`default_base_pose`] (needs no files).
+    pub fn default_sda10f() -> RobotModel {
+        // The embedded URDF is tested; failing here is a build defect.
+        Self::sda10f_with_base(default_base_pose()).expect("embedded SDA10F URDF is valid")
+    }
+
+    /// The default robot with another base pose.
+    pub fn sda10f_with_base(base_pose: Isometry3<f64>) -> Result<RobotModel, RobotError> {
+        let tree = load_urdf_str(SDA10F_RIGHT_URDF, &LoadOptions { use_ros_package_path: false, ..Default::default() })?;
+        RobotModel::new(tree, &spec(base_pose))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn explore() {
+        let m = RobotModel::default_sda10f();
+        assert_eq!(m.dof(), 7);
+        for q in [[0.0; 7], START_CONFIG] {
+            let poses = m.link_poses(&q);
+            for (i, p) in poses.iter().enumerate() {
+                eprintln!("{:24} {:?}", m.link_name(i), p.translation.vector.as_slice());
+            }
+            let t = m.tool_pose(&q);
+            eprintln!("tool {:?} z-axis {:?}", t.translation.vector.as_slice(), (t.rotation * Vector3::z()).as_slice());
+        }
+    }
+}
