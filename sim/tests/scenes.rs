@@ -42,7 +42,7 @@ fn camera_sees_the_whole_workspace() {
 #[test]
 fn generated_scenes_follow_the_protocol() {
     for n in 6..=14 {
-        for seed in 0..6u64 {
+        for seed in 0..20u64 {
             let s = scene(n, seed);
             s.validate().unwrap();
             assert_eq!(s.objects.len(), n);

@@ -141,7 +141,6 @@ impl Shape {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use parry3d_f64::query::PointQuery;
 
     #[test]
     fn cylinder_parry_axis_is_z() {
