@@ -11,7 +11,12 @@
 //!   [`CollisionModel::exact_check_motion`]) tests the links' real shapes
 //!   with parry3d at a dense resolution.
 
-use crate::environment::{box_distance, shape_as_link_shape, shape_distance, Environment, HeldObject};
+// Index loops over parallel per-link / per-joint arrays read clearer here.
+#![allow(clippy::needless_range_loop)]
+
+use crate::environment::{
+    box_distance, shape_as_link_shape, shape_distance, Environment, HeldObject,
+};
 use crate::model::{Motion, RobotModel, Source};
 use crate::self_collision::AllowedPairs;
 use crate::spheres::{cover_shape, SphereConfig, SphereModel};
@@ -54,8 +59,14 @@ impl Default for CollisionConfig {
             self_collision_samples: 1000,
             always_colliding_fraction: 0.95,
             seed: 0xC011_1DE5,
-            motion: MotionResolution { max_joint_step: 0.02, max_cartesian_step: 0.01 },
-            exact_motion: MotionResolution { max_joint_step: 0.005, max_cartesian_step: 0.003 },
+            motion: MotionResolution {
+                max_joint_step: 0.02,
+                max_cartesian_step: 0.01,
+            },
+            exact_motion: MotionResolution {
+                max_joint_step: 0.005,
+                max_cartesian_step: 0.003,
+            },
         }
     }
 }
@@ -230,8 +241,13 @@ impl CollisionModel {
     /// Prepares `model` for collision checking.
     pub fn new(model: RobotModel, cfg: CollisionConfig) -> Self {
         let spheres = SphereModel::build(&model, &cfg.spheres);
-        let allowed =
-            AllowedPairs::compute(&model, &spheres, cfg.self_collision_samples, cfg.always_colliding_fraction, cfg.seed);
+        let allowed = AllowedPairs::compute(
+            &model,
+            &spheres,
+            cfg.self_collision_samples,
+            cfg.always_colliding_fraction,
+            cfg.seed,
+        );
         let pairs = allowed.checked_pairs();
         let exact = model
             .tree
@@ -248,7 +264,16 @@ impl CollisionModel {
             })
             .collect();
         let (reach, tool_reach) = motion_bounds(&model, &spheres);
-        CollisionModel { model, spheres, allowed, pairs, exact, reach, tool_reach, cfg }
+        CollisionModel {
+            model,
+            spheres,
+            allowed,
+            pairs,
+            exact,
+            reach,
+            tool_reach,
+            cfg,
+        }
     }
 
     /// The robot model.
@@ -296,18 +321,28 @@ impl CollisionModel {
     ) -> bool {
         for (i, b) in env.boxes.iter().enumerate() {
             if box_distance(&b.pose.inverse_transform_point(c), &b.half_extents) <= r {
-                rep.push(Contact { body, obstacle: Obstacle::WorkspaceBox(i) });
+                rep.push(Contact {
+                    body,
+                    obstacle: Obstacle::WorkspaceBox(i),
+                });
                 if !opts.all_contacts {
                     return true;
                 }
             }
         }
         for o in &env.objects {
-            if matches!(body, Body::Held(id) if id == o.id) || opts.held.as_ref().is_some_and(|h| h.id == o.id) {
+            if matches!(body, Body::Held(id) if id == o.id)
+                || opts.held.as_ref().is_some_and(|h| h.id == o.id)
+            {
                 continue;
             }
-            if shape_distance(&o.shape, &o.pose.inverse_transform_point(c)) <= r && !self.exempt(opts, o.id, body) {
-                rep.push(Contact { body, obstacle: Obstacle::Object(o.id) });
+            if shape_distance(&o.shape, &o.pose.inverse_transform_point(c)) <= r
+                && !self.exempt(opts, o.id, body)
+            {
+                rep.push(Contact {
+                    body,
+                    obstacle: Obstacle::Object(o.id),
+                });
                 if !opts.all_contacts {
                     return true;
                 }
@@ -315,7 +350,10 @@ impl CollisionModel {
         }
         if let Some(v) = &env.voxels {
             if let Some(ijk) = v.sphere_hit(c, r) {
-                rep.push(Contact { body, obstacle: Obstacle::Voxel(ijk) });
+                rep.push(Contact {
+                    body,
+                    obstacle: Obstacle::Voxel(ijk),
+                });
                 if !opts.all_contacts {
                     return true;
                 }
@@ -325,7 +363,12 @@ impl CollisionModel {
     }
 
     /// Fast conservative check of configuration `q`.
-    pub fn check_config(&self, env: &Environment, q: &[f64], opts: &CheckOptions) -> CollisionReport {
+    pub fn check_config(
+        &self,
+        env: &Environment,
+        q: &[f64],
+        opts: &CheckOptions,
+    ) -> CollisionReport {
         let mut poses = vec![Isometry3::identity(); self.model.link_count()];
         let mut rep = CollisionReport::default();
         self.check_config_inflated(env, q, opts, 0.0, &mut poses, &mut rep);
@@ -359,7 +402,10 @@ impl CollisionModel {
         if !opts.skip_self {
             for &(a, b) in &self.pairs {
                 if crate::self_collision::links_touch(&self.spheres, poses, a, b, inflate) {
-                    rep.push(Contact { body: Body::Link(a), obstacle: Obstacle::Link(b) });
+                    rep.push(Contact {
+                        body: Body::Link(a),
+                        obstacle: Obstacle::Link(b),
+                    });
                     if !opts.all_contacts {
                         return;
                     }
@@ -382,10 +428,15 @@ impl CollisionModel {
                 }
                 let hit = self.spheres.link_spheres(l).iter().any(|s| {
                     let c = poses[l] * s.center;
-                    cover.iter().any(|(d, r)| (c - d).norm() <= s.radius + r + 2.0 * inflate)
+                    cover
+                        .iter()
+                        .any(|(d, r)| (c - d).norm() <= s.radius + r + 2.0 * inflate)
                 });
                 if hit {
-                    rep.push(Contact { body, obstacle: Obstacle::Link(l) });
+                    rep.push(Contact {
+                        body,
+                        obstacle: Obstacle::Link(l),
+                    });
                     if !opts.all_contacts {
                         return;
                     }
@@ -405,20 +456,41 @@ impl CollisionModel {
             .sum()
     }
 
-    fn steps(&self, q0: &[f64], q1: &[f64], res: &MotionResolution, held: Option<&HeldObject>) -> (usize, f64) {
-        let dmax = q0.iter().zip(q1).map(|(a, b)| (b - a).abs()).fold(0.0, f64::max);
+    fn steps(
+        &self,
+        q0: &[f64],
+        q1: &[f64],
+        res: &MotionResolution,
+        held: Option<&HeldObject>,
+    ) -> (usize, f64) {
+        let dmax = q0
+            .iter()
+            .zip(q1)
+            .map(|(a, b)| (b - a).abs())
+            .fold(0.0, f64::max);
         let bound = self.displacement_bound(q0, q1, held);
-        let n = ((dmax / res.max_joint_step).ceil().max((bound / res.max_cartesian_step).ceil()) as usize).max(1);
+        let n = ((dmax / res.max_joint_step)
+            .ceil()
+            .max((bound / res.max_cartesian_step).ceil()) as usize)
+            .max(1);
         (n, bound / n as f64)
     }
 
     /// Fast conservative check of the straight joint-space motion `q0 → q1`
     /// (both ends included). Spheres are inflated by half the Cartesian step
     /// bound, so a free answer covers the continuous motion.
-    pub fn check_motion(&self, env: &Environment, q0: &[f64], q1: &[f64], opts: &CheckOptions) -> MotionCheck {
+    pub fn check_motion(
+        &self,
+        env: &Environment,
+        q0: &[f64],
+        q1: &[f64],
+        opts: &CheckOptions,
+    ) -> MotionCheck {
         let (n, step) = self.steps(q0, q1, &self.cfg.motion, opts.held.as_ref());
         let mut poses = vec![Isometry3::identity(); self.model.link_count()];
-        self.walk(q0, q1, n, opts, |q, rep| self.check_config_inflated(env, q, opts, step * 0.5, &mut poses, rep))
+        self.walk(q0, q1, n, opts, |q, rep| {
+            self.check_config_inflated(env, q, opts, step * 0.5, &mut poses, rep)
+        })
     }
 
     fn walk(
@@ -458,7 +530,12 @@ impl CollisionModel {
     }
 
     /// Exact check of configuration `q` with the links' real shapes (parry).
-    pub fn exact_check_config(&self, env: &Environment, q: &[f64], opts: &CheckOptions) -> CollisionReport {
+    pub fn exact_check_config(
+        &self,
+        env: &Environment,
+        q: &[f64],
+        opts: &CheckOptions,
+    ) -> CollisionReport {
         let poses = self.model.link_poses(q);
         let mut rep = CollisionReport::default();
         self.exact_at(env, &poses, opts, &mut rep);
@@ -468,7 +545,13 @@ impl CollisionModel {
     /// Exact dense check of the straight joint-space motion `q0 → q1` at
     /// the exact-motion resolution (discrete: configurations between samples
     /// are not checked).
-    pub fn exact_check_motion(&self, env: &Environment, q0: &[f64], q1: &[f64], opts: &CheckOptions) -> MotionCheck {
+    pub fn exact_check_motion(
+        &self,
+        env: &Environment,
+        q0: &[f64],
+        q1: &[f64],
+        opts: &CheckOptions,
+    ) -> MotionCheck {
         let (n, _) = self.steps(q0, q1, &self.cfg.exact_motion, opts.held.as_ref());
         self.walk(q0, q1, n, opts, |q, rep| {
             let poses = self.model.link_poses(q);
@@ -476,7 +559,13 @@ impl CollisionModel {
         })
     }
 
-    fn exact_at(&self, env: &Environment, poses: &[Isometry3<f64>], opts: &CheckOptions, rep: &mut CollisionReport) {
+    fn exact_at(
+        &self,
+        env: &Environment,
+        poses: &[Isometry3<f64>],
+        opts: &CheckOptions,
+        rep: &mut CollisionReport,
+    ) {
         let stop = |rep: &CollisionReport| !opts.all_contacts && !rep.is_free();
         for l in 0..self.model.link_count() {
             for (s, local) in &self.exact[l] {
@@ -491,11 +580,20 @@ impl CollisionModel {
             for &(a, b) in &self.pairs {
                 let hit = self.exact[a].iter().any(|(sa, la)| {
                     self.exact[b].iter().any(|(sb, lb)| {
-                        intersection_test(&(poses[a] * la), sa.as_ref(), &(poses[b] * lb), sb.as_ref()).unwrap_or(true)
+                        intersection_test(
+                            &(poses[a] * la),
+                            sa.as_ref(),
+                            &(poses[b] * lb),
+                            sb.as_ref(),
+                        )
+                        .unwrap_or(true)
                     })
                 });
                 if hit {
-                    rep.push(Contact { body: Body::Link(a), obstacle: Obstacle::Link(b) });
+                    rep.push(Contact {
+                        body: Body::Link(a),
+                        obstacle: Obstacle::Link(b),
+                    });
                     if stop(rep) {
                         return;
                     }
@@ -504,7 +602,8 @@ impl CollisionModel {
         }
         if let Some(h) = &opts.held {
             let (s, local) = h.shape.to_parry();
-            let p = poses[self.model.tip_link] * self.model.tool_offset * h.tool_from_object * local;
+            let p =
+                poses[self.model.tip_link] * self.model.tool_offset * h.tool_from_object * local;
             let body = Body::Held(h.id);
             self.exact_env(env, opts, body, s.as_ref(), &p, rep);
             if stop(rep) {
@@ -518,7 +617,10 @@ impl CollisionModel {
                     intersection_test(&(poses[l] * ll), sl.as_ref(), &p, s.as_ref()).unwrap_or(true)
                 });
                 if hit {
-                    rep.push(Contact { body, obstacle: Obstacle::Link(l) });
+                    rep.push(Contact {
+                        body,
+                        obstacle: Obstacle::Link(l),
+                    });
                     if stop(rep) {
                         return;
                     }
@@ -539,7 +641,10 @@ impl CollisionModel {
         let stop = |rep: &CollisionReport| !opts.all_contacts && !rep.is_free();
         for (i, b) in env.boxes.iter().enumerate() {
             if intersection_test(p, s, &b.pose, &Cuboid::new(b.half_extents)).unwrap_or(true) {
-                rep.push(Contact { body, obstacle: Obstacle::WorkspaceBox(i) });
+                rep.push(Contact {
+                    body,
+                    obstacle: Obstacle::WorkspaceBox(i),
+                });
                 if stop(rep) {
                     return;
                 }
@@ -554,7 +659,10 @@ impl CollisionModel {
             }
             let (os, ol) = o.shape.to_parry();
             if intersection_test(p, s, &(o.pose * ol), os.as_ref()).unwrap_or(true) {
-                rep.push(Contact { body, obstacle: Obstacle::Object(o.id) });
+                rep.push(Contact {
+                    body,
+                    obstacle: Obstacle::Object(o.id),
+                });
                 if stop(rep) {
                     return;
                 }
@@ -563,7 +671,9 @@ impl CollisionModel {
         if let Some(v) = &env.voxels {
             let aabb = s.compute_aabb(p);
             let g = v.grid();
-            let Some((lo, hi)) = g.index_range(aabb.mins.into(), aabb.maxs.into()) else { return };
+            let Some((lo, hi)) = g.index_range(aabb.mins.into(), aabb.maxs.into()) else {
+                return;
+            };
             let cube = Cuboid::new(nalgebra::Vector3::repeat(g.resolution * 0.5));
             for k in lo[2]..hi[2] {
                 for j in lo[1]..hi[1] {
@@ -573,8 +683,13 @@ impl CollisionModel {
                             continue;
                         }
                         let c = g.center(ijk);
-                        if intersection_test(p, s, &Isometry3::translation(c.x, c.y, c.z), &cube).unwrap_or(true) {
-                            rep.push(Contact { body, obstacle: Obstacle::Voxel(ijk) });
+                        if intersection_test(p, s, &Isometry3::translation(c.x, c.y, c.z), &cube)
+                            .unwrap_or(true)
+                        {
+                            rep.push(Contact {
+                                body,
+                                obstacle: Obstacle::Voxel(ijk),
+                            });
                             if stop(rep) {
                                 return;
                             }
@@ -599,12 +714,20 @@ fn motion_bounds(model: &RobotModel, spheres: &SphereModel) -> (Vec<f64>, Vec<f6
     let n_links = tree.links.len();
     // Extent of each link's spheres from its origin.
     let extent: Vec<f64> = (0..n_links)
-        .map(|l| spheres.link_spheres(l).iter().map(|s| s.center.coords.norm() + s.radius).fold(0.0, f64::max))
+        .map(|l| {
+            spheres
+                .link_spheres(l)
+                .iter()
+                .map(|s| s.center.coords.norm() + s.radius)
+                .fold(0.0, f64::max)
+        })
         .collect();
     // Prismatic travel adds to lengths.
     let step_len = |s: &crate::model::FkStep| {
         let travel = match (s.motion, tree.parent_joint[s.link]) {
-            (Motion::Prismatic(_), Some(j)) => tree.joints[j].lower.abs().max(tree.joints[j].upper.abs()),
+            (Motion::Prismatic(_), Some(j)) => {
+                tree.joints[j].lower.abs().max(tree.joints[j].upper.abs())
+            }
             _ => 0.0,
         };
         s.origin.translation.vector.norm() + travel
@@ -613,7 +736,12 @@ fn motion_bounds(model: &RobotModel, spheres: &SphereModel) -> (Vec<f64>, Vec<f6
     let mut tool_reach = vec![0.0; model.dof()];
     let tool_len = model.tool_offset.translation.vector.norm();
     for (k, s) in model.steps.iter().enumerate() {
-        let Source::Active { index, multiplier, .. } = s.source else { continue };
+        let Source::Active {
+            index, multiplier, ..
+        } = s.source
+        else {
+            continue;
+        };
         if matches!(s.motion, Motion::Fixed) {
             continue;
         }
@@ -628,7 +756,10 @@ fn motion_bounds(model: &RobotModel, spheres: &SphereModel) -> (Vec<f64>, Vec<f6
         let revolute = matches!(s.motion, Motion::Revolute(_));
         let per = |d: f64| if revolute { d } else { 1.0 };
         let m = multiplier.abs();
-        let r = (0..n_links).filter(|&l| !dist[l].is_nan()).map(|l| per(dist[l] + extent[l])).fold(0.0, f64::max);
+        let r = (0..n_links)
+            .filter(|&l| !dist[l].is_nan())
+            .map(|l| per(dist[l] + extent[l]))
+            .fold(0.0, f64::max);
         reach[index] += m * r;
         if !dist[model.tip_link].is_nan() {
             tool_reach[index] += m * per(dist[model.tip_link] + tool_len);

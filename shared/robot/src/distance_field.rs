@@ -37,7 +37,8 @@ fn edt_1d(f: &[f64], out: &mut [f64], v: &mut [usize], z: &mut [f64]) {
                 z[k + 1] = f64::INFINITY;
                 break;
             }
-            let s = ((f[q] + (q * q) as f64) - (f[p] + (p * p) as f64)) / (2.0 * (q as f64 - p as f64));
+            let s =
+                ((f[q] + (q * q) as f64) - (f[p] + (p * p) as f64)) / (2.0 * (q as f64 - p as f64));
             if s <= z[k] {
                 if k == 0 {
                     v[0] = q;
@@ -69,11 +70,20 @@ impl DistanceField {
     /// Computes the field of `blocked` (one flag per voxel, the grid's
     /// linear order). Panics if `blocked.len() != grid.len()`.
     pub fn compute(grid: &GridSpec, blocked: &[bool]) -> Self {
-        assert_eq!(blocked.len(), grid.len(), "blocked flags must match the grid");
+        assert_eq!(
+            blocked.len(),
+            grid.len(),
+            "blocked flags must match the grid"
+        );
         let [nx, ny, nz] = grid.dims.map(|d| d as usize);
         let mut d2: Vec<f64> = blocked.iter().map(|&b| if b { 0.0 } else { BIG }).collect();
         let m = nx.max(ny).max(nz);
-        let (mut f, mut out, mut v, mut z) = (vec![0.0; m], vec![0.0; m], vec![0usize; m], vec![0.0; m + 1]);
+        let (mut f, mut out, mut v, mut z) = (
+            vec![0.0; m],
+            vec![0.0; m],
+            vec![0usize; m],
+            vec![0.0; m + 1],
+        );
         let idx = |i: usize, j: usize, k: usize| i + nx * (j + ny * k);
         // Pass along x, then y, then z.
         for k in 0..nz {
@@ -110,7 +120,16 @@ impl DistanceField {
             }
         }
         let res = grid.resolution;
-        let dist = d2.iter().map(|&s| if s >= BIG * 0.5 { f32::INFINITY } else { (s.sqrt() * res) as f32 }).collect();
+        let dist = d2
+            .iter()
+            .map(|&s| {
+                if s >= BIG * 0.5 {
+                    f32::INFINITY
+                } else {
+                    (s.sqrt() * res) as f32
+                }
+            })
+            .collect();
         DistanceField { grid: *grid, dist }
     }
 
@@ -134,7 +153,11 @@ impl DistanceField {
         let mut ijk = [0u32; 3];
         for a in 0..3 {
             let t = ((p[a] - g.origin[a]) / g.resolution).floor();
-            ijk[a] = if t.is_nan() { 0 } else { t.clamp(0.0, (g.dims[a] - 1) as f64) as u32 };
+            ijk[a] = if t.is_nan() {
+                0
+            } else {
+                t.clamp(0.0, (g.dims[a] - 1) as f64) as u32
+            };
         }
         let c = g.center(ijk);
         self.at(ijk) as f64 - (p - c).norm()
@@ -148,15 +171,25 @@ mod tests {
 
     #[test]
     fn matches_brute_force() {
-        let grid = GridSpec { origin: [0.0, 0.0, 0.0], resolution: 0.01, dims: [13, 9, 7] };
+        let grid = GridSpec {
+            origin: [0.0, 0.0, 0.0],
+            resolution: 0.01,
+            dims: [13, 9, 7],
+        };
         let mut rng = SplitMix64::new(3);
         for density in [0.0, 0.002, 0.05, 0.5] {
             let blocked: Vec<bool> = (0..grid.len()).map(|_| rng.next_f64() < density).collect();
             let df = DistanceField::compute(&grid, &blocked);
-            let centres: Vec<_> = (0..grid.len()).filter(|&i| blocked[i]).map(|i| grid.center(grid.ijk(i))).collect();
+            let centres: Vec<_> = (0..grid.len())
+                .filter(|&i| blocked[i])
+                .map(|i| grid.center(grid.ijk(i)))
+                .collect();
             for i in 0..grid.len() {
                 let c = grid.center(grid.ijk(i));
-                let want = centres.iter().map(|b| (b - c).norm()).fold(f64::INFINITY, f64::min);
+                let want = centres
+                    .iter()
+                    .map(|b| (b - c).norm())
+                    .fold(f64::INFINITY, f64::min);
                 let got = df.at(grid.ijk(i)) as f64;
                 if want.is_infinite() {
                     assert!(got.is_infinite());

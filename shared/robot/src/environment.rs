@@ -40,7 +40,11 @@ pub struct EnvObject {
 impl EnvObject {
     /// An object from a project pose.
     pub fn new(id: u32, shape: Shape, pose: &Pose) -> Self {
-        EnvObject { id, shape, pose: pose.to_isometry() }
+        EnvObject {
+            id,
+            shape,
+            pose: pose.to_isometry(),
+        }
     }
 }
 
@@ -69,7 +73,11 @@ impl VoxelObstacles {
     /// `blocked.len() != grid.len()`.
     pub fn new(grid: GridSpec, blocked: Vec<bool>) -> Self {
         let field = DistanceField::compute(&grid, &blocked);
-        VoxelObstacles { grid, blocked, field }
+        VoxelObstacles {
+            grid,
+            blocked,
+            field,
+        }
     }
 
     /// The grid.
@@ -95,7 +103,9 @@ impl VoxelObstacles {
         if self.field.lower_bound(c) - half_diag > r {
             return None;
         }
-        let (lo, hi) = self.grid.index_range([c.x - r, c.y - r, c.z - r], [c.x + r, c.y + r, c.z + r])?;
+        let (lo, hi) = self
+            .grid
+            .index_range([c.x - r, c.y - r, c.z - r], [c.x + r, c.y + r, c.z + r])?;
         for k in lo[2]..hi[2] {
             for j in lo[1]..hi[1] {
                 for i in lo[0]..hi[0] {
@@ -151,7 +161,11 @@ impl Environment {
 /// Distance from a point (in the box frame) to a box of half extents `h`.
 #[inline]
 pub(crate) fn box_distance(local: &Point3<f64>, h: &Vector3<f64>) -> f64 {
-    let d = Vector3::new((local.x.abs() - h.x).max(0.0), (local.y.abs() - h.y).max(0.0), (local.z.abs() - h.z).max(0.0));
+    let d = Vector3::new(
+        (local.x.abs() - h.x).max(0.0),
+        (local.y.abs() - h.y).max(0.0),
+        (local.z.abs() - h.z).max(0.0),
+    );
     d.norm()
 }
 
@@ -171,7 +185,12 @@ pub(crate) fn shape_distance(shape: &Shape, local: &Point3<f64>) -> f64 {
 /// The project shape as a link shape (for sphere covers and parry).
 pub(crate) fn shape_as_link_shape(shape: &Shape) -> crate::geometry::LinkShape {
     match *shape {
-        Shape::Box { size } => crate::geometry::LinkShape::Box { half_extents: Vector3::from(size) * 0.5 },
-        Shape::Cylinder { radius, height } => crate::geometry::LinkShape::Cylinder { radius, half_length: height * 0.5 },
+        Shape::Box { size } => crate::geometry::LinkShape::Box {
+            half_extents: Vector3::from(size) * 0.5,
+        },
+        Shape::Cylinder { radius, height } => crate::geometry::LinkShape::Cylinder {
+            radius,
+            half_length: height * 0.5,
+        },
     }
 }

@@ -69,27 +69,48 @@ impl LinkShape {
     /// pose (`pose * local`).
     pub fn to_parry(&self) -> (SharedShape, Isometry3<f64>) {
         match self {
-            LinkShape::Box { half_extents } => (SharedShape::new(Cuboid::new(*half_extents)), Isometry3::identity()),
-            LinkShape::Cylinder { radius, half_length } => {
-                (SharedShape::new(Cylinder::new(*half_length, *radius)), y_up_to_z_up())
+            LinkShape::Box { half_extents } => (
+                SharedShape::new(Cuboid::new(*half_extents)),
+                Isometry3::identity(),
+            ),
+            LinkShape::Cylinder {
+                radius,
+                half_length,
+            } => (
+                SharedShape::new(Cylinder::new(*half_length, *radius)),
+                y_up_to_z_up(),
+            ),
+            LinkShape::Sphere { radius } => {
+                (SharedShape::new(Ball::new(*radius)), Isometry3::identity())
             }
-            LinkShape::Sphere { radius } => (SharedShape::new(Ball::new(*radius)), Isometry3::identity()),
-            LinkShape::Capsule { radius, half_length } => {
-                (SharedShape::new(Capsule::new_z(*half_length, *radius)), Isometry3::identity())
+            LinkShape::Capsule {
+                radius,
+                half_length,
+            } => (
+                SharedShape::new(Capsule::new_z(*half_length, *radius)),
+                Isometry3::identity(),
+            ),
+            LinkShape::Convex { hull } => {
+                (SharedShape::new((**hull).clone()), Isometry3::identity())
             }
-            LinkShape::Convex { hull } => (SharedShape::new((**hull).clone()), Isometry3::identity()),
         }
     }
 
     /// True when the local point lies inside (or on) the shape.
     pub fn contains_local(&self, p: &Point3<f64>) -> bool {
         match self {
-            LinkShape::Box { half_extents: h } => p.x.abs() <= h.x && p.y.abs() <= h.y && p.z.abs() <= h.z,
-            LinkShape::Cylinder { radius, half_length } => {
-                p.z.abs() <= *half_length && p.x * p.x + p.y * p.y <= radius * radius
+            LinkShape::Box { half_extents: h } => {
+                p.x.abs() <= h.x && p.y.abs() <= h.y && p.z.abs() <= h.z
             }
+            LinkShape::Cylinder {
+                radius,
+                half_length,
+            } => p.z.abs() <= *half_length && p.x * p.x + p.y * p.y <= radius * radius,
             LinkShape::Sphere { radius } => p.coords.norm() <= *radius,
-            LinkShape::Capsule { radius, half_length } => {
+            LinkShape::Capsule {
+                radius,
+                half_length,
+            } => {
                 let z = p.z.clamp(-half_length, *half_length);
                 (p.coords - Vector3::new(0.0, 0.0, z)).norm() <= *radius
             }
@@ -101,9 +122,15 @@ impl LinkShape {
     pub fn local_aabb(&self) -> Aabb {
         let h = match self {
             LinkShape::Box { half_extents } => *half_extents,
-            LinkShape::Cylinder { radius, half_length } => Vector3::new(*radius, *radius, *half_length),
+            LinkShape::Cylinder {
+                radius,
+                half_length,
+            } => Vector3::new(*radius, *radius, *half_length),
             LinkShape::Sphere { radius } => Vector3::repeat(*radius),
-            LinkShape::Capsule { radius, half_length } => Vector3::new(*radius, *radius, half_length + radius),
+            LinkShape::Capsule {
+                radius,
+                half_length,
+            } => Vector3::new(*radius, *radius, half_length + radius),
             LinkShape::Convex { hull } => return hull.local_aabb(),
         };
         Aabb::new(Point3::from(-h), Point3::from(h))
@@ -127,18 +154,40 @@ mod tests {
 
     #[test]
     fn parry_cylinder_and_capsule_are_z_up() {
-        let cyl = LinkShape::Cylinder { radius: 0.02, half_length: 0.1 };
-        let cap = LinkShape::Capsule { radius: 0.02, half_length: 0.1 };
+        let cyl = LinkShape::Cylinder {
+            radius: 0.02,
+            half_length: 0.1,
+        };
+        let cap = LinkShape::Capsule {
+            radius: 0.02,
+            half_length: 0.1,
+        };
         for s in [cyl, cap] {
             let (p, local) = s.to_parry();
-            assert!(p.contains_point(&local, &Point3::new(0.0, 0.0, 0.099)), "{}", s.kind());
-            assert!(!p.contains_point(&local, &Point3::new(0.0, 0.099, 0.0)), "{}", s.kind());
+            assert!(
+                p.contains_point(&local, &Point3::new(0.0, 0.0, 0.099)),
+                "{}",
+                s.kind()
+            );
+            assert!(
+                !p.contains_point(&local, &Point3::new(0.0, 0.099, 0.0)),
+                "{}",
+                s.kind()
+            );
             assert!(s.contains_local(&Point3::new(0.0, 0.0, 0.099)));
             assert!(!s.contains_local(&Point3::new(0.0, 0.099, 0.0)));
         }
         // The capsule's cap reaches beyond the segment; the cylinder's does not.
         let p = Point3::new(0.0, 0.0, 0.115);
-        assert!(LinkShape::Capsule { radius: 0.02, half_length: 0.1 }.contains_local(&p));
-        assert!(!LinkShape::Cylinder { radius: 0.02, half_length: 0.1 }.contains_local(&p));
+        assert!(LinkShape::Capsule {
+            radius: 0.02,
+            half_length: 0.1
+        }
+        .contains_local(&p));
+        assert!(!LinkShape::Cylinder {
+            radius: 0.02,
+            half_length: 0.1
+        }
+        .contains_local(&p));
     }
 }

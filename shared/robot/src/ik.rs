@@ -2,6 +2,9 @@
 //! null-space bias towards the preferred configuration and deterministic
 //! restarts.
 
+// Index loops over parallel per-link / per-joint arrays read clearer here.
+#![allow(clippy::needless_range_loop)]
+
 use crate::model::RobotModel;
 use crate::rng::SplitMix64;
 use nalgebra::{Isometry3, Matrix6, Vector3, Vector6};
@@ -33,8 +36,8 @@ impl Default for IkConfig {
         IkConfig {
             position_tolerance: 1e-3,
             orientation_tolerance: 0.01,
-            max_iterations: 150,
-            max_attempts: 30,
+            max_iterations: 200,
+            max_attempts: 40,
             damping: 0.02,
             nullspace_gain: 0.05,
             max_step: 0.25,
@@ -56,12 +59,18 @@ pub struct IkTarget {
 impl IkTarget {
     /// A full 6-D pose target.
     pub fn pose(pose: Isometry3<f64>) -> Self {
-        IkTarget { pose, free_z_rotation: false }
+        IkTarget {
+            pose,
+            free_z_rotation: false,
+        }
     }
 
     /// A target whose rotation about its z axis is free.
     pub fn free_z(pose: Isometry3<f64>) -> Self {
-        IkTarget { pose, free_z_rotation: true }
+        IkTarget {
+            pose,
+            free_z_rotation: true,
+        }
     }
 }
 
@@ -127,11 +136,19 @@ fn pose_error(cur: &Isometry3<f64>, target: &IkTarget) -> (Vector3<f64>, Vector3
 impl RobotModel {
     /// Solves IK for `target`, trying `seed` (if any), the home
     /// configuration, then deterministic random seeds.
-    pub fn solve_ik(&self, target: &IkTarget, seed: Option<&[f64]>, cfg: &IkConfig) -> Result<IkSolution, IkError> {
+    pub fn solve_ik(
+        &self,
+        target: &IkTarget,
+        seed: Option<&[f64]>,
+        cfg: &IkConfig,
+    ) -> Result<IkSolution, IkError> {
         let n = self.dof();
         if let Some(s) = seed {
             if s.len() != n {
-                return Err(IkError::BadSeed { expected: n, got: s.len() });
+                return Err(IkError::BadSeed {
+                    expected: n,
+                    got: s.len(),
+                });
             }
         }
         let mut rng = SplitMix64::new(cfg.rng_seed);
@@ -150,17 +167,32 @@ impl RobotModel {
             self.clamp(&mut q);
             let (pe, oe) = self.dls(target, &mut q, cfg, &mut scratch);
             if pe <= cfg.position_tolerance && oe <= cfg.orientation_tolerance {
-                return Ok(IkSolution { q, position_error: pe, orientation_error: oe, attempts: attempt });
+                return Ok(IkSolution {
+                    q,
+                    position_error: pe,
+                    orientation_error: oe,
+                    attempts: attempt,
+                });
             }
             if pe < best.0 {
                 best = (pe, oe);
             }
         }
-        Err(IkError::NoSolution { attempts: attempt, best_position_error: best.0, best_orientation_error: best.1 })
+        Err(IkError::NoSolution {
+            attempts: attempt,
+            best_position_error: best.0,
+            best_orientation_error: best.1,
+        })
     }
 
     /// One DLS descent from `q` (modified in place); returns the final errors.
-    fn dls(&self, target: &IkTarget, q: &mut [f64], cfg: &IkConfig, s: &mut IkScratch) -> (f64, f64) {
+    fn dls(
+        &self,
+        target: &IkTarget,
+        q: &mut [f64],
+        cfg: &IkConfig,
+        s: &mut IkScratch,
+    ) -> (f64, f64) {
         let n = self.dof();
         let lambda2 = cfg.damping * cfg.damping;
         let mut last = f64::INFINITY;
@@ -176,7 +208,7 @@ impl RobotModel {
             let score = pe + 0.2 * oe;
             if score > last * 0.999 {
                 stall += 1;
-                if stall > 25 {
+                if stall > 40 {
                     return (pe, oe);
                 }
             } else {
@@ -208,12 +240,17 @@ impl RobotModel {
             for c in s.cols.iter().take(n) {
                 a += c * c.transpose();
             }
-            let Some(chol) = a.cholesky() else { return (pe, oe) };
+            let Some(chol) = a.cholesky() else {
+                return (pe, oe);
+            };
             let y = chol.solve(&e);
             // Null-space bias: z - J⁺ J z with z = k (home - q).
             let mut jz = Vector6::zeros();
+            // Fade the bias out near convergence so it cannot hold the
+            // solution away from the target through the damping.
+            let gain = cfg.nullspace_gain * (score / 0.05).min(1.0);
             for i in 0..n {
-                s.z[i] = cfg.nullspace_gain * (self.home[i] - q[i]);
+                s.z[i] = gain * (self.home[i] - q[i]);
                 jz += s.cols[i] * s.z[i];
             }
             let yz = chol.solve(&jz);
@@ -222,7 +259,11 @@ impl RobotModel {
                 s.dq[i] = s.cols[i].dot(&y) + s.z[i] - s.cols[i].dot(&yz);
                 biggest = biggest.max(s.dq[i].abs());
             }
-            let scale = if biggest > cfg.max_step { cfg.max_step / biggest } else { 1.0 };
+            let scale = if biggest > cfg.max_step {
+                cfg.max_step / biggest
+            } else {
+                1.0
+            };
             for i in 0..n {
                 q[i] = (q[i] + s.dq[i] * scale).clamp(self.lower[i], self.upper[i]);
             }
@@ -240,6 +281,10 @@ struct IkScratch {
 
 impl IkScratch {
     fn new(n: usize) -> Self {
-        IkScratch { cols: vec![Vector6::zeros(); n], z: vec![0.0; n], dq: vec![0.0; n] }
+        IkScratch {
+            cols: vec![Vector6::zeros(); n],
+            z: vec![0.0; n],
+            dq: vec![0.0; n],
+        }
     }
 }

@@ -101,8 +101,16 @@ impl InspectReport {
             chain: ChainReport {
                 base: model.link_name(base).to_string(),
                 tip: model.link_name(tip).to_string(),
-                links: model.chain_links().iter().map(|&l| model.link_name(l).to_string()).collect(),
-                active_joints: model.active_joint_names().iter().map(|s| s.to_string()).collect(),
+                links: model
+                    .chain_links()
+                    .iter()
+                    .map(|&l| model.link_name(l).to_string())
+                    .collect(),
+                active_joints: model
+                    .active_joint_names()
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect(),
             },
             link_count: model.link_count(),
             collision_shape_count: t.collision_count(),
@@ -115,7 +123,11 @@ impl InspectReport {
 /// Loads a URDF file and reports on it. The chain runs from the root to
 /// `tip` (default: the leaf with the most revolute joints above it, see
 /// [`ModelSpec::auto`]); the tool frame is the tip frame.
-pub fn inspect_file(path: impl AsRef<Path>, opts: &LoadOptions, tip: Option<&str>) -> Result<InspectReport, RobotError> {
+pub fn inspect_file(
+    path: impl AsRef<Path>,
+    opts: &LoadOptions,
+    tip: Option<&str>,
+) -> Result<InspectReport, RobotError> {
     let tree = load_urdf_file(path, opts)?;
     let mut spec = ModelSpec::auto(&tree);
     if let Some(t) = tip {
@@ -131,7 +143,13 @@ impl fmt::Display for InspectReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let opt = |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "-".into());
         writeln!(f, "robot `{}` (root link `{}`)", self.robot, self.root_link)?;
-        writeln!(f, "{} links, {} collision shapes, {} joints", self.link_count, self.collision_shape_count, self.joints.len())?;
+        writeln!(
+            f,
+            "{} links, {} collision shapes, {} joints",
+            self.link_count,
+            self.collision_shape_count,
+            self.joints.len()
+        )?;
         writeln!(f, "joints:")?;
         for j in &self.joints {
             write!(
@@ -150,7 +168,13 @@ impl fmt::Display for InspectReport {
             }
             writeln!(f)?;
         }
-        writeln!(f, "chain: {} -> {} ({} active joints)", self.chain.base, self.chain.tip, self.chain.active_joints.len())?;
+        writeln!(
+            f,
+            "chain: {} -> {} ({} active joints)",
+            self.chain.base,
+            self.chain.tip,
+            self.chain.active_joints.len()
+        )?;
         writeln!(f, "  links:  {}", self.chain.links.join(" -> "))?;
         writeln!(f, "  active: {}", self.chain.active_joints.join(", "))?;
         let t = &self.tool_xyz_rpy_at_zero;

@@ -10,9 +10,10 @@ use nalgebra::{Isometry3, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vect
 fn motion_transform(motion: &crate::model::Motion, v: f64) -> Option<Isometry3<f64>> {
     match motion {
         Motion::Fixed => None,
-        Motion::Revolute(axis) => {
-            Some(Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(axis, v)))
-        }
+        Motion::Revolute(axis) => Some(Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(axis, v),
+        )),
         Motion::Prismatic(axis) => Some(Isometry3::from_parts(
             Translation3::from(axis.into_inner() * v),
             UnitQuaternion::identity(),
@@ -77,14 +78,32 @@ impl RobotModel {
             let s = &self.steps[k];
             t *= s.origin;
             let v = s.source.value(q);
-            if let (Source::Active { index, multiplier, .. }, true) = (s.source, n < MAX) {
+            if let (
+                Source::Active {
+                    index, multiplier, ..
+                },
+                true,
+            ) = (s.source, n < MAX)
+            {
                 match s.motion {
                     Motion::Revolute(a) => {
-                        axes[n] = (t.rotation * a.into_inner(), t.translation.vector, index, multiplier, true);
+                        axes[n] = (
+                            t.rotation * a.into_inner(),
+                            t.translation.vector,
+                            index,
+                            multiplier,
+                            true,
+                        );
                         n += 1;
                     }
                     Motion::Prismatic(a) => {
-                        axes[n] = (t.rotation * a.into_inner(), t.translation.vector, index, multiplier, false);
+                        axes[n] = (
+                            t.rotation * a.into_inner(),
+                            t.translation.vector,
+                            index,
+                            multiplier,
+                            false,
+                        );
                         n += 1;
                     }
                     Motion::Fixed => {}

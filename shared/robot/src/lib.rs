@@ -1,22 +1,81 @@
-//! Robot model for rummage: URDF loading, kinematics and collision checking.
+//! Robot model for rummage: URDF loading, kinematics (FK, Jacobian, IK) and
+//! fast conservative collision checking.
+//!
+//! # Overview
+//! - [`load_urdf_str`] / [`load_urdf_file`] parse a URDF (with `urdf-rs`)
+//!   into a validated [`RobotTree`]: revolute, continuous, prismatic, fixed
+//!   and mimic joints; collision boxes, cylinders, spheres, capsules and
+//!   meshes (STL, OBJ, COLLADA via `mesh-loader`, each turned into its
+//!   convex hull). `package://NAME/…` paths resolve through
+//!   [`LoadOptions::package_paths`] and `ROS_PACKAGE_PATH`; relative paths
+//!   against the URDF's directory. Visual geometry is ignored entirely.
+//! - [`RobotModel`] picks a chain (base → tip link), a tool frame, the
+//!   active joints and fixed values for the rest; it does FK
+//!   ([`RobotModel::link_poses_into`], [`RobotModel::tool_pose`]), the
+//!   geometric Jacobian ([`RobotModel::jacobian`]) and IK
+//!   ([`RobotModel::solve_ik`]).
+//! - [`RobotModel::default_sda10f`] is the project's robot (embedded URDF,
+//!   see [`sda10f`]).
+//! - [`collision::CollisionModel`] checks configurations and motions against
+//!   an [`environment::Environment`], fast (sphere model + distance field)
+//!   or exactly (parry3d).
+//! - [`inspect::InspectReport`] backs `rummage robot inspect`.
+//!
+//! # Conventions
+//! - World frame = the robot base frame of the project (metres, z up, x
+//!   forward); the tree's root link sits at [`RobotModel::base_pose`].
+//! - Configurations are the active joints' values in chain order (rad or m).
+//! - Link frames are the URDF joint frames after the joint motion.
+//! - Cylinders and capsules are z-up as in URDF (parry's are y-up; the
+//!   conversion is in [`LinkShape::to_parry`]). A URDF `<capsule length>`
+//!   is the length of the segment between the two cap centres.
+//! - The Jacobian's rows are `[linear; angular]` velocity of the tool frame
+//!   origin, in the world frame.
+//! - Tool frame of the default robot: z = approach direction, y = finger
+//!   closing direction, origin = grasp centre.
+//!
+//! # Limitations
+//! - Floating, planar and spherical joints are rejected.
+//! - A mesh collision shape is replaced by its convex hull (conservative,
+//!   but concave links become fatter).
+//! - The fast motion check is conservative for the continuous joint-space
+//!   segment (spheres inflated by half the Cartesian step bound); the exact
+//!   motion check is dense but discrete.
+//! - Self-collision pairs that collide in the home configuration or in ≥ 95 %
+//!   of random samples are never checked (as in MoveIt's setup assistant).
+//! - The held object is only checked against the environment and the
+//!   non-gripper links; voxels of the held object itself must be removed
+//!   from the obstacle grid by the caller.
+//! - The default SDA10F model keeps the torso at 0 and does not model the
+//!   left arm; its fingers are fixed at the maximum opening; its default
+//!   base pose is an assumption ([`sda10f::default_base_pose`]).
+
+pub mod collision;
 pub mod distance_field;
+pub mod environment;
 pub mod error;
 pub mod geometry;
 pub mod ik;
+pub mod inspect;
 pub mod kinematics;
 pub mod model;
 pub mod rng;
 pub mod sda10f;
+pub mod self_collision;
 pub mod spheres;
 pub mod urdf_load;
 
+pub use collision::{CheckOptions, CollisionConfig, CollisionModel, CollisionReport, MotionCheck};
+pub use environment::{EnvObject, Environment, HeldObject, WorkspaceBox};
 pub use error::RobotError;
 pub use geometry::{CollisionGeom, LinkShape};
 pub use ik::{IkConfig, IkError, IkSolution, IkTarget};
+pub use inspect::{inspect_file, InspectReport};
 pub use model::{ModelSpec, RobotModel};
 pub use rng::SplitMix64;
-pub use urdf_load::{load_urdf_file, load_urdf_str, Joint, JointKind, Link, LoadOptions, Mimic, RobotTree};
-pub mod collision;
-pub mod environment;
-pub mod self_collision;
-pub mod inspect;
+pub use urdf_load::{
+    load_urdf_file, load_urdf_str, Joint, JointKind, Link, LoadOptions, Mimic, RobotTree,
+};
+
+#[cfg(test)]
+mod tests;

@@ -51,22 +51,34 @@ impl ModelSpec {
     }
 
     /// The chain from the root to the leaf with the most revolute or
-    /// continuous joints above it (ties: fewer prismatic joints, then file
-    /// order).
+    /// continuous joints above it (ties: fewer prismatic joints, then the
+    /// deeper leaf, then file order).
     pub fn auto(tree: &RobotTree) -> Self {
-        let mut best = (tree.root, 0usize, usize::MAX);
+        let mut best = (tree.root, 0usize, usize::MAX, 0usize);
         for &l in &tree.order {
             let path = tree.path(tree.root, l).unwrap_or_default();
             let rot = path
                 .iter()
-                .filter(|&&j| matches!(tree.joints[j].kind, JointKind::Revolute | JointKind::Continuous))
+                .filter(|&&j| {
+                    matches!(
+                        tree.joints[j].kind,
+                        JointKind::Revolute | JointKind::Continuous
+                    )
+                })
                 .count();
-            let pri = path.iter().filter(|&&j| tree.joints[j].kind == JointKind::Prismatic).count();
-            if rot > best.1 || (rot == best.1 && pri < best.2) {
-                best = (l, rot, pri);
+            let pri = path
+                .iter()
+                .filter(|&&j| tree.joints[j].kind == JointKind::Prismatic)
+                .count();
+            let key = (rot, std::cmp::Reverse(pri), path.len());
+            if key > (best.1, std::cmp::Reverse(best.2), best.3) {
+                best = (l, rot, pri, path.len());
             }
         }
-        ModelSpec::new(tree.links[tree.root].name.clone(), tree.links[best.0].name.clone())
+        ModelSpec::new(
+            tree.links[tree.root].name.clone(),
+            tree.links[best.0].name.clone(),
+        )
     }
 }
 
@@ -76,7 +88,11 @@ pub(crate) enum Source {
     /// Never moves.
     Const(f64),
     /// `multiplier · q[active] + offset` (plain active joints use 1 and 0).
-    Active { index: usize, multiplier: f64, offset: f64 },
+    Active {
+        index: usize,
+        multiplier: f64,
+        offset: f64,
+    },
 }
 
 /// Motion of one FK step.
@@ -125,17 +141,28 @@ pub struct RobotModel {
 impl RobotModel {
     /// Builds a model from a validated tree.
     pub fn new(tree: RobotTree, spec: &ModelSpec) -> Result<Self, RobotError> {
-        let link = |name: &str| tree.link_index(name).ok_or_else(|| RobotError::NoSuchLink { link: name.to_string() });
+        let link = |name: &str| {
+            tree.link_index(name).ok_or_else(|| RobotError::NoSuchLink {
+                link: name.to_string(),
+            })
+        };
         let base = link(&spec.base_link)?;
         let tip = link(&spec.tip_link)?;
-        let chain_joints = tree
-            .path(base, tip)
-            .ok_or_else(|| RobotError::NotAChain { base: spec.base_link.clone(), tip: spec.tip_link.clone() })?;
+        let chain_joints = tree.path(base, tip).ok_or_else(|| RobotError::NotAChain {
+            base: spec.base_link.clone(),
+            tip: spec.tip_link.clone(),
+        })?;
         for (name, _) in &spec.fixed_positions {
-            tree.joint_index(name).ok_or_else(|| RobotError::NoSuchJoint { joint: name.clone() })?;
+            tree.joint_index(name)
+                .ok_or_else(|| RobotError::NoSuchJoint {
+                    joint: name.clone(),
+                })?;
         }
         for name in &spec.locked_joints {
-            tree.joint_index(name).ok_or_else(|| RobotError::NoSuchJoint { joint: name.clone() })?;
+            tree.joint_index(name)
+                .ok_or_else(|| RobotError::NoSuchJoint {
+                    joint: name.clone(),
+                })?;
         }
         let active: Vec<usize> = chain_joints
             .iter()
@@ -149,7 +176,12 @@ impl RobotModel {
         // Fixed values of the non-active joints.
         let mut fixed = vec![0.0; n];
         for (j, jt) in tree.joints.iter().enumerate() {
-            let v = spec.fixed_positions.iter().find(|(name, _)| *name == jt.name).map(|p| p.1).unwrap_or(0.0);
+            let v = spec
+                .fixed_positions
+                .iter()
+                .find(|(name, _)| *name == jt.name)
+                .map(|p| p.1)
+                .unwrap_or(0.0);
             fixed[j] = v.clamp(jt.lower, jt.upper);
         }
         // Resolve each joint's source (following mimic chains).
@@ -160,11 +192,13 @@ impl RobotModel {
             let mut cur = j;
             let mut guard = 0;
             while let Some(m) = &tree.joints[cur].mimic {
-                let leader = tree.joint_index(&m.joint).ok_or_else(|| RobotError::BadMimic {
-                    joint: tree.joints[cur].name.clone(),
-                    leader: m.joint.clone(),
-                    reason: "no such joint".into(),
-                })?;
+                let leader = tree
+                    .joint_index(&m.joint)
+                    .ok_or_else(|| RobotError::BadMimic {
+                        joint: tree.joints[cur].name.clone(),
+                        leader: m.joint.clone(),
+                        reason: "no such joint".into(),
+                    })?;
                 off += mult * m.offset;
                 mult *= m.multiplier;
                 cur = leader;
@@ -178,7 +212,11 @@ impl RobotModel {
                 }
             }
             sources[j] = match active.iter().position(|&a| a == cur) {
-                Some(index) => Source::Active { index, multiplier: mult, offset: off },
+                Some(index) => Source::Active {
+                    index,
+                    multiplier: mult,
+                    offset: off,
+                },
                 None if !tree.joints[j].kind.is_movable() => Source::Const(0.0),
                 None if cur == j => Source::Const(fixed[j]),
                 None => {
@@ -190,7 +228,9 @@ impl RobotModel {
         let mut steps = Vec::with_capacity(tree.links.len());
         let mut step_of_joint = vec![usize::MAX; n];
         for &l in &tree.order {
-            let Some(j) = tree.parent_joint[l] else { continue };
+            let Some(j) = tree.parent_joint[l] else {
+                continue;
+            };
             let jt = &tree.joints[j];
             let motion = match jt.kind {
                 JointKind::Fixed => Motion::Fixed,
@@ -198,7 +238,13 @@ impl RobotModel {
                 JointKind::Prismatic => Motion::Prismatic(jt.axis),
             };
             step_of_joint[j] = steps.len();
-            steps.push(FkStep { link: l, parent: jt.parent, origin: jt.origin, motion, source: sources[j] });
+            steps.push(FkStep {
+                link: l,
+                parent: jt.parent,
+                origin: jt.origin,
+                motion,
+                source: sources[j],
+            });
         }
         let root_path = tree.path(tree.root, tip).unwrap_or_default();
         let chain_steps = root_path.iter().map(|&j| step_of_joint[j]).collect();
@@ -244,10 +290,19 @@ impl RobotModel {
         };
         let home = match &spec.home {
             Some(h) if h.len() != active.len() => {
-                return Err(RobotError::WrongDof { expected: active.len(), got: h.len() })
+                return Err(RobotError::WrongDof {
+                    expected: active.len(),
+                    got: h.len(),
+                })
             }
-            Some(h) => h.iter().enumerate().map(|(i, v)| v.clamp(lower[i], upper[i])).collect(),
-            None => (0..active.len()).map(|i| 0.0f64.clamp(lower[i], upper[i])).collect(),
+            Some(h) => h
+                .iter()
+                .enumerate()
+                .map(|(i, v)| v.clamp(lower[i], upper[i]))
+                .collect(),
+            None => (0..active.len())
+                .map(|i| 0.0f64.clamp(lower[i], upper[i]))
+                .collect(),
         };
         Ok(RobotModel {
             tree,
@@ -270,7 +325,11 @@ impl RobotModel {
     }
 
     /// Parses URDF text and builds a model from it.
-    pub fn from_urdf_str(xml: &str, opts: &LoadOptions, spec: &ModelSpec) -> Result<Self, RobotError> {
+    pub fn from_urdf_str(
+        xml: &str,
+        opts: &LoadOptions,
+        spec: &ModelSpec,
+    ) -> Result<Self, RobotError> {
         RobotModel::new(crate::urdf_load::load_urdf_str(xml, opts)?, spec)
     }
 
@@ -301,7 +360,10 @@ impl RobotModel {
 
     /// Names of the active joints, in chain order.
     pub fn active_joint_names(&self) -> Vec<&str> {
-        self.active.iter().map(|&j| self.tree.joints[j].name.as_str()).collect()
+        self.active
+            .iter()
+            .map(|&j| self.tree.joints[j].name.as_str())
+            .collect()
     }
 
     /// Indices (into [`RobotTree::joints`]) of the active joints.
@@ -372,7 +434,9 @@ impl RobotModel {
     /// True when every value is finite and within the limits (with `tol`).
     pub fn within_limits(&self, q: &[f64], tol: f64) -> bool {
         q.len() == self.dof()
-            && q.iter().enumerate().all(|(i, v)| v.is_finite() && *v >= self.lower[i] - tol && *v <= self.upper[i] + tol)
+            && q.iter().enumerate().all(|(i, v)| {
+                v.is_finite() && *v >= self.lower[i] - tol && *v <= self.upper[i] + tol
+            })
     }
 
     /// Clamps `q` into the joint limits.
@@ -399,7 +463,11 @@ impl Source {
     pub(crate) fn value(&self, q: &[f64]) -> f64 {
         match *self {
             Source::Const(v) => v,
-            Source::Active { index, multiplier, offset } => multiplier * q[index] + offset,
+            Source::Active {
+                index,
+                multiplier,
+                offset,
+            } => multiplier * q[index] + offset,
         }
     }
 }

@@ -35,15 +35,26 @@ pub const TIP_LINK: &str = "arm_right_link_7_t";
 /// SDA10F's published offsets, the right shoulder sits at (0.10, −0.265,
 /// 1.20) from `base_link`, which leaves the far half of that region out of
 /// reach of an arm with 0.72 m shoulder-to-wrist reach. This default moves
-/// `base_link` forward and to the left so the right arm reaches the whole
-/// region with top-down and side grasps (measured by the reachability
-/// test); it is an assumption of this project, not a measured pose.
+/// `base_link` 0.40 m forward, 0.265 m to the left (the right shoulder
+/// then sits at y = 0, the workspace's centre line) and 0.25 m up (a
+/// pedestal), chosen by scanning base positions for the reachability test
+/// (top-down grasps reach about 95 % of the region, side grasps all of
+/// it; the nearest top-down points right in front of the shoulder need a
+/// tighter elbow fold than the arm allows). It is an assumption of this
+/// project, not a measured pose.
 pub fn default_base_pose() -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::new(DEFAULT_BASE_XYZ[0], DEFAULT_BASE_XYZ[1], DEFAULT_BASE_XYZ[2]), UnitQuaternion::identity())
+    Isometry3::from_parts(
+        Translation3::new(
+            DEFAULT_BASE_XYZ[0],
+            DEFAULT_BASE_XYZ[1],
+            DEFAULT_BASE_XYZ[2],
+        ),
+        UnitQuaternion::identity(),
+    )
 }
 
 /// Translation of [`default_base_pose`] (m).
-pub const DEFAULT_BASE_XYZ: [f64; 3] = [0.30, 0.265, 0.0];
+pub const DEFAULT_BASE_XYZ: [f64; 3] = [0.40, 0.265, 0.25];
 
 /// The tool (grasp) frame relative to the flange: `tool0` (flange rotated
 /// π about z), then [`GRASP_DEPTH`] along z. Tool z is the approach
@@ -60,7 +71,10 @@ pub fn spec(base_pose: Isometry3<f64>) -> ModelSpec {
     let mut s = ModelSpec::new(BASE_LINK, TIP_LINK);
     s.tool_offset = grasp_offset();
     s.base_pose = base_pose;
-    s.finger_links = Some(vec!["gripper_left_finger".into(), "gripper_right_finger".into()]);
+    s.finger_links = Some(vec![
+        "gripper_left_finger".into(),
+        "gripper_right_finger".into(),
+    ]);
     s.home = Some(START_CONFIG.to_vec());
     s
 }
@@ -74,7 +88,13 @@ impl RobotModel {
 
     /// The default robot with another base pose.
     pub fn sda10f_with_base(base_pose: Isometry3<f64>) -> Result<RobotModel, RobotError> {
-        let tree = load_urdf_str(SDA10F_RIGHT_URDF, &LoadOptions { use_ros_package_path: false, ..Default::default() })?;
+        let tree = load_urdf_str(
+            SDA10F_RIGHT_URDF,
+            &LoadOptions {
+                use_ros_package_path: false,
+                ..Default::default()
+            },
+        )?;
         RobotModel::new(tree, &spec(base_pose))
     }
 }
@@ -84,16 +104,26 @@ mod tests {
     use super::*;
 
     #[test]
-    fn explore() {
+    fn embedded_model_has_the_right_arm_chain() {
         let m = RobotModel::default_sda10f();
         assert_eq!(m.dof(), 7);
-        for q in [[0.0; 7], START_CONFIG] {
-            let poses = m.link_poses(&q);
-            for (i, p) in poses.iter().enumerate() {
-                eprintln!("{:24} {:?}", m.link_name(i), p.translation.vector.as_slice());
-            }
-            let t = m.tool_pose(&q);
-            eprintln!("tool {:?} z-axis {:?}", t.translation.vector.as_slice(), (t.rotation * Vector3::z()).as_slice());
-        }
+        assert_eq!(m.active_joint_names()[0], "arm_right_joint_1_s");
+        assert_eq!(m.active_joint_names()[6], "arm_right_joint_7_t");
+        // Zero configuration: the arm points straight out to the right.
+        // Shoulder at base + (0.10, −0.265, 1.20); 0.36 + 0.36 + 0.155
+        // along −y to the flange, then the grasp centre 0.135 further.
+        let b = DEFAULT_BASE_XYZ;
+        let t = m.tool_pose(&[0.0; 7]);
+        let want = Vector3::new(b[0] + 0.1, b[1] - 0.265 - 0.875 - GRASP_DEPTH, b[2] + 1.2);
+        assert!(
+            (t.translation.vector - want).norm() < 1e-9,
+            "{:?}",
+            t.translation
+        );
+        assert!((t.rotation * Vector3::z() + Vector3::y()).norm() < 1e-9);
+        assert!((m.velocity_limits()[6] - 400f64.to_radians()).abs() < 1e-3);
+        assert!(m.is_finger_link(m.link_index("gripper_left_finger").unwrap()));
+        assert!(!m.is_finger_link(m.link_index("gripper_base").unwrap()));
+        assert!(m.is_gripper_link(m.link_index("gripper_base").unwrap()));
     }
 }

@@ -42,7 +42,13 @@ fn find(parent: &mut [usize], mut x: usize) -> usize {
     x
 }
 
-pub(crate) fn links_touch(spheres: &SphereModel, poses: &[Isometry3<f64>], a: usize, b: usize, inflate: f64) -> bool {
+pub(crate) fn links_touch(
+    spheres: &SphereModel,
+    poses: &[Isometry3<f64>],
+    a: usize,
+    b: usize,
+    inflate: f64,
+) -> bool {
     let (ca, ra) = spheres.link_bound(a);
     let (cb, rb) = spheres.link_bound(b);
     let wa = poses[a] * ca;
@@ -51,12 +57,13 @@ pub(crate) fn links_touch(spheres: &SphereModel, poses: &[Isometry3<f64>], a: us
     if (wa - wb).norm_squared() > lim * lim {
         return false;
     }
-    let sb: Vec<(Point3<f64>, f64)> = spheres.link_spheres(b).iter().map(|s| (poses[b] * s.center, s.radius)).collect();
+    // Work in b's frame: one transform per sphere of a, none for b.
+    let ab = poses[b].inv_mul(&poses[a]);
     spheres.link_spheres(a).iter().any(|s| {
-        let c = poses[a] * s.center;
-        sb.iter().any(|(d, r)| {
-            let l = s.radius + r + 2.0 * inflate;
-            (c - d).norm_squared() <= l * l
+        let c: Point3<f64> = ab * s.center;
+        spheres.link_spheres(b).iter().any(|t| {
+            let l = s.radius + t.radius + 2.0 * inflate;
+            (c - t.center).norm_squared() <= l * l
         })
     })
 }
@@ -65,7 +72,13 @@ impl AllowedPairs {
     /// Computes the matrix from adjacency, the home configuration and
     /// `samples` random configurations (a pair colliding in at least
     /// `always_fraction` of them is disabled).
-    pub fn compute(model: &RobotModel, spheres: &SphereModel, samples: usize, always_fraction: f64, seed: u64) -> Self {
+    pub fn compute(
+        model: &RobotModel,
+        spheres: &SphereModel,
+        samples: usize,
+        always_fraction: f64,
+        seed: u64,
+    ) -> Self {
         let n = model.link_count();
         let mut disabled = vec![None; n * n];
         let set = |d: &mut Vec<Option<DisabledReason>>, a: usize, b: usize, r: DisabledReason| {
@@ -74,7 +87,9 @@ impl AllowedPairs {
                 d[b * n + a] = Some(r);
             }
         };
-        let has_geom: Vec<bool> = (0..n).map(|l| !spheres.link_spheres(l).is_empty()).collect();
+        let has_geom: Vec<bool> = (0..n)
+            .map(|l| !spheres.link_spheres(l).is_empty())
+            .collect();
         // Rigid groups: union over joints that never move.
         let mut parent: Vec<usize> = (0..n).collect();
         for s in &model.steps {
@@ -120,7 +135,8 @@ impl AllowedPairs {
                 model.link_poses_into(&q, &mut poses);
                 for a in 0..n {
                     for b in a + 1..n {
-                        if disabled[a * n + b].is_none() && links_touch(spheres, &poses, a, b, 0.0) {
+                        if disabled[a * n + b].is_none() && links_touch(spheres, &poses, a, b, 0.0)
+                        {
                             counts[a * n + b] += 1;
                         }
                     }
@@ -148,6 +164,9 @@ impl AllowedPairs {
 
     /// The link pairs `(a, b)`, `a < b`, that are checked.
     pub fn checked_pairs(&self) -> Vec<(usize, usize)> {
-        (0..self.n).flat_map(|a| (a + 1..self.n).map(move |b| (a, b))).filter(|&(a, b)| self.reason(a, b).is_none()).collect()
+        (0..self.n)
+            .flat_map(|a| (a + 1..self.n).map(move |b| (a, b)))
+            .filter(|&(a, b)| self.reason(a, b).is_none())
+            .collect()
     }
 }

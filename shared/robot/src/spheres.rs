@@ -52,10 +52,16 @@ fn cover_cylinder(radius: f64, z0: f64, z1: f64) -> Vec<(Point3<f64>, f64)> {
     let n = ((len / radius).ceil() as usize).max(1);
     let a = len / (2 * n) as f64; // half slice length (≤ radius/2)
     let r = (radius * radius + a * a).sqrt() * (1.0 + 1e-9);
-    (0..n).map(|i| (Point3::new(0.0, 0.0, z0 + a * (2 * i + 1) as f64), r)).collect()
+    (0..n)
+        .map(|i| (Point3::new(0.0, 0.0, z0 + a * (2 * i + 1) as f64), r))
+        .collect()
 }
 
-fn cover_box(h: &Vector3<f64>, keep: impl Fn(&Point3<f64>, f64) -> bool, origin: Vector3<f64>) -> Vec<(Point3<f64>, f64)> {
+fn cover_box(
+    h: &Vector3<f64>,
+    keep: impl Fn(&Point3<f64>, f64) -> bool,
+    origin: Vector3<f64>,
+) -> Vec<(Point3<f64>, f64)> {
     let full = h * 2.0;
     let min = full.min().max(1e-6);
     let max = full.max();
@@ -63,18 +69,23 @@ fn cover_box(h: &Vector3<f64>, keep: impl Fn(&Point3<f64>, f64) -> bool, origin:
     // never longer than 0.15 m so big boxes stay tight.
     let cell = min.max(max / 6.0).min(0.15);
     let n = full.map(|v| ((v / cell - 1e-9).ceil() as usize).max(1));
-    let step = Vector3::new(full.x / n.x as f64, full.y / n.y as f64, full.z / n.z as f64);
+    let step = Vector3::new(
+        full.x / n.x as f64,
+        full.y / n.y as f64,
+        full.z / n.z as f64,
+    );
     let r = step.norm() * 0.5 * (1.0 + 1e-9);
     let mut out = Vec::new();
     for i in 0..n.x {
         for j in 0..n.y {
             for k in 0..n.z {
                 let c = Point3::from(
-                    origin - h + Vector3::new(
-                        step.x * (i as f64 + 0.5),
-                        step.y * (j as f64 + 0.5),
-                        step.z * (k as f64 + 0.5),
-                    ),
+                    origin - h
+                        + Vector3::new(
+                            step.x * (i as f64 + 0.5),
+                            step.y * (j as f64 + 0.5),
+                            step.z * (k as f64 + 0.5),
+                        ),
                 );
                 if keep(&c, r) {
                     out.push((c, r));
@@ -88,11 +99,20 @@ fn cover_box(h: &Vector3<f64>, keep: impl Fn(&Point3<f64>, f64) -> bool, origin:
 fn cover_local(shape: &LinkShape) -> Vec<(Point3<f64>, f64)> {
     match shape {
         LinkShape::Sphere { radius } => vec![(Point3::origin(), *radius)],
-        LinkShape::Cylinder { radius, half_length } => cover_cylinder(*radius, -half_length, *half_length),
-        LinkShape::Capsule { radius, half_length } => {
+        LinkShape::Cylinder {
+            radius,
+            half_length,
+        } => cover_cylinder(*radius, -half_length, *half_length),
+        LinkShape::Capsule {
+            radius,
+            half_length,
+        } => {
             // Exact end spheres cover the caps; slices of the cylinder
             // part between them.
-            let mut v = vec![(Point3::new(0.0, 0.0, -half_length), *radius), (Point3::new(0.0, 0.0, *half_length), *radius)];
+            let mut v = vec![
+                (Point3::new(0.0, 0.0, -half_length), *radius),
+                (Point3::new(0.0, 0.0, *half_length), *radius),
+            ];
             if *half_length > 0.0 {
                 v.extend(cover_cylinder(*radius, -half_length, *half_length));
             }
@@ -108,8 +128,13 @@ fn cover_local(shape: &LinkShape) -> Vec<(Point3<f64>, f64)> {
             cover_box(
                 &h,
                 |p, r| {
-                    intersection_test(&Isometry3::translation(p.x, p.y, p.z), &Ball::new(r), &Isometry3::identity(), &**hull)
-                        .unwrap_or(true)
+                    intersection_test(
+                        &Isometry3::translation(p.x, p.y, p.z),
+                        &Ball::new(r),
+                        &Isometry3::identity(),
+                        &**hull,
+                    )
+                    .unwrap_or(true)
                 },
                 c,
             )
@@ -125,17 +150,30 @@ impl SphereModel {
         let mut bounds = Vec::new();
         for (li, link) in model.tree.links.iter().enumerate() {
             let pad = cfg.padding
-                + cfg.link_padding.iter().filter(|(n, _)| *n == link.name).map(|p| p.1).sum::<f64>();
+                + cfg
+                    .link_padding
+                    .iter()
+                    .filter(|(n, _)| *n == link.name)
+                    .map(|p| p.1)
+                    .sum::<f64>();
             let start = spheres.len();
             for g in &link.collisions {
                 for (c, r) in cover_shape(&g.shape, &g.origin) {
-                    spheres.push(LinkSphere { link: li, center: c, radius: r + pad });
+                    spheres.push(LinkSphere {
+                        link: li,
+                        center: c,
+                        radius: r + pad,
+                    });
                 }
             }
             ranges.push((start, spheres.len()));
             bounds.push(bounding(&spheres[start..]));
         }
-        SphereModel { spheres, ranges, bounds }
+        SphereModel {
+            spheres,
+            ranges,
+            bounds,
+        }
     }
 
     /// The spheres of link `i`.
@@ -171,8 +209,14 @@ pub(crate) fn bounding(sph: &[LinkSphere]) -> (Point3<f64>, f64) {
     if sph.is_empty() {
         return (Point3::origin(), 0.0);
     }
-    let c = sph.iter().fold(Vector3::zeros(), |a, s| a + s.center.coords) / sph.len() as f64;
-    let r = sph.iter().map(|s| (s.center.coords - c).norm() + s.radius).fold(0.0, f64::max);
+    let c = sph
+        .iter()
+        .fold(Vector3::zeros(), |a, s| a + s.center.coords)
+        / sph.len() as f64;
+    let r = sph
+        .iter()
+        .map(|s| (s.center.coords - c).norm() + s.radius)
+        .fold(0.0, f64::max);
     (Point3::from(c), r)
 }
 
@@ -202,27 +246,58 @@ mod tests {
             );
             if k % 3 == 0 {
                 let a = (k / 3) % 3;
-                p[a] = if k % 2 == 0 { aabb.mins[a] } else { aabb.maxs[a] };
+                p[a] = if k % 2 == 0 {
+                    aabb.mins[a]
+                } else {
+                    aabb.maxs[a]
+                };
             }
             if shape.contains_local(&p) {
                 inside += 1;
                 let w = origin * p;
-                assert!(covered(&sph, &w), "{} point {p:?} not covered", shape.kind());
+                assert!(
+                    covered(&sph, &w),
+                    "{} point {p:?} not covered",
+                    shape.kind()
+                );
             }
         }
-        assert!(inside > 1000, "{}: too few samples inside ({inside})", shape.kind());
+        assert!(
+            inside > 1000,
+            "{}: too few samples inside ({inside})",
+            shape.kind()
+        );
     }
 
     #[test]
     fn spheres_cover_every_primitive() {
         check_cover(&LinkShape::Sphere { radius: 0.05 });
-        check_cover(&LinkShape::Cylinder { radius: 0.09, half_length: 0.1415 });
-        check_cover(&LinkShape::Cylinder { radius: 0.045, half_length: 0.005 });
-        check_cover(&LinkShape::Cylinder { radius: 0.01, half_length: 0.3 });
-        check_cover(&LinkShape::Capsule { radius: 0.075, half_length: 0.135 });
-        check_cover(&LinkShape::Capsule { radius: 0.05, half_length: 0.0 });
-        check_cover(&LinkShape::Box { half_extents: Vector3::new(0.03, 0.075, 0.015) });
-        check_cover(&LinkShape::Box { half_extents: Vector3::new(0.5, 0.02, 0.3) });
+        check_cover(&LinkShape::Cylinder {
+            radius: 0.09,
+            half_length: 0.1415,
+        });
+        check_cover(&LinkShape::Cylinder {
+            radius: 0.045,
+            half_length: 0.005,
+        });
+        check_cover(&LinkShape::Cylinder {
+            radius: 0.01,
+            half_length: 0.3,
+        });
+        check_cover(&LinkShape::Capsule {
+            radius: 0.075,
+            half_length: 0.135,
+        });
+        check_cover(&LinkShape::Capsule {
+            radius: 0.05,
+            half_length: 0.0,
+        });
+        check_cover(&LinkShape::Box {
+            half_extents: Vector3::new(0.03, 0.075, 0.015),
+        });
+        check_cover(&LinkShape::Box {
+            half_extents: Vector3::new(0.5, 0.02, 0.3),
+        });
         // A tetrahedron-like hull and an octahedron.
         let pts = [
             Point3::new(0.0, 0.0, 0.0),
@@ -230,7 +305,9 @@ mod tests {
             Point3::new(0.0, 0.08, 0.0),
             Point3::new(0.0, 0.0, 0.12),
         ];
-        check_cover(&LinkShape::Convex { hull: Arc::new(ConvexPolyhedron::from_convex_hull(&pts).unwrap()) });
+        check_cover(&LinkShape::Convex {
+            hull: Arc::new(ConvexPolyhedron::from_convex_hull(&pts).unwrap()),
+        });
         let oct = [
             Point3::new(0.05, 0.0, 0.0),
             Point3::new(-0.05, 0.0, 0.0),
@@ -239,14 +316,19 @@ mod tests {
             Point3::new(0.0, 0.0, 0.1),
             Point3::new(0.0, 0.0, -0.1),
         ];
-        check_cover(&LinkShape::Convex { hull: Arc::new(ConvexPolyhedron::from_convex_hull(&oct).unwrap()) });
+        check_cover(&LinkShape::Convex {
+            hull: Arc::new(ConvexPolyhedron::from_convex_hull(&oct).unwrap()),
+        });
     }
 
     #[test]
     fn default_robot_sphere_model_covers_links_with_padding() {
         let m = RobotModel::default_sda10f();
         let plain = SphereModel::build(&m, &SphereConfig::default());
-        let cfg = SphereConfig { padding: 0.01, link_padding: vec![("gripper_base".into(), 0.02)] };
+        let cfg = SphereConfig {
+            padding: 0.01,
+            link_padding: vec![("gripper_base".into(), 0.02)],
+        };
         let padded = SphereModel::build(&m, &cfg);
         assert_eq!(plain.len(), padded.len());
         let gb = m.link_index("gripper_base").unwrap();
@@ -256,7 +338,12 @@ mod tests {
         }
         // Every link with geometry has spheres; a few dozen in total.
         for (i, l) in m.tree().links.iter().enumerate() {
-            assert_eq!(l.collisions.is_empty(), plain.link_spheres(i).is_empty(), "{}", l.name);
+            assert_eq!(
+                l.collisions.is_empty(),
+                plain.link_spheres(i).is_empty(),
+                "{}",
+                l.name
+            );
         }
         assert!(plain.len() < 250, "{} spheres", plain.len());
     }

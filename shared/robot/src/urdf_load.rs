@@ -29,7 +29,11 @@ pub struct LoadOptions {
 
 impl Default for LoadOptions {
     fn default() -> Self {
-        LoadOptions { package_paths: Vec::new(), base_dir: None, use_ros_package_path: true }
+        LoadOptions {
+            package_paths: Vec::new(),
+            base_dir: None,
+            use_ros_package_path: true,
+        }
     }
 }
 
@@ -43,7 +47,9 @@ impl LoadOptions {
     /// Adds a package location given as a command-line `NAME=DIR` argument.
     pub fn with_package_arg(self, arg: &str) -> Result<Self, String> {
         match arg.split_once('=') {
-            Some((name, dir)) if !name.is_empty() && !dir.is_empty() => Ok(self.with_package(name, dir)),
+            Some((name, dir)) if !name.is_empty() && !dir.is_empty() => {
+                Ok(self.with_package(name, dir))
+            }
             _ => Err(format!("package path `{arg}` is not of the form NAME=DIR")),
         }
     }
@@ -202,8 +208,10 @@ impl RobotTree {
 /// the file's directory unless `opts.base_dir` is set.
 pub fn load_urdf_file(path: impl AsRef<Path>, opts: &LoadOptions) -> Result<RobotTree, RobotError> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| RobotError::Io { path: path.to_path_buf(), reason: e.to_string() })?;
+    let text = std::fs::read_to_string(path).map_err(|e| RobotError::Io {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
     let mut opts = opts.clone();
     if opts.base_dir.is_none() {
         opts.base_dir = Some(path.parent().map(Path::to_path_buf).unwrap_or_default());
@@ -220,11 +228,18 @@ pub fn load_urdf_str(xml: &str, opts: &LoadOptions) -> Result<RobotTree, RobotEr
 fn isometry(pose: &urdf_rs::Pose) -> Isometry3<f64> {
     let [x, y, z] = pose.xyz.0;
     let [r, p, yw] = pose.rpy.0;
-    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, p, yw))
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(r, p, yw),
+    )
 }
 
 fn finite_pose(pose: &urdf_rs::Pose) -> bool {
-    pose.xyz.0.iter().chain(pose.rpy.0.iter()).all(|v| v.is_finite())
+    pose.xyz
+        .0
+        .iter()
+        .chain(pose.rpy.0.iter())
+        .all(|v| v.is_finite())
 }
 
 fn build_tree(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<RobotTree, RobotError> {
@@ -232,24 +247,36 @@ fn build_tree(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<RobotTree, R
     let mut links = Vec::with_capacity(robot.links.len());
     for l in &robot.links {
         if link_ix.insert(l.name.as_str(), links.len()).is_some() {
-            return Err(RobotError::DuplicateLink { link: l.name.clone() });
+            return Err(RobotError::DuplicateLink {
+                link: l.name.clone(),
+            });
         }
         let mut collisions = Vec::with_capacity(l.collision.len());
         for c in &l.collision {
             if !finite_pose(&c.origin) {
-                return Err(RobotError::BadOrigin { element: format!("link `{}` collision", l.name) });
+                return Err(RobotError::BadOrigin {
+                    element: format!("link `{}` collision", l.name),
+                });
             }
             let shape = load_geometry(&l.name, &c.geometry, opts)?;
-            collisions.push(CollisionGeom { origin: isometry(&c.origin), shape });
+            collisions.push(CollisionGeom {
+                origin: isometry(&c.origin),
+                shape,
+            });
         }
-        links.push(Link { name: l.name.clone(), collisions });
+        links.push(Link {
+            name: l.name.clone(),
+            collisions,
+        });
     }
 
     let mut joint_names: HashMap<&str, usize> = HashMap::new();
     let mut joints = Vec::with_capacity(robot.joints.len());
     for j in &robot.joints {
         if joint_names.insert(j.name.as_str(), joints.len()).is_some() {
-            return Err(RobotError::DuplicateJoint { joint: j.name.clone() });
+            return Err(RobotError::DuplicateJoint {
+                joint: j.name.clone(),
+            });
         }
         joints.push(build_joint(j, &link_ix)?);
     }
@@ -292,12 +319,16 @@ fn build_tree(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<RobotTree, R
         }
         parent_joint[j.child] = Some(ji);
     }
-    let roots: Vec<usize> = (0..links.len()).filter(|&l| parent_joint[l].is_none()).collect();
+    let roots: Vec<usize> = (0..links.len())
+        .filter(|&l| parent_joint[l].is_none())
+        .collect();
     let root = match roots.as_slice() {
         [] => return Err(RobotError::NoRootLink),
         [r] => *r,
         many => {
-            return Err(RobotError::MultipleRoots { links: many.iter().map(|&l| links[l].name.clone()).collect() })
+            return Err(RobotError::MultipleRoots {
+                links: many.iter().map(|&l| links[l].name.clone()).collect(),
+            })
         }
     };
     // Breadth-first order from the root; unreached links sit on a cycle.
@@ -316,9 +347,18 @@ fn build_tree(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<RobotTree, R
         let mut reached = vec![false; links.len()];
         order.iter().for_each(|&l| reached[l] = true);
         let l = (0..links.len()).find(|&l| !reached[l]).unwrap_or(0);
-        return Err(RobotError::Cycle { link: links[l].name.clone() });
+        return Err(RobotError::Cycle {
+            link: links[l].name.clone(),
+        });
     }
-    Ok(RobotTree { name: robot.name.clone(), links, joints, root, parent_joint, order })
+    Ok(RobotTree {
+        name: robot.name.clone(),
+        links,
+        joints,
+        root,
+        parent_joint,
+        order,
+    })
 }
 
 fn build_joint(j: &urdf_rs::Joint, link_ix: &HashMap<&str, usize>) -> Result<Joint, RobotError> {
@@ -335,26 +375,37 @@ fn build_joint(j: &urdf_rs::Joint, link_ix: &HashMap<&str, usize>) -> Result<Joi
             })
         }
     };
-    let parent = *link_ix.get(j.parent.link.as_str()).ok_or_else(|| RobotError::UnknownLink {
-        joint: name.clone(),
-        role: "parent",
-        link: j.parent.link.clone(),
-    })?;
-    let child = *link_ix.get(j.child.link.as_str()).ok_or_else(|| RobotError::UnknownLink {
-        joint: name.clone(),
-        role: "child",
-        link: j.child.link.clone(),
-    })?;
+    let parent = *link_ix
+        .get(j.parent.link.as_str())
+        .ok_or_else(|| RobotError::UnknownLink {
+            joint: name.clone(),
+            role: "parent",
+            link: j.parent.link.clone(),
+        })?;
+    let child = *link_ix
+        .get(j.child.link.as_str())
+        .ok_or_else(|| RobotError::UnknownLink {
+            joint: name.clone(),
+            role: "child",
+            link: j.child.link.clone(),
+        })?;
     if parent == child {
-        return Err(RobotError::Cycle { link: j.parent.link.clone() });
+        return Err(RobotError::Cycle {
+            link: j.parent.link.clone(),
+        });
     }
     if !finite_pose(&j.origin) {
-        return Err(RobotError::BadOrigin { element: format!("joint `{name}`") });
+        return Err(RobotError::BadOrigin {
+            element: format!("joint `{name}`"),
+        });
     }
     let a = Vector3::from(j.axis.xyz.0);
     let axis = if kind.is_movable() {
         if !(a.iter().all(|v| v.is_finite()) && a.norm() > 1e-9) {
-            return Err(RobotError::BadAxis { joint: name, axis: j.axis.xyz.0 });
+            return Err(RobotError::BadAxis {
+                joint: name,
+                axis: j.axis.xyz.0,
+            });
         }
         Unit::new_normalize(a)
     } else {
@@ -380,9 +431,16 @@ fn build_joint(j: &urdf_rs::Joint, link_ix: &HashMap<&str, usize>) -> Result<Joi
             (lim.lower, lim.upper)
         }
     };
-    let velocity = if lim.velocity.is_finite() { lim.velocity } else { 0.0 };
+    let velocity = if lim.velocity.is_finite() {
+        lim.velocity
+    } else {
+        0.0
+    };
     if velocity < 0.0 {
-        return Err(RobotError::BadLimits { joint: name, reason: format!("negative velocity limit {velocity}") });
+        return Err(RobotError::BadLimits {
+            joint: name,
+            reason: format!("negative velocity limit {velocity}"),
+        });
     }
     let mimic = j.mimic.as_ref().map(|m| Mimic {
         joint: m.joint.clone(),
@@ -405,18 +463,36 @@ fn build_joint(j: &urdf_rs::Joint, link_ix: &HashMap<&str, usize>) -> Result<Joi
             });
         }
     }
-    Ok(Joint { name, kind, parent, child, origin: isometry(&j.origin), axis, lower, upper, velocity, mimic })
+    Ok(Joint {
+        name,
+        kind,
+        parent,
+        child,
+        origin: isometry(&j.origin),
+        axis,
+        lower,
+        upper,
+        velocity,
+        mimic,
+    })
 }
 
 fn positive(link: &str, what: &str, v: f64) -> Result<f64, RobotError> {
     if v.is_finite() && v > 0.0 {
         Ok(v)
     } else {
-        Err(RobotError::BadGeometry { link: link.to_string(), reason: format!("{what} must be finite and positive, got {v}") })
+        Err(RobotError::BadGeometry {
+            link: link.to_string(),
+            reason: format!("{what} must be finite and positive, got {v}"),
+        })
     }
 }
 
-fn load_geometry(link: &str, g: &urdf_rs::Geometry, opts: &LoadOptions) -> Result<LinkShape, RobotError> {
+fn load_geometry(
+    link: &str,
+    g: &urdf_rs::Geometry,
+    opts: &LoadOptions,
+) -> Result<LinkShape, RobotError> {
     Ok(match g {
         urdf_rs::Geometry::Box { size } => {
             let [x, y, z] = size.0;
@@ -438,39 +514,53 @@ fn load_geometry(link: &str, g: &urdf_rs::Geometry, opts: &LoadOptions) -> Resul
                 if !(length.is_finite() && *length >= 0.0) {
                     return Err(RobotError::BadGeometry {
                         link: link.to_string(),
-                        reason: format!("capsule length must be finite and non-negative, got {length}"),
+                        reason: format!(
+                            "capsule length must be finite and non-negative, got {length}"
+                        ),
                     });
                 }
                 length * 0.5
             },
         },
-        urdf_rs::Geometry::Sphere { radius } => LinkShape::Sphere { radius: positive(link, "sphere radius", *radius)? },
+        urdf_rs::Geometry::Sphere { radius } => LinkShape::Sphere {
+            radius: positive(link, "sphere radius", *radius)?,
+        },
         urdf_rs::Geometry::Mesh { filename, scale } => {
             let scale = scale.map(|s| s.0).unwrap_or([1.0; 3]);
             for (v, axis) in scale.iter().zip(["x", "y", "z"]) {
                 if !(v.is_finite() && *v != 0.0) {
                     return Err(RobotError::BadGeometry {
                         link: link.to_string(),
-                        reason: format!("mesh `{filename}` scale {axis} must be finite and non-zero, got {v}"),
+                        reason: format!(
+                            "mesh `{filename}` scale {axis} must be finite and non-zero, got {v}"
+                        ),
                     });
                 }
             }
             let path = resolve_mesh_path(link, filename, opts)?;
-            LinkShape::Convex { hull: Arc::new(load_hull(link, filename, &path, scale)?) }
+            LinkShape::Convex {
+                hull: Arc::new(load_hull(link, filename, &path, scale)?),
+            }
         }
     })
 }
 
 /// Resolves a mesh file name (`package://NAME/...`, `file://...`, absolute
 /// or relative) to a path.
-pub fn resolve_mesh_path(link: &str, filename: &str, opts: &LoadOptions) -> Result<PathBuf, RobotError> {
+pub fn resolve_mesh_path(
+    link: &str,
+    filename: &str,
+    opts: &LoadOptions,
+) -> Result<PathBuf, RobotError> {
     if let Some(rest) = filename.strip_prefix("package://") {
         let (package, rel) = rest.split_once('/').unwrap_or((rest, ""));
-        let dir = opts.find_package(package).ok_or_else(|| RobotError::UnknownPackage {
-            link: link.to_string(),
-            filename: filename.to_string(),
-            package: package.to_string(),
-        })?;
+        let dir = opts
+            .find_package(package)
+            .ok_or_else(|| RobotError::UnknownPackage {
+                link: link.to_string(),
+                filename: filename.to_string(),
+                package: package.to_string(),
+            })?;
         return Ok(dir.join(rel));
     }
     let plain = filename.strip_prefix("file://").unwrap_or(filename);
@@ -482,25 +572,45 @@ pub fn resolve_mesh_path(link: &str, filename: &str, opts: &LoadOptions) -> Resu
     }
 }
 
-fn load_hull(link: &str, filename: &str, path: &Path, scale: [f64; 3]) -> Result<ConvexPolyhedron, RobotError> {
+fn load_hull(
+    link: &str,
+    filename: &str,
+    path: &Path,
+    scale: [f64; 3],
+) -> Result<ConvexPolyhedron, RobotError> {
     let err = |reason: String| RobotError::Mesh {
         link: link.to_string(),
         filename: filename.to_string(),
         resolved: path.to_path_buf(),
         reason,
     };
-    let scene = mesh_loader::Loader::default().load(path).map_err(|e| err(e.to_string()))?;
+    let scene = mesh_loader::Loader::default()
+        .load(path)
+        .map_err(|e| err(e.to_string()))?;
     let points: Vec<Point3<f64>> = scene
         .meshes
         .iter()
         .flat_map(|m| m.vertices.iter())
-        .map(|v| Point3::new(v[0] as f64 * scale[0], v[1] as f64 * scale[1], v[2] as f64 * scale[2]))
+        .map(|v| {
+            Point3::new(
+                v[0] as f64 * scale[0],
+                v[1] as f64 * scale[1],
+                v[2] as f64 * scale[2],
+            )
+        })
         .collect();
     if points.len() < 4 {
-        return Err(err(format!("only {} vertices, a convex hull needs at least 4", points.len())));
+        return Err(err(format!(
+            "only {} vertices, a convex hull needs at least 4",
+            points.len()
+        )));
     }
-    if !points.iter().all(|p| p.coords.iter().all(|v| v.is_finite())) {
+    if !points
+        .iter()
+        .all(|p| p.coords.iter().all(|v| v.is_finite()))
+    {
         return Err(err("non-finite vertex".into()));
     }
-    ConvexPolyhedron::from_convex_hull(&points).ok_or_else(|| err("degenerate (flat) mesh: no convex hull".into()))
+    ConvexPolyhedron::from_convex_hull(&points)
+        .ok_or_else(|| err("degenerate (flat) mesh: no convex hull".into()))
 }

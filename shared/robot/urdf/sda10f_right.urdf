@@ -22,7 +22,7 @@
     <collision>
       <!-- pedestal -->
       <origin xyz="0 0 0.525" rpy="0 0 0"/>
-      <geometry><box size="0.40 0.40 1.05"/></geometry>
+      <geometry><box size="0.30 0.36 1.05"/></geometry>
     </collision>
   </link>
 
@@ -67,9 +67,9 @@
 
   <link name="arm_right_link_2_l">
     <collision>
-      <!-- upper arm along +y, segment y in [0, 0.27] -->
-      <origin xyz="0 0.135 0" rpy="-1.5707963267948966 0 0"/>
-      <geometry><capsule radius="0.075" length="0.27"/></geometry>
+      <!-- upper arm along +y, segment y in [0, 0.20] (the elbow housing covers the rest) -->
+      <origin xyz="0 0.10 0" rpy="-1.5707963267948966 0 0"/>
+      <geometry><capsule radius="0.075" length="0.20"/></geometry>
     </collision>
   </link>
 
@@ -85,7 +85,7 @@
     <collision>
       <!-- elbow housing -->
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.075"/></geometry>
+      <geometry><sphere radius="0.095"/></geometry>
     </collision>
   </link>
 
@@ -99,9 +99,9 @@
 
   <link name="arm_right_link_4_u">
     <collision>
-      <!-- forearm along +y, segment y in [0.08, 0.30] -->
-      <origin xyz="0 0.19 0" rpy="-1.5707963267948966 0 0"/>
-      <geometry><capsule radius="0.065" length="0.22"/></geometry>
+      <!-- forearm along +y, segment y in [0.16, 0.24] (elbow and wrist housings cover the ends) -->
+      <origin xyz="0 0.20 0" rpy="-1.5707963267948966 0 0"/>
+      <geometry><capsule radius="0.065" length="0.08"/></geometry>
     </collision>
   </link>
 
@@ -117,7 +117,7 @@
     <collision>
       <!-- wrist housing -->
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.06"/></geometry>
+      <geometry><sphere radius="0.08"/></geometry>
     </collision>
   </link>
 
@@ -131,9 +131,9 @@
 
   <link name="arm_right_link_6_b">
     <collision>
-      <!-- wrist-to-flange along +y, segment y in [0.06, 0.11] -->
-      <origin xyz="0 0.085 0" rpy="-1.5707963267948966 0 0"/>
-      <geometry><capsule radius="0.05" length="0.05"/></geometry>
+      <!-- wrist-to-flange along +y, segment y in [0.09, 0.11] -->
+      <origin xyz="0 0.10 0" rpy="-1.5707963267948966 0 0"/>
+      <geometry><capsule radius="0.05" length="0.02"/></geometry>
     </collision>
   </link>
 

@@ -1,0 +1,313 @@
+use crate::collision::{
+    CheckOptions, CollisionConfig, CollisionModel, ExemptScope, Exemption, Obstacle,
+};
+use crate::environment::{EnvObject, Environment, HeldObject, WorkspaceBox};
+use crate::rng::SplitMix64;
+use crate::sda10f::{GRIPPER_MAX_OPENING, START_CONFIG};
+use crate::{IkConfig, IkTarget, RobotModel};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use rummage_geom::{GridSpec, Pose, Shape};
+use std::sync::OnceLock;
+use std::time::Instant;
+
+fn cm() -> &'static CollisionModel {
+    static CM: OnceLock<CollisionModel> = OnceLock::new();
+    CM.get_or_init(|| CollisionModel::new(RobotModel::default_sda10f(), CollisionConfig::default()))
+}
+
+/// The table: top at z = 0.90 under the workspace region (and a bit beyond).
+fn table() -> WorkspaceBox {
+    WorkspaceBox::aabb([0.64, -0.45, 0.80], [1.15, 0.45, 0.90])
+}
+
+fn top_down_at(x: f64, y: f64, z: f64) -> Vec<f64> {
+    top_down_from(x, y, z, &START_CONFIG)
+}
+
+fn top_down_from(x: f64, y: f64, z: f64, seed: &[f64]) -> Vec<f64> {
+    let m = cm().model();
+    let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    let target = Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), rot);
+    m.solve_ik(&IkTarget::free_z(target), Some(seed), &IkConfig::default())
+        .unwrap()
+        .q
+}
+
+#[test]
+fn start_configuration_is_free_of_self_collision() {
+    let c = cm();
+    let env = Environment::new();
+    let o = CheckOptions {
+        all_contacts: true,
+        ..Default::default()
+    };
+    let fast = c.check_config(&env, &START_CONFIG, &o);
+    assert!(fast.is_free(), "{:?}", fast.describe(c.model()));
+    assert!(c.exact_check_config(&env, &START_CONFIG, &o).is_free());
+    let mut e2 = Environment::new();
+    e2.add_box(table());
+    let r = c.check_config(&e2, &START_CONFIG, &o);
+    assert!(
+        r.is_free(),
+        "start config must clear the table: {:?}",
+        r.describe(c.model())
+    );
+    // Some pairs remain checked (the arm against the torso and pedestal).
+    let m = c.model();
+    let pairs = c.allowed_pairs().checked_pairs();
+    let names: Vec<(&str, &str)> = pairs
+        .iter()
+        .map(|&(a, b)| (m.link_name(a), m.link_name(b)))
+        .collect();
+    eprintln!("{} self-collision pairs checked: {names:?}", pairs.len());
+    assert!(names
+        .iter()
+        .any(|p| p.0 == "torso_link" || p.1 == "torso_link"));
+    assert!(names
+        .iter()
+        .any(|p| *p == ("gripper_base", "base_link") || *p == ("base_link", "gripper_base")));
+}
+
+#[test]
+fn configuration_in_the_table_is_caught_and_free_one_passes() {
+    let c = cm();
+    let mut env = Environment::new();
+    let ti = env.add_box(table());
+    let o = CheckOptions::default();
+    let above = top_down_at(0.95, 0.0, 1.05);
+    let r = c.check_config(
+        &env,
+        &above,
+        &CheckOptions {
+            all_contacts: true,
+            ..Default::default()
+        },
+    );
+    assert!(r.is_free(), "{:?}", r.describe(c.model()));
+    assert!(c.exact_check_config(&env, &above, &o).is_free());
+    let into = top_down_at(0.95, 0.0, 0.90);
+    let fast = c.check_config(&env, &into, &o);
+    assert_eq!(fast.contacts[0].obstacle, Obstacle::WorkspaceBox(ti));
+    assert!(!c.exact_check_config(&env, &into, &o).is_free());
+    // The motion between them is caught by both checkers; lifting is free.
+    assert!(!c.check_motion(&env, &above, &into, &o).is_free());
+    assert!(!c.exact_check_motion(&env, &above, &into, &o).is_free());
+    let higher = top_down_from(0.95, 0.0, 1.10, &above);
+    let mv = c.check_motion(
+        &env,
+        &above,
+        &higher,
+        &CheckOptions {
+            all_contacts: true,
+            ..Default::default()
+        },
+    );
+    if let crate::collision::MotionCheck::Collision { t, report, .. } = &mv {
+        panic!(
+            "lift collides at t = {t}: {:?} ({above:?} -> {higher:?})",
+            report.describe(c.model())
+        );
+    }
+    assert!(c.exact_check_motion(&env, &above, &higher, &o).is_free());
+    // Timing of the fast check.
+    let n = 20000;
+    let t = Instant::now();
+    let mut free = 0;
+    for k in 0..n {
+        let mut q = above.clone();
+        q[6] += (k % 100) as f64 * 1e-4;
+        free += c.check_config(&env, &q, &o).is_free() as usize;
+    }
+    let dt = t.elapsed().as_secs_f64() / n as f64;
+    eprintln!(
+        "fast config check (table only, free config): {:.2} µs",
+        dt * 1e6
+    );
+    assert_eq!(free, n);
+}
+
+#[test]
+fn objects_are_reported_by_id_and_grasp_exemption_is_fingers_only() {
+    let c = cm();
+    let mut env = Environment::new();
+    env.add_box(table());
+    let q = top_down_at(0.85, 0.0, 0.95);
+    let tool = c.model().tool_pose(&q);
+    // An object pressed between the fingers (slightly wider than the
+    // opening along the closing axis, tool y; short enough to stay below
+    // the palm) and a far one.
+    let grasped = Shape::Box {
+        size: [0.02, GRIPPER_MAX_OPENING + 0.004, 0.05],
+    };
+    env.add_object(EnvObject {
+        id: 7,
+        shape: grasped,
+        pose: tool,
+    });
+    let cube = Shape::Box {
+        size: [0.03, 0.03, 0.05],
+    };
+    env.add_object(EnvObject::new(
+        9,
+        cube,
+        &Pose::from_xyz_yaw([0.7, 0.3, 0.95], 0.0),
+    ));
+    let all = CheckOptions {
+        all_contacts: true,
+        ..Default::default()
+    };
+    let rep = c.check_config(&env, &q, &all);
+    assert_eq!(rep.objects(), vec![7], "{:?}", rep.describe(c.model()));
+    assert_eq!(c.exact_check_config(&env, &q, &all).objects(), vec![7]);
+    // Exempt for the fingers: the fingers (open at 0.085 m) clear a 3 cm cube.
+    let ex = CheckOptions {
+        exemptions: vec![Exemption {
+            object: 7,
+            scope: ExemptScope::Fingers,
+        }],
+        ..all.clone()
+    };
+    assert!(
+        c.check_config(&env, &q, &ex).is_free(),
+        "{:?}",
+        c.check_config(&env, &q, &ex).describe(c.model())
+    );
+    // A wide object (wider than the opening) also touches the palm: still reported.
+    let mut env2 = Environment::new();
+    let wide = Shape::Box {
+        size: [0.03, GRIPPER_MAX_OPENING + 0.1, 0.25],
+    };
+    env2.add_object(EnvObject {
+        id: 7,
+        shape: wide,
+        pose: tool * Isometry3::translation(0.0, 0.0, 0.0),
+    });
+    let rep = c.check_config(&env2, &q, &ex);
+    assert_eq!(rep.objects(), vec![7], "palm must not be exempt");
+}
+
+#[test]
+fn held_object_moves_with_the_tool() {
+    let c = cm();
+    let mut env = Environment::new();
+    env.add_box(table());
+    let held = HeldObject {
+        id: 3,
+        shape: Shape::Cylinder {
+            radius: 0.02,
+            height: 0.14,
+        },
+        tool_from_object: Isometry3::identity(),
+    };
+    let o = CheckOptions {
+        held: Some(held),
+        ..Default::default()
+    };
+    // Tool 4 cm above the table: the robot is clear, the held cylinder
+    // (7 cm below the tool centre) is in the table.
+    let q = top_down_at(0.85, 0.0, 0.94);
+    let r = c.check_config(
+        &env,
+        &q,
+        &CheckOptions {
+            all_contacts: true,
+            ..Default::default()
+        },
+    );
+    assert!(r.is_free(), "{:?}", r.describe(c.model()));
+    let rep = c.check_config(&env, &q, &o);
+    assert!(
+        matches!(rep.contacts[0].body, crate::collision::Body::Held(3)),
+        "{:?}",
+        rep
+    );
+    assert!(!c.exact_check_config(&env, &q, &o).is_free());
+    let q_up = top_down_at(0.95, 0.0, 1.05);
+    assert!(c.check_config(&env, &q_up, &o).is_free());
+    assert!(c.exact_check_config(&env, &q_up, &o).is_free());
+}
+
+/// Random blocked voxels over the workspace (blobs), 1 cm voxels.
+fn voxel_env(seed: u64) -> Environment {
+    let grid = GridSpec::covering([0.67, -0.35, 0.90], [1.07, 0.35, 1.20], 0.01).unwrap();
+    let mut rng = SplitMix64::new(seed);
+    let centres: Vec<[f64; 4]> = (0..12)
+        .map(|_| {
+            [
+                rng.uniform(0.67, 1.07),
+                rng.uniform(-0.35, 0.35),
+                rng.uniform(0.9, 1.05),
+                rng.uniform(0.01, 0.04),
+            ]
+        })
+        .collect();
+    let blocked = (0..grid.len())
+        .map(|i| {
+            let c = grid.center(grid.ijk(i));
+            centres
+                .iter()
+                .any(|b| (c.x - b[0]).hypot(c.y - b[1]).hypot(c.z - b[2]) < b[3])
+        })
+        .collect();
+    let mut env = Environment::new();
+    env.set_voxels(grid, blocked);
+    env
+}
+
+#[test]
+fn voxel_fast_check_is_never_less_conservative_than_exact() {
+    let c = cm();
+    let m = c.model();
+    let cfg = IkConfig {
+        max_attempts: 4,
+        ..Default::default()
+    };
+    let o = CheckOptions {
+        skip_self: true,
+        ..Default::default()
+    };
+    let (mut both, mut fast_only, mut free, mut exact_only) = (0, 0, 0, 0);
+    let mut rng = SplitMix64::new(5);
+    let mut fast_time = 0.0;
+    for k in 0..12u64 {
+        let env = voxel_env(k);
+        for _ in 0..25 {
+            // Tool positions over the grid, random orientation near top-down.
+            let target = Isometry3::from_parts(
+                nalgebra::Translation3::new(
+                    rng.uniform(0.7, 1.04),
+                    rng.uniform(-0.32, 0.32),
+                    rng.uniform(0.93, 1.1),
+                ),
+                UnitQuaternion::from_euler_angles(
+                    std::f64::consts::PI + rng.uniform(-0.6, 0.6),
+                    rng.uniform(-0.6, 0.6),
+                    rng.uniform(-3.0, 3.0),
+                ),
+            );
+            let Ok(sol) = m.solve_ik(&IkTarget::pose(target), Some(&START_CONFIG), &cfg) else {
+                continue;
+            };
+            let t = Instant::now();
+            let fast = !c.check_config(&env, &sol.q, &o).is_free();
+            fast_time += t.elapsed().as_secs_f64();
+            let exact = !c.exact_check_config(&env, &sol.q, &o).is_free();
+            match (fast, exact) {
+                (true, true) => both += 1,
+                (true, false) => fast_only += 1,
+                (false, false) => free += 1,
+                (false, true) => exact_only += 1,
+            }
+        }
+    }
+    let n = both + fast_only + free + exact_only;
+    eprintln!(
+        "voxel checks on {n} configs: both collide {both}, fast only {fast_only}, both free {free}, exact only {exact_only}; fast check {:.2} µs",
+        fast_time / n as f64 * 1e6
+    );
+    assert_eq!(
+        exact_only, 0,
+        "the fast check said free where the exact check collides"
+    );
+    assert!(both > 10 && free > 10, "test must exercise both outcomes");
+}

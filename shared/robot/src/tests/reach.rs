@@ -1,0 +1,82 @@
+use crate::ik::{IkConfig, IkTarget};
+use crate::sda10f::START_CONFIG;
+use crate::RobotModel;
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+/// Tool orientation with z = `approach` and y = `closing`.
+fn frame(approach: Vector3<f64>, closing: Vector3<f64>) -> UnitQuaternion<f64> {
+    let z = approach.normalize();
+    let y = closing.normalize();
+    let x = y.cross(&z);
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(
+        &[x, y, z],
+    )))
+}
+
+/// Fraction of grid points reachable with top-down and side grasps.
+pub(crate) fn reachability(m: &RobotModel) -> (f64, f64, usize) {
+    let cfg = IkConfig::default();
+    let xs = [0.67, 0.77, 0.87, 0.97, 1.07];
+    let ys = [-0.35, -0.175, 0.0, 0.175, 0.35];
+    let zs = [0.93, 1.015, 1.10];
+    let (mut top, mut side, mut n) = (0, 0, 0);
+    for &x in &xs {
+        for &y in &ys {
+            for &z in &zs {
+                n += 1;
+                let t = Translation3::new(x, y, z);
+                // Top-down: approach −z, any rotation about the approach axis.
+                let down = Isometry3::from_parts(t, frame(-Vector3::z(), Vector3::y()));
+                match m.solve_ik(&IkTarget::free_z(down), Some(&START_CONFIG), &cfg) {
+                    Ok(_) => top += 1,
+                    Err(e) if std::env::var_os("RUMMAGE_REACH_DEBUG").is_some() => {
+                        eprintln!("top-down ({x}, {y}, {z}): {e}")
+                    }
+                    Err(_) => {}
+                }
+                // Side: approach +x (from the −x side), fingers closing horizontally.
+                let ok = [Vector3::y(), -Vector3::y()].iter().any(|c| {
+                    let side = Isometry3::from_parts(t, frame(Vector3::x(), *c));
+                    m.solve_ik(&IkTarget::pose(side), Some(&START_CONFIG), &cfg)
+                        .is_ok()
+                });
+                if ok {
+                    side += 1;
+                }
+            }
+        }
+    }
+    (top as f64 / n as f64, side as f64 / n as f64, n)
+}
+
+#[test]
+fn default_robot_reaches_the_table_workspace() {
+    let m = RobotModel::default_sda10f();
+    let (top, side, n) = reachability(&m);
+    eprintln!(
+        "reachability over {n} points: top-down {:.1} %, side {:.1} %",
+        top * 100.0,
+        side * 100.0
+    );
+    assert!(top >= 0.9 && side >= 0.97, "top-down {top}, side {side}");
+}
+
+/// Scans base positions (run with `--ignored --nocapture` to re-tune
+/// [`crate::sda10f::DEFAULT_BASE_XYZ`]).
+#[test]
+#[ignore]
+fn scan_base_positions() {
+    for x in [0.35, 0.4, 0.45] {
+        for y in [0.265] {
+            for z in [0.2, 0.25, 0.3] {
+                let m = RobotModel::sda10f_with_base(Isometry3::translation(x, y, z)).unwrap();
+                let (top, side, _) = reachability(&m);
+                eprintln!(
+                    "base ({x:.2}, {y:.2}, {z:.2}): top {:.1} % side {:.1} %",
+                    top * 100.0,
+                    side * 100.0
+                );
+            }
+        }
+    }
+}
