@@ -1,0 +1,322 @@
+//! Typed publish / subscribe / query over one Zenoh session.
+
+use crate::{BusConfig, BusError, Keys};
+use rummage_msgs::codec::{self, Message, JSON_ENCODING};
+use rummage_msgs::CodecError;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use std::marker::PhantomData;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+use zenoh::bytes::Encoding;
+
+/// An open client session bound to one work cell.
+#[derive(Clone)]
+pub struct Bus {
+    session: zenoh::Session,
+    keys: Keys,
+    malformed: Arc<AtomicU64>,
+}
+
+fn binary_encoding<M: Message>() -> Encoding {
+    Encoding::APPLICATION_OCTET_STREAM.with_schema(M::SCHEMA)
+}
+
+impl Bus {
+    /// Opens a client session (client mode, multicast scouting off).
+    pub async fn open(cfg: &BusConfig) -> Result<Bus, BusError> {
+        let keys = Keys::new(&cfg.cell)?;
+        let session = zenoh::open(cfg.client_config()?).await?;
+        Ok(Bus {
+            session,
+            keys,
+            malformed: Arc::new(AtomicU64::new(0)),
+        })
+    }
+
+    /// The cell's keys.
+    pub fn keys(&self) -> &Keys {
+        &self.keys
+    }
+
+    /// The underlying Zenoh session (for liveliness and anything not wrapped here).
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
+    }
+
+    /// Malformed messages received so far (decoded with an error, then dropped).
+    pub fn malformed(&self) -> u64 {
+        self.malformed.load(Ordering::Relaxed)
+    }
+
+    fn count_malformed(&self, key: &str, e: &dyn std::fmt::Display) {
+        let n = self.malformed.fetch_add(1, Ordering::Relaxed) + 1;
+        tracing::warn!(key, error = %e, malformed_total = n, "dropping malformed message");
+    }
+
+    /// Publishes a binary message.
+    pub async fn put<M: Message>(&self, key: &str, msg: &M) -> Result<(), BusError> {
+        let bytes = codec::encode(msg).map_err(|source| BusError::Codec {
+            key: key.into(),
+            source,
+        })?;
+        self.session
+            .put(key, bytes)
+            .encoding(binary_encoding::<M>())
+            .await?;
+        Ok(())
+    }
+
+    /// Publishes a JSON payload.
+    pub async fn put_json<T: Serialize>(&self, key: &str, value: &T) -> Result<(), BusError> {
+        self.session
+            .put(key, codec::to_json(value))
+            .encoding(Encoding::APPLICATION_JSON)
+            .await?;
+        Ok(())
+    }
+
+    /// Publishes raw bytes (tests, bridges).
+    pub async fn put_raw(&self, key: &str, bytes: Vec<u8>) -> Result<(), BusError> {
+        self.session.put(key, bytes).await?;
+        Ok(())
+    }
+
+    /// Subscribes to binary messages of type `M` on `key` (may contain wildcards).
+    pub async fn subscribe<M: Message>(&self, key: &str) -> Result<Subscriber<M>, BusError> {
+        let inner = self.session.declare_subscriber(key.to_string()).await?;
+        Ok(Subscriber {
+            inner,
+            bus: self.clone(),
+            _m: PhantomData,
+        })
+    }
+
+    /// Sends a binary query and decodes the first reply.
+    pub async fn query<Req: Message, Rep: Message>(
+        &self,
+        key: &str,
+        req: &Req,
+        timeout: Duration,
+    ) -> Result<Rep, BusError> {
+        let bytes = codec::encode(req).map_err(|source| BusError::Codec {
+            key: key.into(),
+            source,
+        })?;
+        let reply = self
+            .query_bytes(key, Some((bytes, binary_encoding::<Req>())), timeout)
+            .await?;
+        codec::decode(&reply).map_err(|source| BusError::Codec {
+            key: key.into(),
+            source,
+        })
+    }
+
+    /// Sends a query with no payload and decodes the first reply as JSON.
+    pub async fn query_json<T: DeserializeOwned>(
+        &self,
+        selector: &str,
+        timeout: Duration,
+    ) -> Result<T, BusError> {
+        let reply = self.query_bytes(selector, None, timeout).await?;
+        codec::from_json(&reply).map_err(|e| BusError::Remote {
+            key: selector.into(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Sends a query with no payload and decodes the first reply as a binary message.
+    pub async fn query_empty<Rep: Message>(
+        &self,
+        selector: &str,
+        timeout: Duration,
+    ) -> Result<Rep, BusError> {
+        let reply = self.query_bytes(selector, None, timeout).await?;
+        codec::decode(&reply).map_err(|source| BusError::Codec {
+            key: selector.into(),
+            source,
+        })
+    }
+
+    /// Sends a query and returns the first reply's bytes.
+    pub async fn query_bytes(
+        &self,
+        selector: &str,
+        payload: Option<(Vec<u8>, Encoding)>,
+        timeout: Duration,
+    ) -> Result<Vec<u8>, BusError> {
+        let mut get = self.session.get(selector.to_string()).timeout(timeout);
+        if let Some((bytes, enc)) = payload {
+            get = get.payload(bytes).encoding(enc);
+        }
+        let replies = get.await?;
+        match replies.recv_async().await {
+            Ok(reply) => match reply.result() {
+                Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+                Err(err) => Err(BusError::Remote {
+                    key: selector.into(),
+                    message: String::from_utf8_lossy(&err.payload().to_bytes()).into_owned(),
+                }),
+            },
+            Err(_) => Err(BusError::Timeout {
+                key: selector.into(),
+                timeout_ms: timeout.as_millis() as u64,
+            }),
+        }
+    }
+
+    /// Declares a queryable on `key`; receive queries with [`Queryable::recv`].
+    pub async fn queryable(&self, key: &str) -> Result<Queryable, BusError> {
+        let inner = self.session.declare_queryable(key.to_string()).await?;
+        Ok(Queryable {
+            inner,
+            bus: self.clone(),
+        })
+    }
+
+    /// Closes the session.
+    pub async fn close(self) -> Result<(), BusError> {
+        self.session.close().await?;
+        Ok(())
+    }
+}
+
+/// A typed subscriber: malformed messages are counted, logged and skipped.
+pub struct Subscriber<M> {
+    inner: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    bus: Bus,
+    _m: PhantomData<M>,
+}
+
+impl<M: Message> Subscriber<M> {
+    /// The next well-formed message and its key; `None` when the session closed.
+    pub async fn recv(&self) -> Option<(M, String)> {
+        loop {
+            let sample = self.inner.recv_async().await.ok()?;
+            let key = sample.key_expr().as_str().to_string();
+            match codec::decode::<M>(&sample.payload().to_bytes()) {
+                Ok(m) => return Some((m, key)),
+                Err(e) => self.bus.count_malformed(&key, &e),
+            }
+        }
+    }
+
+    /// Like [`Subscriber::recv`] but keeps only the newest message already queued.
+    pub async fn recv_latest(&self) -> Option<(M, String)> {
+        let mut latest = self.recv().await?;
+        while let Ok(Some(sample)) = self.inner.try_recv() {
+            let key = sample.key_expr().as_str().to_string();
+            match codec::decode::<M>(&sample.payload().to_bytes()) {
+                Ok(m) => latest = (m, key),
+                Err(e) => self.bus.count_malformed(&key, &e),
+            }
+        }
+        Some(latest)
+    }
+}
+
+/// A declared queryable.
+pub struct Queryable {
+    inner: zenoh::query::Queryable<zenoh::handlers::FifoChannelHandler<zenoh::query::Query>>,
+    bus: Bus,
+}
+
+impl Queryable {
+    /// The next query; `None` when the session closed.
+    pub async fn recv(&self) -> Option<Incoming> {
+        let query = self.inner.recv_async().await.ok()?;
+        Some(Incoming {
+            query,
+            bus: self.bus.clone(),
+        })
+    }
+}
+
+/// One received query.
+pub struct Incoming {
+    query: zenoh::query::Query,
+    bus: Bus,
+}
+
+impl Incoming {
+    /// The key the query was addressed to.
+    pub fn key(&self) -> String {
+        self.query.key_expr().as_str().to_string()
+    }
+
+    /// A selector parameter (`key?name=value`).
+    pub fn param(&self, name: &str) -> Option<String> {
+        self.query.parameters().get(name).map(str::to_string)
+    }
+
+    /// Decodes the query's payload; a malformed one is counted and logged.
+    pub fn decode<M: Message>(&self) -> Result<M, CodecError> {
+        let bytes = self
+            .query
+            .payload()
+            .map(|p| p.to_bytes().into_owned())
+            .unwrap_or_default();
+        codec::decode::<M>(&bytes).inspect_err(|e| self.bus.count_malformed(&self.key(), e))
+    }
+
+    /// Decodes a JSON payload.
+    pub fn decode_json<T: DeserializeOwned>(&self) -> Result<T, codec::JsonError> {
+        let bytes = self
+            .query
+            .payload()
+            .map(|p| p.to_bytes().into_owned())
+            .unwrap_or_default();
+        codec::from_json(&bytes).inspect_err(|e| self.bus.count_malformed(&self.key(), e))
+    }
+
+    /// True when the query carries a payload.
+    pub fn has_payload(&self) -> bool {
+        self.query.payload().is_some_and(|p| !p.is_empty())
+    }
+
+    /// True when the payload's encoding says JSON.
+    pub fn is_json(&self) -> bool {
+        self.query
+            .encoding()
+            .is_some_and(|e| e.to_string().starts_with(JSON_ENCODING))
+    }
+
+    /// Replies with a binary message.
+    pub async fn reply<M: Message>(&self, msg: &M) -> Result<(), BusError> {
+        let key = self.key();
+        let bytes = codec::encode(msg).map_err(|source| BusError::Codec {
+            key: key.clone(),
+            source,
+        })?;
+        self.query
+            .reply(self.query.key_expr().clone(), bytes)
+            .encoding(binary_encoding::<M>())
+            .await?;
+        Ok(())
+    }
+
+    /// Replies with JSON.
+    pub async fn reply_json<T: Serialize>(&self, value: &T) -> Result<(), BusError> {
+        self.query
+            .reply(self.query.key_expr().clone(), codec::to_json(value))
+            .encoding(Encoding::APPLICATION_JSON)
+            .await?;
+        Ok(())
+    }
+
+    /// Replies with text of the given media type.
+    pub async fn reply_text(&self, media_type: &str, text: String) -> Result<(), BusError> {
+        self.query
+            .reply(self.query.key_expr().clone(), text)
+            .encoding(Encoding::from(media_type.to_string()))
+            .await?;
+        Ok(())
+    }
+
+    /// Replies with an error message.
+    pub async fn reply_err(&self, message: &str) -> Result<(), BusError> {
+        self.query.reply_err(message.to_string()).await?;
+        Ok(())
+    }
+}
