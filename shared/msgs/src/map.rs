@@ -120,6 +120,30 @@ impl VoxelMap {
         runs
     }
 
+    /// The top-down obstacle mask of expanded `states` (one cell per grid
+    /// column, x fastest): a column is blocked when any of its voxels is
+    /// occupied, occluded or unknown — except voxels occupied only by an
+    /// object in `ignore` (e.g. the object about to be moved).
+    pub fn top_down_mask(grid: &GridSpec, states: &[VoxelState], ignore: &[ObjectId]) -> rummage_geom::Mask2 {
+        let [nx, ny, nz] = grid.dims;
+        let mut mask = rummage_geom::Mask2::filled(nx, ny, false);
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let blocked = match states[grid.linear([i, j, k])] {
+                        VoxelState::Free => false,
+                        VoxelState::Occupied(o) => !ignore.contains(&o),
+                        VoxelState::Occluded { .. } | VoxelState::Unknown => true,
+                    };
+                    if blocked {
+                        mask.set(i, j, true);
+                    }
+                }
+            }
+        }
+        mask
+    }
+
     /// Checks the grid and that the runs cover it exactly, then expands the
     /// runs into one state per voxel. Never allocates more than the
     /// (validated, bounded) grid size.
@@ -219,6 +243,18 @@ mod tests {
         };
         assert_eq!(map.runs.len(), 4);
         assert_eq!(map.expand().unwrap(), states);
+    }
+
+    #[test]
+    fn top_down_mask_blocks_non_free_columns() {
+        let g = grid();
+        let mut states = vec![VoxelState::Free; 8];
+        states[g.linear([0, 0, 1])] = VoxelState::Occupied(ObjectId(3));
+        states[g.linear([1, 1, 0])] = VoxelState::Unknown;
+        let m = VoxelMap::top_down_mask(&g, &states, &[]);
+        assert!(m.get_or(0, 0, false) && m.get_or(1, 1, false) && !m.get_or(1, 0, true) && !m.get_or(0, 1, true));
+        let m = VoxelMap::top_down_mask(&g, &states, &[ObjectId(3)]);
+        assert!(!m.get_or(0, 0, true));
     }
 
     #[test]
