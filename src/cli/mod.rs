@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 pub mod bench;
+pub mod robot;
 pub mod scene;
 
 /// rummage: find and retrieve a hidden target object from clutter, safely.
@@ -21,6 +22,9 @@ pub enum Command {
     /// Generate, inspect and render simulated scenes.
     #[command(subcommand)]
     Scene(scene::SceneCommand),
+    /// Inspect robot descriptions (URDF).
+    #[command(subcommand)]
+    Robot(robot::RobotCommand),
     /// Measure performance and print the figures.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -43,6 +47,7 @@ pub fn run() -> ExitCode {
     let result = match cli.command {
         Command::Scene(c) => scene::run(c),
         Command::Bench(c) => bench::run(c),
+        Command::Robot(c) => robot::run(c),
     };
     match result {
         Ok(code) => code,

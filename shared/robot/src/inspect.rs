@@ -55,8 +55,10 @@ pub struct InspectReport {
     /// The chain.
     pub chain: ChainReport,
     /// Number of links.
+    #[serde(rename = "links")]
     pub link_count: usize,
     /// Number of collision shapes.
+    #[serde(rename = "collision_shapes")]
     pub collision_shape_count: usize,
     /// Tool pose at the zero configuration (world frame = root frame).
     pub tool_pose_at_zero: rummage_geom::Pose,

@@ -1,0 +1,309 @@
+//! Recognition (which model) and pose estimation (where) of segments.
+//!
+//! Each library model is scored against a segment by
+//! - colour: the mean colour must be the model's colour scaled by a shading
+//!   factor in `[0.3, 1.1]` (residual in units of 8 % of the brightness);
+//! - height: the segment's top (98th percentile of point heights) minus the
+//!   model's height must land on a support, the table or the top of another
+//!   segment (in units of 6 mm);
+//! - footprint: the points' minimum-area rectangle may not exceed the
+//!   model's footprint by more than 4 mm (excess in units of 4 mm).
+//!
+//! The cheapest model wins when its cost is below `max_match_cost`. Poses
+//! are upright (yaw only): cylinders from a circle fit of their side points
+//! (Kåsa, then Gauss-Newton with the model's radius), boxes from the
+//! minimum-area rectangle of the points' top-down projection, the centre
+//! placed behind the visible faces using the model's footprint; both are
+//! refined by minimising point-to-surface distances. Height comes from the
+//! support: the bottom rests on it.
+
+use crate::config::PerceptionConfig;
+use crate::fit::{circle_known_radius, kasa_circle, min_area_rect, refine_pose};
+use crate::segment::Segment;
+use crate::silhouette::render_model;
+use nalgebra::{Point3, Vector2};
+use rummage_geom::{Pose, Shape};
+use rummage_msgs::objects::{ModelLibrary, ObjectModel, ObjectStatus};
+use rummage_msgs::sensor::RgbdFrame;
+use rummage_msgs::ModelId;
+
+/// One recognised (or partially seen) object in one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Detection {
+    /// The model, when recognised.
+    pub model: Option<ModelId>,
+    /// Estimated pose (for partially seen objects: the points' centroid).
+    pub pose: Pose,
+    /// Match cost (lower is better).
+    pub cost: f64,
+    /// Confidence in `[0, 1]`.
+    pub confidence: f32,
+    /// Seen pixels ÷ the model's unoccluded silhouette at the pose.
+    pub visible_fraction: f32,
+    /// Recognised or partially seen.
+    pub status: ObjectStatus,
+    /// The segment's pixels.
+    pub pixels: Vec<usize>,
+    /// The segment's world points.
+    pub points: Vec<Point3<f64>>,
+}
+
+fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Top height of a segment (98th percentile of its points' z).
+pub fn top_height(seg: &Segment) -> f64 {
+    percentile(seg.points.iter().map(|p| p.z).collect(), 0.98)
+}
+
+fn colour_cost(obs: Option<[f64; 3]>, model: [u8; 3]) -> f64 {
+    let Some(o) = obs else { return 0.0 };
+    let m = model.map(|v| v as f64);
+    let mm: f64 = m.iter().map(|v| v * v).sum();
+    let on = o.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0);
+    let s = if mm > 0.0 {
+        ((o[0] * m[0] + o[1] * m[1] + o[2] * m[2]) / mm).clamp(0.3, 1.1)
+    } else {
+        0.0
+    };
+    let r = ((0..3).map(|i| (o[i] - s * m[i]).powi(2)).sum::<f64>()).sqrt();
+    r / on / 0.08
+}
+
+fn footprint_dims(shape: &Shape) -> [f64; 2] {
+    match *shape {
+        Shape::Box { size } => [size[0].max(size[1]), size[0].min(size[1])],
+        Shape::Cylinder { radius, .. } => [2.0 * radius, 2.0 * radius],
+    }
+}
+
+/// The support height nearest to `bottom`, among the table and `tops`.
+fn nearest_support(bottom: f64, table_z: f64, tops: &[f64]) -> f64 {
+    let mut best = table_z;
+    for &t in tops {
+        if (t - bottom).abs() < (best - bottom).abs() {
+            best = t;
+        }
+    }
+    best
+}
+
+/// Scores `model` against a segment: `(cost, support height)`.
+pub fn match_cost(
+    seg: &Segment,
+    model: &ObjectModel,
+    top: f64,
+    table_z: f64,
+    other_tops: &[f64],
+) -> (f64, f64) {
+    let h = model.shape.height();
+    let bottom = top - h;
+    let support = nearest_support(bottom, table_z, other_tops);
+    let ch = (bottom - support).abs() / 0.006;
+    let cc = colour_cost(seg.colour, model.color);
+    let xy: Vec<Vector2<f64>> = seg.points.iter().map(|p| p.xy().coords).collect();
+    let cf = match min_area_rect(&xy) {
+        Some(r) => {
+            let (ea, eb) = (r.a[1] - r.a[0], r.b[1] - r.b[0]);
+            let obs = [ea.max(eb), ea.min(eb)];
+            let m = footprint_dims(&model.shape);
+            (0..2)
+                .map(|i| (obs[i] - m[i] - 0.004).max(0.0) / 0.004)
+                .sum::<f64>()
+        }
+        None => 0.0,
+    };
+    (cc + ch + cf, support)
+}
+
+fn estimate_box(
+    size: [f64; 3],
+    points: &[Point3<f64>],
+    camera_xy: Vector2<f64>,
+    z: f64,
+) -> [f64; 3] {
+    let xy: Vec<Vector2<f64>> = points.iter().map(|p| p.xy().coords).collect();
+    let Some(r) = min_area_rect(&xy) else {
+        let c = xy.iter().sum::<Vector2<f64>>() / xy.len().max(1) as f64;
+        return [c.x, c.y, 0.0];
+    };
+    // (extents are judged per assignment below)
+    let (s, c) = r.angle.sin_cos();
+    let cam_a = c * camera_xy.x + s * camera_xy.y;
+    let cam_b = -s * camera_xy.x + c * camera_xy.y;
+    let place = |ext: [f64; 2], size: f64, cam: f64| -> f64 {
+        if ext[1] - ext[0] >= size - 0.004 {
+            0.5 * (ext[0] + ext[1])
+        } else if cam < ext[0] {
+            ext[0] + 0.5 * size
+        } else if cam > ext[1] {
+            ext[1] - 0.5 * size
+        } else {
+            0.5 * (ext[0] + ext[1])
+        }
+    };
+    let shape = Shape::Box { size };
+    // Try both assignments of the model's axes to the rectangle's; keep the
+    // refined pose whose surface fits the points best.
+    let mut best: Option<([f64; 3], f64)> = None;
+    for along_x in [true, false] {
+        let (yaw, sa, sb) = if along_x {
+            (r.angle, size[0], size[1])
+        } else {
+            (r.angle + std::f64::consts::FRAC_PI_2, size[1], size[0])
+        };
+        let ca = place(r.a, sa, cam_a);
+        let cb = place(r.b, sb, cam_b);
+        let centre = Vector2::new(c * ca - s * cb, s * ca + c * cb);
+        let x = refine_pose(&shape, points, [centre.x, centre.y, yaw], z);
+        let cost = fit_cost(&shape, points, x, z);
+        if best.is_none_or(|(_, b)| cost < b) {
+            best = Some((x, cost));
+        }
+    }
+    best.map(|(x, _)| x).unwrap_or([0.0; 3])
+}
+
+/// Mean truncated point-to-surface distance of an upright pose.
+fn fit_cost(shape: &Shape, points: &[Point3<f64>], x: [f64; 3], z: f64) -> f64 {
+    let (s, c) = x[2].sin_cos();
+    let sum: f64 = points
+        .iter()
+        .map(|p| {
+            let (dx, dy) = (p.x - x[0], p.y - x[1]);
+            let q = Point3::new(c * dx + s * dy, -s * dx + c * dy, p.z - z);
+            crate::fit::surface_distance(shape, &q).min(0.015)
+        })
+        .sum();
+    sum / points.len().max(1) as f64
+}
+
+fn estimate_cylinder(
+    radius: f64,
+    height: f64,
+    points: &[Point3<f64>],
+    top: f64,
+    camera_xy: Vector2<f64>,
+    z: f64,
+) -> [f64; 3] {
+    let side: Vec<Vector2<f64>> = points
+        .iter()
+        .filter(|p| p.z < top - 0.004)
+        .map(|p| p.xy().coords)
+        .collect();
+    let all: Vec<Vector2<f64>> = points.iter().map(|p| p.xy().coords).collect();
+    let centroid = all.iter().sum::<Vector2<f64>>() / all.len().max(1) as f64;
+    let away = (centroid - camera_xy)
+        .try_normalize(1e-9)
+        .unwrap_or_else(Vector2::x);
+    let mut c = centroid + away * radius * 0.4;
+    if side.len() >= 10 {
+        if let Some((kc, kr)) = kasa_circle(&side) {
+            if (kr - radius).abs() < 0.5 * radius {
+                c = kc;
+            }
+        }
+        c = circle_known_radius(&side, c, radius);
+    }
+    let shape = Shape::Cylinder { radius, height };
+    let r = refine_pose(&shape, points, [c.x, c.y, 0.0], z);
+    [r[0], r[1], 0.0]
+}
+
+/// Estimates the pose of `model` from a segment resting on `support`.
+pub fn estimate_pose(
+    model: &ObjectModel,
+    seg: &Segment,
+    support: f64,
+    top: f64,
+    camera_xy: Vector2<f64>,
+) -> Pose {
+    let h = model.shape.height();
+    let z = support + 0.5 * h;
+    let [x, y, yaw] = match model.shape {
+        Shape::Box { size } => estimate_box(size, &seg.points, camera_xy, z),
+        Shape::Cylinder { radius, height } => {
+            estimate_cylinder(radius, height, &seg.points, top, camera_xy, z)
+        }
+    };
+    Pose::from_xyz_yaw([x, y, z], yaw)
+}
+
+fn centroid(points: &[Point3<f64>]) -> [f64; 3] {
+    let n = points.len().max(1) as f64;
+    let s = points
+        .iter()
+        .fold(nalgebra::Vector3::zeros(), |a, p| a + p.coords);
+    [s.x / n, s.y / n, s.z / n]
+}
+
+/// Recognises every segment of a frame.
+pub fn recognise(
+    segments: &[Segment],
+    library: &ModelLibrary,
+    frame: &RgbdFrame,
+    cfg: &PerceptionConfig,
+) -> Vec<Detection> {
+    let tops: Vec<f64> = segments.iter().map(top_height).collect();
+    let cam = frame.camera_pose.position;
+    let camera_xy = Vector2::new(cam[0], cam[1]);
+    let table_z = cfg.workspace.table_z;
+    segments
+        .iter()
+        .enumerate()
+        .map(|(i, seg)| {
+            let others: Vec<f64> = tops
+                .iter()
+                .enumerate()
+                .filter(|(j, t)| *j != i && **t < tops[i] - 0.01)
+                .map(|(_, t)| *t)
+                .collect();
+            let partial = Detection {
+                model: None,
+                pose: Pose::from_xyz_yaw(centroid(&seg.points), 0.0),
+                cost: f64::INFINITY,
+                confidence: 0.0,
+                visible_fraction: 0.0,
+                status: ObjectStatus::PartiallySeen,
+                pixels: seg.pixels.clone(),
+                points: seg.points.clone(),
+            };
+            if seg.points.len() < cfg.min_pose_pixels {
+                return partial;
+            }
+            let best = library
+                .models
+                .iter()
+                .filter(|m| m.shape.validate().is_ok())
+                .map(|m| {
+                    let (c, s) = match_cost(seg, m, tops[i], table_z, &others);
+                    (m, c, s)
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            let Some((model, cost, support)) = best else {
+                return partial;
+            };
+            if cost > cfg.max_match_cost {
+                return partial;
+            }
+            let pose = estimate_pose(model, seg, support, tops[i], camera_xy);
+            let full = render_model(&model.shape, &pose, &frame.intrinsics, &frame.camera_pose);
+            let vf = (seg.pixels.len() as f64 / full.len().max(1) as f64).min(1.0);
+            Detection {
+                model: Some(model.id),
+                pose,
+                cost,
+                confidence: (-cost / 2.0).exp() as f32,
+                visible_fraction: vf as f32,
+                status: ObjectStatus::Recognised,
+                pixels: seg.pixels.clone(),
+                points: seg.points.clone(),
+            }
+        })
+        .collect()
+}

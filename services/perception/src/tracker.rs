@@ -1,0 +1,282 @@
+//! The belief across frames: stable ids, association, discovery, removal.
+//!
+//! - Recognised detections are associated with tracks of the same model:
+//!   the nearest within `association_distance`, or, when the frame has a
+//!   single detection of that model, the nearest at any distance (the
+//!   object was moved by the robot: it takes the new pose).
+//! - A partially seen detection whose points lie on the surface of a
+//!   recognised track (90 % within 1 cm) confirms that track (occluded now,
+//!   its pose kept); otherwise it is associated with the nearest partially
+//!   seen track within `association_distance`.
+//! - Unmatched detections become new tracks, listed in
+//!   `PerceivedObjects::discovered` — unless a *missing* track of the same
+//!   model exists: then that track is revived with its old id (an object
+//!   the robot held out of view and put back).
+//! - A track not seen in a frame is kept when its old place is hidden
+//!   (something is in front of it); when at least `empty_fraction` of its
+//!   silhouette is seen through (measured depth beyond the model) the old
+//!   place is visibly empty and the track becomes missing: no longer
+//!   published, remembered for revival.
+
+use crate::config::PerceptionConfig;
+use crate::fit::surface_distance;
+use crate::recognise::Detection;
+use crate::silhouette::render_model;
+use nalgebra::Point3;
+use rummage_msgs::objects::{ModelLibrary, ObjectStatus, PerceivedObject, PerceivedObjects};
+use rummage_msgs::sensor::RgbdFrame;
+use rummage_msgs::ObjectId;
+
+/// The tracker's belief.
+#[derive(Clone, Debug, Default)]
+pub struct Tracker {
+    tracks: Vec<PerceivedObject>,
+    missing: Vec<PerceivedObject>,
+    next_id: u32,
+    version: u64,
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn position(o: &PerceivedObject) -> [f64; 3] {
+    if o.status == ObjectStatus::Recognised || o.points.is_empty() {
+        return o.pose.position;
+    }
+    let n = o.points.len() as f64;
+    let mut c = [0.0; 3];
+    for p in &o.points {
+        for a in 0..3 {
+            c[a] += p[a] as f64 / n;
+        }
+    }
+    c
+}
+
+fn to_f32(points: &[Point3<f64>]) -> Vec<[f32; 3]> {
+    points
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+        .collect()
+}
+
+impl Tracker {
+    /// An empty belief.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The published objects.
+    pub fn objects(&self) -> &[PerceivedObject] {
+        &self.tracks
+    }
+
+    /// Objects no longer published (their place was seen empty), kept so a
+    /// reappearing one keeps its id.
+    pub fn missing(&self) -> &[PerceivedObject] {
+        &self.missing
+    }
+
+    fn fresh_id(&mut self) -> ObjectId {
+        self.next_id += 1;
+        ObjectId(self.next_id)
+    }
+
+    fn on_surface(track: &PerceivedObject, det: &Detection, library: &ModelLibrary) -> bool {
+        let Some(m) = track.model.and_then(|id| library.get(id)) else {
+            return false;
+        };
+        if det.points.is_empty() {
+            return false;
+        }
+        let inv = track.pose.to_isometry().inverse();
+        let near = det
+            .points
+            .iter()
+            .filter(|p| {
+                let q = inv * **p;
+                let inside = m.shape.contains_local(&q);
+                inside || surface_distance(&m.shape, &q) < 0.01
+            })
+            .count();
+        near as f64 >= 0.9 * det.points.len() as f64
+    }
+
+    /// Fraction of a track's silhouette through which the frame sees
+    /// farther than the track's surface (its old place is empty).
+    fn seen_through(track: &PerceivedObject, frame: &RgbdFrame, library: &ModelLibrary) -> f64 {
+        let k = &frame.intrinsics;
+        let samples: Vec<(usize, f32)> = match track.model.and_then(|id| library.get(id)) {
+            Some(m) if track.status == ObjectStatus::Recognised => {
+                render_model(&m.shape, &track.pose, k, &frame.camera_pose)
+            }
+            _ => {
+                let w2c = frame.camera_pose.to_isometry().inverse();
+                track
+                    .points
+                    .iter()
+                    .filter_map(|p| {
+                        let pc = w2c * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                        let (u, v) = k.project(&pc)?;
+                        (u >= 0.0 && v >= 0.0 && u < k.width as f64 && v < k.height as f64)
+                            .then(|| (u as usize + k.width as usize * v as usize, pc.z as f32))
+                    })
+                    .collect()
+            }
+        };
+        let mut valid = 0usize;
+        let mut through = 0usize;
+        for (px, z) in samples {
+            if let Some(d) = frame.depth.metres(px) {
+                valid += 1;
+                if d > z + 0.01 {
+                    through += 1;
+                }
+            }
+        }
+        if valid == 0 {
+            0.0
+        } else {
+            through as f64 / valid as f64
+        }
+    }
+
+    /// Incorporates one frame's detections; returns the new belief and, per
+    /// detection, the id it was given.
+    pub fn update(
+        &mut self,
+        detections: &[Detection],
+        frame: &RgbdFrame,
+        library: &ModelLibrary,
+        cfg: &PerceptionConfig,
+    ) -> (PerceivedObjects, Vec<ObjectId>) {
+        let seq = frame.seq;
+        let mut assigned: Vec<Option<usize>> = vec![None; detections.len()];
+        let mut taken = vec![false; self.tracks.len()];
+        // Recognised detections, best first.
+        let mut order: Vec<usize> = (0..detections.len())
+            .filter(|&i| detections[i].status == ObjectStatus::Recognised)
+            .collect();
+        order.sort_by(|&a, &b| detections[a].cost.total_cmp(&detections[b].cost));
+        for &i in &order {
+            let d = &detections[i];
+            let same_model = detections.iter().filter(|e| e.model == d.model).count();
+            let best = self
+                .tracks
+                .iter()
+                .enumerate()
+                .filter(|(t, tr)| !taken[*t] && tr.model == d.model)
+                .map(|(t, tr)| (t, dist(position(tr), d.pose.position)))
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((t, dd)) = best {
+                if dd <= cfg.association_distance || same_model == 1 {
+                    assigned[i] = Some(t);
+                    taken[t] = true;
+                }
+            }
+        }
+        // Partially seen detections.
+        for (i, d) in detections.iter().enumerate() {
+            if d.status == ObjectStatus::Recognised {
+                continue;
+            }
+            let c = d.pose.position;
+            let t = (0..self.tracks.len())
+                .filter(|&t| !taken[t])
+                .filter(|&t| {
+                    let tr = &self.tracks[t];
+                    if tr.status == ObjectStatus::Recognised {
+                        Self::on_surface(tr, d, library)
+                    } else {
+                        dist(position(tr), c) <= cfg.association_distance
+                    }
+                })
+                .min_by(|&a, &b| {
+                    dist(position(&self.tracks[a]), c)
+                        .total_cmp(&dist(position(&self.tracks[b]), c))
+                });
+            if let Some(t) = t {
+                assigned[i] = Some(t);
+                taken[t] = true;
+            }
+        }
+        // Apply associations.
+        let mut ids = vec![ObjectId(0); detections.len()];
+        for (i, d) in detections.iter().enumerate() {
+            let Some(t) = assigned[i] else { continue };
+            let tr = &mut self.tracks[t];
+            ids[i] = tr.id;
+            tr.last_seen_seq = seq;
+            if d.status == ObjectStatus::Recognised || tr.status == ObjectStatus::PartiallySeen {
+                tr.model = d.model;
+                tr.pose = d.pose;
+                tr.status = d.status;
+                tr.confidence = d.confidence;
+                tr.visible_fraction = d.visible_fraction;
+                tr.points = if d.status == ObjectStatus::PartiallySeen {
+                    to_f32(&d.points)
+                } else {
+                    Vec::new()
+                };
+            } else {
+                // A recognised track seen only partly: keep its pose.
+                tr.visible_fraction = d.visible_fraction.min(tr.visible_fraction);
+            }
+        }
+        // Tracks not seen: keep when hidden, drop to missing when seen through.
+        let mut keep = Vec::new();
+        for (t, tr) in std::mem::take(&mut self.tracks).into_iter().enumerate() {
+            if taken[t] || Self::seen_through(&tr, frame, library) < cfg.empty_fraction {
+                keep.push(tr);
+            } else if tr.status == ObjectStatus::Recognised {
+                self.missing.push(tr);
+            }
+        }
+        self.tracks = keep;
+        // New detections: revive a missing track of the model, or discover.
+        let mut discovered = Vec::new();
+        for (i, d) in detections.iter().enumerate() {
+            if assigned[i].is_some() {
+                continue;
+            }
+            let revived = d
+                .model
+                .and_then(|m| self.missing.iter().position(|o| o.model == Some(m)));
+            let id = match revived {
+                Some(k) => self.missing.remove(k).id,
+                None => {
+                    let id = self.fresh_id();
+                    discovered.push(id);
+                    id
+                }
+            };
+            ids[i] = id;
+            self.tracks.push(PerceivedObject {
+                id,
+                model: d.model,
+                pose: d.pose,
+                confidence: d.confidence,
+                visible_fraction: d.visible_fraction,
+                status: d.status,
+                points: if d.status == ObjectStatus::PartiallySeen {
+                    to_f32(&d.points)
+                } else {
+                    Vec::new()
+                },
+                last_seen_seq: seq,
+            });
+        }
+        self.tracks.sort_by_key(|o| o.id);
+        self.version += 1;
+        (
+            PerceivedObjects {
+                version: self.version,
+                frame_seq: seq,
+                objects: self.tracks.clone(),
+                discovered,
+            },
+            ids,
+        )
+    }
+}

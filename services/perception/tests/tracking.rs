@@ -1,0 +1,113 @@
+//! Tracking across frames: stable ids, discovery when a hiding object is
+//! removed, ids kept for an object held out of view and put back.
+
+use nalgebra::Isometry3;
+use rummage_msgs::objects::{ObjectStatus, TARGET_MODEL_NAME};
+use rummage_msgs::ObjectId;
+use rummage_perception::{Perception, PerceptionConfig};
+use rummage_sim::{generate, GenerateOptions, World};
+
+fn frame(world: &World, seq: u64, mask: bool) -> rummage_msgs::sensor::RgbdFrame {
+    let s = world.scene();
+    world
+        .render(320, 320, &[])
+        .to_frame(&s.camera, seq, seq, true, mask)
+}
+
+#[test]
+fn ids_are_stable_and_removal_reveals_the_target() {
+    for mask in [true, false] {
+        // A scene whose hiding wall (object 2) supports nothing.
+        let (s, mut world) = (0..40u64)
+            .map(|seed| {
+                let s = generate(&GenerateOptions {
+                    objects: 8,
+                    seed,
+                    ..Default::default()
+                })
+                .unwrap();
+                let w = World::new(s.clone());
+                (s, w)
+            })
+            .find(|(_, w)| w.supported_by(ObjectId(2)).is_empty())
+            .expect("some scene has a free wall");
+        let lib = s.library();
+        let target_model = lib.by_name(TARGET_MODEL_NAME).unwrap().id;
+        let mut p = Perception::new(PerceptionConfig::default(), lib.clone()).unwrap();
+        let a = p.process(&frame(&world, 1, mask), None).unwrap().objects;
+        assert_eq!(a.discovered.len(), a.objects.len());
+        assert!(a.objects.iter().all(|o| o.model != Some(target_model)));
+        let b = p.process(&frame(&world, 2, mask), None).unwrap().objects;
+        assert!(b.discovered.is_empty(), "mask={mask}: {:?}", b.discovered);
+        assert_eq!(b.version, a.version + 1);
+        let ids = |o: &rummage_msgs::objects::PerceivedObjects| {
+            o.objects
+                .iter()
+                .map(|x| (x.id, x.model))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(ids(&a), ids(&b), "mask={mask}");
+
+        // Remove the wall hiding the target.
+        let wall_model = s.object(ObjectId(2)).unwrap().model;
+        let wall_id = b
+            .objects
+            .iter()
+            .find(|o| o.model == Some(wall_model))
+            .map(|o| o.id)
+            .expect("the wall is recognised");
+        world.attach(ObjectId(2), Isometry3::identity()).unwrap();
+        world.remove_held();
+        let c = p.process(&frame(&world, 3, mask), None).unwrap().objects;
+        let target = c
+            .objects
+            .iter()
+            .find(|o| o.model == Some(target_model))
+            .unwrap_or_else(|| panic!("mask={mask}: target not found: {c:?}"));
+        assert!(c.discovered.contains(&target.id), "mask={mask}");
+        assert!(
+            c.objects.iter().all(|o| o.id != wall_id),
+            "mask={mask}: the removed wall's place is visibly empty"
+        );
+        // Survivors keep their ids.
+        for (id, model) in ids(&b) {
+            if id != wall_id && model.is_some() {
+                assert!(
+                    c.objects.iter().any(|o| o.id == id),
+                    "mask={mask}: lost {id}"
+                );
+            }
+        }
+
+        // Hold a recognised free-standing object out of view, then put it back.
+        let (held, pose) = world
+            .objects()
+            .find(|(id, _, _)| *id != s.target && world.supported_by(*id).is_empty())
+            .map(|(id, _, pose)| (id, pose))
+            .unwrap();
+        let held_model = s.object(held).unwrap().model;
+        let Some(before) = c.objects.iter().find(|o| o.model == Some(held_model)) else {
+            continue;
+        };
+        if before.status != ObjectStatus::Recognised {
+            continue;
+        }
+        let before = before.id;
+        world.attach(held, Isometry3::identity()).unwrap();
+        world.move_held(&Isometry3::translation(0.5, 0.0, 2.5));
+        let d = p.process(&frame(&world, 4, mask), None).unwrap().objects;
+        assert!(
+            d.objects.iter().all(|o| o.id != before),
+            "mask={mask}: held object dropped"
+        );
+        world.place(held, &pose).unwrap();
+        let e = p.process(&frame(&world, 5, mask), None).unwrap().objects;
+        let back = e
+            .objects
+            .iter()
+            .find(|o| o.model == Some(held_model))
+            .unwrap();
+        assert_eq!(back.id, before, "mask={mask}: the object keeps its id");
+        assert!(!e.discovered.contains(&before));
+    }
+}
