@@ -22,6 +22,10 @@ pub enum Command {
     /// Generate, inspect and render simulated scenes.
     #[command(subcommand)]
     Scene(scene::SceneCommand),
+    /// Run one service (connects to a Zenoh router as a client).
+    Serve(crate::serve::ServeArgs),
+    /// Run a stand-alone Zenoh router.
+    Router(crate::serve::RouterArgs),
     /// Inspect robot descriptions (URDF).
     #[command(subcommand)]
     Robot(robot::RobotCommand),
@@ -48,6 +52,8 @@ pub fn run() -> ExitCode {
         Command::Scene(c) => scene::run(c),
         Command::Bench(c) => bench::run(c),
         Command::Robot(c) => robot::run(c),
+        Command::Serve(a) => crate::serve::serve(a),
+        Command::Router(a) => crate::serve::router(a),
     };
     match result {
         Ok(code) => code,

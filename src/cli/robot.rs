@@ -35,7 +35,10 @@ pub fn run(cmd: RobotCommand) -> Result<ExitCode> {
         RobotCommand::Inspect(a) => {
             let mut opts = LoadOptions::default();
             for p in &a.package_path {
-                opts = opts.with_package_arg(p).map_err(anyhow::Error::msg).context("--package-path")?;
+                opts = opts
+                    .with_package_arg(p)
+                    .map_err(anyhow::Error::msg)
+                    .context("--package-path")?;
             }
             let report = rummage_robot::inspect::inspect_file(&a.file, &opts, a.tip.as_deref())
                 .with_context(|| format!("loading {}", a.file.display()))?;

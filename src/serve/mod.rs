@@ -1,0 +1,204 @@
+//! `rummage serve SERVICE` and `rummage router`: the service shells.
+//!
+//! Each shell is thin: Zenoh I/O through `rummage-bus`, configuration,
+//! tracing; the algorithms live in the service libraries. Every shell is an
+//! `async fn run(bus, config, shutdown)` so `rummage up` can run them all in
+//! one process and `rummage serve` one per process.
+
+pub mod config;
+pub mod mapping;
+pub mod perception;
+
+use anyhow::{Context, Result};
+use clap::{Args, ValueEnum};
+use rummage_bus::{Bus, BusConfig, Router};
+use rummage_msgs::objects::ModelLibrary;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+use tokio::sync::watch;
+
+/// A shutdown signal shared by the services of one process.
+pub type Shutdown = watch::Receiver<bool>;
+
+/// The services.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Service {
+    /// RGB-D frames → recognised objects and per-pixel labels.
+    Perception,
+    /// Labelled frames → the occlusion voxel map.
+    Mapping,
+}
+
+/// Arguments of `rummage serve`.
+#[derive(Args, Debug)]
+pub struct ServeArgs {
+    /// Which service to run.
+    pub service: Service,
+    /// Configuration file (TOML, a section per service).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Router endpoint to connect to (overrides `bus.connect`).
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Work-cell name (overrides `bus.cell`).
+    #[arg(long)]
+    pub cell: Option<String>,
+    /// Print the default configuration (TOML) and exit.
+    #[arg(long)]
+    pub print_default_config: bool,
+}
+
+/// Arguments of `rummage router`.
+#[derive(Args, Debug)]
+pub struct RouterArgs {
+    /// Endpoint to listen on (repeatable).
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    pub listen: Vec<String>,
+    /// Zenoh json5 configuration file applied first.
+    #[arg(long)]
+    pub zenoh_config: Option<PathBuf>,
+}
+
+/// Loads the configuration and applies command-line overrides.
+pub fn load_config(
+    path: Option<&Path>,
+    connect: &[String],
+    cell: Option<&str>,
+) -> Result<config::Config> {
+    let mut cfg = match path {
+        Some(p) => config::Config::load(p)?,
+        None => config::Config::default(),
+    };
+    if !connect.is_empty() {
+        cfg.bus.connect = connect.to_vec();
+    }
+    if let Some(c) = cell {
+        cfg.bus.cell = c.to_string();
+    }
+    Ok(cfg)
+}
+
+/// A multi-thread tokio runtime (Zenoh needs one).
+pub fn runtime() -> Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")
+}
+
+/// Resolves when the process is asked to stop (Ctrl-C or SIGTERM).
+pub async fn stop_signal() {
+    #[cfg(unix)]
+    {
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(s) => s,
+                Err(_) => return std::future::pending().await,
+            };
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+/// Runs one service until it stops or a stop signal arrives.
+pub async fn run_service(
+    service: Service,
+    bus: Bus,
+    cfg: config::Config,
+    shutdown: Shutdown,
+) -> Result<()> {
+    match service {
+        Service::Perception => perception::run(bus, cfg.perception, shutdown).await,
+        Service::Mapping => mapping::run(bus, cfg.mapping, shutdown).await,
+    }
+}
+
+/// `rummage serve`.
+pub fn serve(a: ServeArgs) -> Result<ExitCode> {
+    if a.print_default_config {
+        print!("{}", config::Config::default_toml());
+        return Ok(ExitCode::SUCCESS);
+    }
+    let cfg = load_config(a.config.as_deref(), &a.connect, a.cell.as_deref())?;
+    runtime()?.block_on(async move {
+        let bus = Bus::open(&cfg.bus)
+            .await
+            .context("connecting to the Zenoh router")?;
+        let (tx, rx) = watch::channel(false);
+        tokio::spawn(async move {
+            stop_signal().await;
+            let _ = tx.send(true);
+        });
+        tracing::info!(service = ?a.service, cell = %cfg.bus.cell, "service starting");
+        run_service(a.service, bus.clone(), cfg, rx).await?;
+        tracing::info!(service = ?a.service, malformed = bus.malformed(), "service stopped");
+        bus.close().await.ok();
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+/// `rummage router`.
+pub fn router(a: RouterArgs) -> Result<ExitCode> {
+    runtime()?.block_on(async move {
+        let cfg = BusConfig {
+            listen: a.listen.clone(),
+            zenoh_config: a.zenoh_config.clone(),
+            ..Default::default()
+        };
+        let router = Router::start(&cfg)
+            .await
+            .context("starting the Zenoh router")?;
+        println!(
+            "zenoh router listening on {}",
+            router.endpoints().join(", ")
+        );
+        stop_signal().await;
+        router.close().await.ok();
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+/// Gets the model library: from a JSON file if given, else by querying
+/// `models` until someone answers or `shutdown` fires.
+pub async fn fetch_library(
+    bus: &Bus,
+    file: Option<&Path>,
+    shutdown: &mut Shutdown,
+) -> Result<Option<ModelLibrary>> {
+    if let Some(f) = file {
+        let text =
+            std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
+        let lib: ModelLibrary = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a model library", f.display()))?;
+        return Ok(Some(lib));
+    }
+    let key = bus.keys().models();
+    loop {
+        match bus
+            .query_empty::<ModelLibrary>(&key, Duration::from_secs(2))
+            .await
+        {
+            Ok(lib) => return Ok(Some(lib)),
+            Err(e) => tracing::info!(error = %e, "waiting for the model library on `{key}`"),
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(Duration::from_millis(500)) => {}
+            _ = shutdown.changed() => return Ok(None),
+        }
+        if *shutdown.borrow() {
+            return Ok(None);
+        }
+    }
+}
+
+/// True once `shutdown` has fired.
+pub fn stopped(shutdown: &Shutdown) -> bool {
+    *shutdown.borrow()
+}

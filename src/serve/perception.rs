@@ -1,0 +1,166 @@
+//! The perception service shell.
+//!
+//! Subscribes to native frames on `sensor/*/rgbd` (and, if configured, to
+//! ROS 2 `Image`/`CameraInfo` CDR samples), runs the perception library on
+//! the newest frame, and publishes `perception/objects` and
+//! `perception/labels`; answers `perception/objects` queries with the
+//! latest belief.
+
+use super::config::PerceptionService;
+use super::{fetch_library, Shutdown};
+use anyhow::Result;
+use rummage_bus::Bus;
+use rummage_msgs::objects::PerceivedObjects;
+use rummage_msgs::sensor::RgbdFrame;
+use rummage_perception::ros2::{self, CameraInfo, Image};
+use rummage_perception::Perception;
+use std::sync::{Arc, Mutex};
+
+/// Runs the perception service.
+pub async fn run(bus: Bus, cfg: PerceptionService, mut shutdown: Shutdown) -> Result<()> {
+    let Some(library) = fetch_library(&bus, cfg.library_file.as_deref(), &mut shutdown).await?
+    else {
+        return Ok(());
+    };
+    let mut perception = Perception::new(cfg.pipeline.clone(), library)?;
+    let keys = bus.keys().clone();
+    let latest: Arc<Mutex<Option<PerceivedObjects>>> = Arc::default();
+
+    // Latest-belief queries.
+    let q = bus.queryable(&keys.objects()).await?;
+    let l2 = latest.clone();
+    tokio::spawn(async move {
+        while let Some(incoming) = q.recv().await {
+            let current = l2.lock().unwrap_or_else(|e| e.into_inner()).clone();
+            let r = match current {
+                Some(objs) => incoming.reply(&objs).await,
+                None => incoming.reply_err("no frame processed yet").await,
+            };
+            if let Err(e) = r {
+                tracing::warn!(error = %e, "perception/objects reply failed");
+            }
+        }
+    });
+
+    // ROS 2 frames are converted and fed into the same channel as native ones.
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<RgbdFrame>(4);
+    let native = bus.subscribe::<RgbdFrame>(&keys.rgbd_any()).await?;
+    let tx_native = tx.clone();
+    tokio::spawn(async move {
+        while let Some((frame, _)) = native.recv_latest().await {
+            if tx_native.send(frame).await.is_err() {
+                break;
+            }
+        }
+    });
+    if let Some(r) = cfg.ros2.clone() {
+        spawn_ros2_input(&bus, r, tx.clone()).await?;
+    }
+    drop(tx);
+
+    tracing::info!("perception ready");
+    loop {
+        let frame = tokio::select! {
+            f = rx.recv() => match f { Some(f) => f, None => break },
+            _ = shutdown.changed() => break,
+        };
+        // Keep only the newest queued frame.
+        let mut frame = frame;
+        while let Ok(newer) = rx.try_recv() {
+            frame = newer;
+        }
+        let t = std::time::Instant::now();
+        let out = tokio::task::block_in_place(|| perception.process(&frame, None));
+        match out {
+            Ok(out) => {
+                tracing::debug!(
+                    seq = frame.seq,
+                    objects = out.objects.objects.len(),
+                    ms = t.elapsed().as_secs_f64() * 1e3,
+                    "frame processed"
+                );
+                if !out.objects.discovered.is_empty() {
+                    tracing::info!(discovered = ?out.objects.discovered, "new objects discovered");
+                }
+                bus.put(&keys.labels(), &out.labelled).await?;
+                bus.put(&keys.objects(), &out.objects).await?;
+                *latest.lock().unwrap_or_else(|e| e.into_inner()) = Some(out.objects);
+            }
+            Err(e) => tracing::warn!(seq = frame.seq, error = %e, "frame rejected"),
+        }
+    }
+    Ok(())
+}
+
+async fn spawn_ros2_input(
+    bus: &Bus,
+    r: super::config::Ros2Input,
+    tx: tokio::sync::mpsc::Sender<RgbdFrame>,
+) -> Result<()> {
+    let s = bus.session();
+    let depth = s
+        .declare_subscriber(r.depth_key.clone())
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let info = s
+        .declare_subscriber(r.info_key.clone())
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let color = match &r.color_key {
+        Some(k) => Some(
+            s.declare_subscriber(k.clone())
+                .await
+                .map_err(|e| anyhow::anyhow!("{e}"))?,
+        ),
+        None => None,
+    };
+    let last_info: Arc<Mutex<Option<CameraInfo>>> = Arc::default();
+    let last_color: Arc<Mutex<Option<Image>>> = Arc::default();
+    let li = last_info.clone();
+    tokio::spawn(async move {
+        while let Ok(sample) = info.recv_async().await {
+            match CameraInfo::from_cdr(&sample.payload().to_bytes()) {
+                Ok(ci) => *li.lock().unwrap_or_else(|e| e.into_inner()) = Some(ci),
+                Err(e) => tracing::warn!(error = %e, "dropping malformed CameraInfo"),
+            }
+        }
+    });
+    if let Some(color) = color {
+        let lc = last_color.clone();
+        tokio::spawn(async move {
+            while let Ok(sample) = color.recv_async().await {
+                match Image::from_cdr(&sample.payload().to_bytes()) {
+                    Ok(img) => *lc.lock().unwrap_or_else(|e| e.into_inner()) = Some(img),
+                    Err(e) => tracing::warn!(error = %e, "dropping malformed colour Image"),
+                }
+            }
+        });
+    }
+    tokio::spawn(async move {
+        let mut seq = 0u64;
+        while let Ok(sample) = depth.recv_async().await {
+            let img = match Image::from_cdr(&sample.payload().to_bytes()) {
+                Ok(i) => i,
+                Err(e) => {
+                    tracing::warn!(error = %e, "dropping malformed depth Image");
+                    continue;
+                }
+            };
+            let Some(ci) = last_info.lock().unwrap_or_else(|e| e.into_inner()).clone() else {
+                tracing::info!("depth image before any CameraInfo: skipped");
+                continue;
+            };
+            let colour = last_color.lock().unwrap_or_else(|e| e.into_inner()).clone();
+            seq += 1;
+            match ros2::to_rgbd_frame(&img, colour.as_ref(), &ci, &r.camera, seq) {
+                Ok(frame) => {
+                    if tx.send(frame).await.is_err() {
+                        break;
+                    }
+                }
+                Err(e) => tracing::warn!(error = %e, "ROS 2 frame rejected"),
+            }
+        }
+    });
+    Ok(())
+}
