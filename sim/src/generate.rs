@@ -106,13 +106,25 @@ pub fn paper_workspace(shelf: bool) -> Workspace {
     Workspace { min, max, boxes }
 }
 
-/// The paper's camera: behind and above the robot's front, looking down at
-/// the table, 320 × 320 pixels, 100° horizontal field of view.
+/// Where the default camera stands (world frame, m).
+///
+/// The paper's camera stood at about (0.33, −0.04, 1.25), behind and
+/// above the robot's front. With this project's SDA10F placement (base at
+/// (0.40, 0.265, 0.25) so that the right arm reaches the whole table) that
+/// spot lies inside the robot's torso and arm, which would hide a fifth of
+/// the table. The default camera therefore stands above the robot's front
+/// right, where the robot at its home configuration hides none of the table
+/// (`services/robot-driver/tests/camera_probe.rs` measures this), still
+/// looking down at the table centre with the paper's resolution.
+pub const CAMERA_EYE: [f64; 3] = [0.60, -0.50, 1.45];
+
+/// The default camera: 320 × 320 pixels, 90° horizontal field of view,
+/// looking at the table centre from [`CAMERA_EYE`].
 pub fn paper_camera() -> CameraSpec {
     CameraSpec {
         name: rummage_msgs::keys::DEFAULT_CAMERA.into(),
-        intrinsics: CameraIntrinsics::from_fov(320, 320, 100f64.to_radians()),
-        pose: Pose::look_at_optical([0.33, -0.04, 1.25], [0.87, 0.0, 0.90]),
+        intrinsics: CameraIntrinsics::from_fov(320, 320, 90f64.to_radians()),
+        pose: Pose::look_at_optical(CAMERA_EYE, [0.87, 0.0, 0.90]),
         near: 0.01,
         far: 1.2,
     }

@@ -1,0 +1,209 @@
+//! Planning benchmarks (`rummage bench motion`).
+
+use crate::plan::{PlanStats, Planner};
+use crate::scene::PlanningScene;
+use rummage_msgs::map::VoxelMap;
+use rummage_msgs::motion::{HeldObject, PlanGoal, PlanOutcome, PlanRequest, PlanResolution};
+use rummage_msgs::objects::{ModelLibrary, PerceivedObjects};
+use rummage_robot::collision::CheckOptions;
+use rummage_robot::SplitMix64;
+use serde::Serialize;
+use std::time::Instant;
+
+/// One benchmark problem: the messages a worker would hold, and a start.
+#[derive(Clone, Debug)]
+pub struct MotionProblem {
+    /// Model library.
+    pub library: ModelLibrary,
+    /// Perceived objects.
+    pub objects: PerceivedObjects,
+    /// Voxel map.
+    pub map: VoxelMap,
+    /// Start configuration.
+    pub start: Vec<f64>,
+}
+
+/// Benchmark figures (all times wall-clock, one thread).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct MotionFigures {
+    /// Problems (scenes).
+    pub problems: usize,
+    /// Pick requests (one per recognised object).
+    pub picks: usize,
+    /// Picks for which some grasp has a collision-free IK solution.
+    pub picks_feasible: usize,
+    /// Picks planned (checked trajectory returned) among the feasible ones.
+    pub picks_planned: usize,
+    /// `picks_planned / picks_feasible`.
+    pub success_rate: f64,
+    /// Median pick planning time (request → checked trajectory or failure), ms.
+    pub pick_plan_ms_median: f64,
+    /// 95th percentile pick planning time, ms.
+    pub pick_plan_ms_p95: f64,
+    /// Median pick planning time of successful picks, ms.
+    pub pick_plan_ms_median_planned: f64,
+    /// Median time of the final exact check within successful picks, ms.
+    pub pick_verify_ms_median: f64,
+    /// Median IK time within a pick, ms.
+    pub pick_ik_ms_median: f64,
+    /// Mean time of one IK solve (grasp poses and Cartesian waypoints), µs.
+    pub ik_us_mean: f64,
+    /// Place requests (the picked object back at its pose, from the lift).
+    pub places: usize,
+    /// Places planned.
+    pub places_planned: usize,
+    /// Median place planning time, ms.
+    pub place_plan_ms_median: f64,
+    /// 95th percentile place planning time, ms.
+    pub place_plan_ms_p95: f64,
+    /// Fast configuration checks per second (random configurations in the
+    /// benchmark scenes, first contact).
+    pub checks_per_s: f64,
+    /// Median scene build time (expand map, rims, distance fields), ms.
+    pub scene_build_ms_median: f64,
+}
+
+fn percentile(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    let i = ((v.len() - 1) as f64 * p).round() as usize;
+    v[i]
+}
+
+/// Plans a pick of every recognised object of every problem (and a place
+/// back at its pose after each successful pick) and measures.
+pub fn bench_motion(
+    planner: &Planner,
+    problems: &[MotionProblem],
+    resolution: PlanResolution,
+    seed: u64,
+) -> MotionFigures {
+    let mut f = MotionFigures {
+        problems: problems.len(),
+        ..Default::default()
+    };
+    let (mut pick_ms, mut pick_ok_ms, mut verify_ms, mut ik_ms) = (vec![], vec![], vec![], vec![]);
+    let mut place_ms = vec![];
+    let mut build_ms = vec![];
+    let (mut ik_s, mut ik_calls) = (0.0, 0u64);
+    let (mut checks, mut check_s) = (0u64, 0.0);
+    let mut add = |st: &PlanStats| {
+        ik_s += st.ik_s;
+        ik_calls += st.ik_calls;
+    };
+    for (pi, p) in problems.iter().enumerate() {
+        let t = Instant::now();
+        let scene =
+            match PlanningScene::build(&p.library, &p.objects, Some(&p.map), planner.config()) {
+                Ok(s) => s,
+                Err(e) => {
+                    tracing::warn!("bench problem {pi}: {e}");
+                    continue;
+                }
+            };
+        build_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        let req = |goal, start: &[f64], held, s: u64| PlanRequest {
+            request_id: s,
+            map_version: scene.map_version(),
+            objects_version: scene.objects_version(),
+            start: start.to_vec(),
+            held,
+            goal,
+            resolution,
+            seed: seed.wrapping_add(s),
+            budget_ms: 0,
+        };
+        for (oi, o) in scene.objects().iter().enumerate() {
+            let s = (pi * 1000 + oi) as u64;
+            let feasible = match planner.plan(
+                &scene,
+                &req(PlanGoal::GraspCheck { object: o.id }, &p.start, None, s),
+            ) {
+                PlanOutcome::Planned(r) => r.grasp_report.is_some_and(|r| r.feasible > 0),
+                PlanOutcome::Failed(_) => false,
+            };
+            f.picks += 1;
+            let t = Instant::now();
+            let (out, st) = planner.plan_with_stats(
+                &scene,
+                &req(PlanGoal::Pick { object: o.id }, &p.start, None, s),
+            );
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            pick_ms.push(ms);
+            ik_ms.push(st.ik_s * 1e3);
+            add(&st);
+            if feasible {
+                f.picks_feasible += 1;
+            }
+            let PlanOutcome::Planned(ok) = out else {
+                continue;
+            };
+            if feasible {
+                f.picks_planned += 1;
+            }
+            pick_ok_ms.push(ms);
+            verify_ms.push(st.verify_s * 1e3);
+            let (Some(lift), Some(grasp)) = (ok.trajectory.points.last(), ok.grasp) else {
+                continue;
+            };
+            let held = HeldObject {
+                object: o.id,
+                tool_to_object: grasp,
+            };
+            let goal = PlanGoal::Place {
+                object: o.id,
+                candidates: vec![rummage_geom::Pose::from_isometry(&o.pose)],
+            };
+            f.places += 1;
+            let t = Instant::now();
+            let (out, st) =
+                planner.plan_with_stats(&scene, &req(goal, &lift.positions, Some(held), s));
+            place_ms.push(t.elapsed().as_secs_f64() * 1e3);
+            add(&st);
+            if matches!(out, PlanOutcome::Planned(_)) {
+                f.places_planned += 1;
+            }
+        }
+        // Raw fast-check throughput.
+        let cm = planner.collision_model();
+        let mut rng = SplitMix64::new(seed ^ pi as u64);
+        let qs: Vec<Vec<f64>> = (0..2000)
+            .map(|_| cm.model().random_config(&mut rng))
+            .collect();
+        let o = CheckOptions::default();
+        let t = Instant::now();
+        let mut free = 0usize;
+        for q in &qs {
+            free += cm.check_config(scene.environment(), q, &o).is_free() as usize;
+        }
+        check_s += t.elapsed().as_secs_f64();
+        checks += qs.len() as u64;
+        std::hint::black_box(free);
+    }
+    f.success_rate = if f.picks_feasible > 0 {
+        f.picks_planned as f64 / f.picks_feasible as f64
+    } else {
+        0.0
+    };
+    f.pick_plan_ms_median = percentile(&mut pick_ms, 0.5);
+    f.pick_plan_ms_p95 = percentile(&mut pick_ms, 0.95);
+    f.pick_plan_ms_median_planned = percentile(&mut pick_ok_ms, 0.5);
+    f.pick_verify_ms_median = percentile(&mut verify_ms, 0.5);
+    f.pick_ik_ms_median = percentile(&mut ik_ms, 0.5);
+    f.ik_us_mean = if ik_calls > 0 {
+        ik_s / ik_calls as f64 * 1e6
+    } else {
+        0.0
+    };
+    f.place_plan_ms_median = percentile(&mut place_ms, 0.5);
+    f.place_plan_ms_p95 = percentile(&mut place_ms, 0.95);
+    f.checks_per_s = if check_s > 0.0 {
+        checks as f64 / check_s
+    } else {
+        0.0
+    };
+    f.scene_build_ms_median = percentile(&mut build_ms, 0.5);
+    f
+}

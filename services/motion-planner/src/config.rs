@@ -1,0 +1,170 @@
+//! Planner configuration (serde, every field defaulted).
+
+use serde::{Deserialize, Serialize};
+
+/// A static axis-aligned workspace box (table top, shelf wall).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StaticBox {
+    /// Name, for messages.
+    pub name: String,
+    /// Centre in the world (m).
+    pub center: [f64; 3],
+    /// Full side lengths (m).
+    pub size: [f64; 3],
+}
+
+/// RRT-Connect settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RrtConfig {
+    /// Largest extension step in joint space (Euclidean norm, rad). Default 0.6.
+    pub step: f64,
+    /// Tree extensions before giving up (each attempt). Default 3000.
+    pub max_iterations: u32,
+    /// Attempts with fresh random streams (the paper uses 5). Default 3.
+    pub attempts: u32,
+    /// Random shortcut trials on the found path. Default 40.
+    pub shortcut_iterations: u32,
+}
+
+impl Default for RrtConfig {
+    fn default() -> Self {
+        RrtConfig {
+            step: 0.6,
+            max_iterations: 3000,
+            attempts: 3,
+            shortcut_iterations: 40,
+        }
+    }
+}
+
+/// Everything the planner is configured with (besides the robot model).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Static workspace boxes. Default: the paper's table, centre
+    /// (0.87, 0, 0.875), size (0.5, 0.8, 0.05). [`PlannerConfig::with_shelf`]
+    /// adds the shelf walls and ceiling of the simulator's shelf scenes.
+    pub static_boxes: Vec<StaticBox>,
+    /// Pre-grasp offset back along the approach direction (m). Default 0.02 (paper).
+    pub pre_grasp_offset: f64,
+    /// Pre-place offset above the placement (m). Default 0.08 (paper).
+    pub pre_place_offset: f64,
+    /// Straight-up lift after the grasp (m). Default 0.12.
+    pub lift_height: f64,
+    /// How far the grasp centre lies inside the object from the face the
+    /// gripper approaches (m); capped at the object's half extent. Default 0.02.
+    pub grasp_depth: f64,
+    /// Widest object side the fingers close on (m). Default
+    /// `sda10f::GRIPPER_USABLE_WIDTH` (0.044).
+    pub gripper_width: f64,
+    /// Bottom slab of a held object ignored while it leaves or reaches its
+    /// support (lift and place descent; the slab only sweeps the object's own
+    /// space or the checked placement volume). Default 0.02 m.
+    pub support_clearance: f64,
+    /// Height above the candidate pose at which the placed object's volume
+    /// is checked (m). Default 0.002.
+    pub place_clearance: f64,
+    /// Height of the hover waypoints tried before RRT-Connect (the tool
+    /// raised above the goal and above the start, m). Default 0.15.
+    pub hover_height: f64,
+    /// Tool step of straight-line Cartesian segments (m). Default 0.01.
+    pub cartesian_step: f64,
+    /// Largest joint change between consecutive Cartesian waypoints (rad).
+    /// Default 0.2.
+    pub cartesian_max_joint_jump: f64,
+    /// Tool position for MoveOutOfView: high and to the robot's right, out of
+    /// the camera's view (camera at about (0.33, −0.04, 1.25) looking at the
+    /// table). Default (0.60, −0.50, 1.30).
+    pub out_of_view_position: [f64; 3],
+    /// Tool position where Retrieve carries the target (outside the
+    /// workspace region x ∈ [0.67, 1.07], y ∈ [−0.35, 0.35]). Default
+    /// (0.55, −0.55, 1.25).
+    pub retrieve_position: [f64; 3],
+    /// IK seeds per grasp pose (given start, home, then random). Default 6.
+    pub ik_attempts: usize,
+    /// IK iterations per seed. Default 150.
+    pub ik_iterations: usize,
+    /// RRT-Connect settings.
+    pub rrt: RrtConfig,
+    /// Fraction of the joint velocity limits used by the time
+    /// parameterisation. Default 0.5.
+    pub velocity_scale: f64,
+    /// Velocity used for joints whose URDF gives no limit (rad/s). Default 1.0.
+    pub fallback_velocity: f64,
+    /// Attach the full grasp report to successful picks (costs an IK per
+    /// grasp). Default false (failed picks always carry it).
+    pub report_on_pick: bool,
+    /// Run the dense exact verification of every trajectory. Default true;
+    /// only benchmarks that isolate planning time switch it off.
+    pub verify: bool,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        PlannerConfig {
+            static_boxes: vec![StaticBox {
+                name: "table".into(),
+                center: [0.87, 0.0, 0.875],
+                size: [0.5, 0.8, 0.05],
+            }],
+            pre_grasp_offset: 0.02,
+            pre_place_offset: 0.08,
+            lift_height: 0.12,
+            grasp_depth: 0.02,
+            gripper_width: rummage_robot::sda10f::GRIPPER_USABLE_WIDTH,
+            support_clearance: 0.02,
+            place_clearance: 0.002,
+            hover_height: 0.15,
+            cartesian_step: 0.01,
+            cartesian_max_joint_jump: 0.2,
+            out_of_view_position: [0.60, -0.50, 1.30],
+            retrieve_position: [0.55, -0.55, 1.25],
+            ik_attempts: 6,
+            ik_iterations: 150,
+            rrt: RrtConfig::default(),
+            velocity_scale: 0.5,
+            fallback_velocity: 1.0,
+            report_on_pick: false,
+            verify: true,
+        }
+    }
+}
+
+impl PlannerConfig {
+    /// The default configuration plus the simulator's shelf walls (left,
+    /// right, back, 0.02 m thick, 0.30 m tall) and ceiling.
+    pub fn with_shelf() -> Self {
+        let mut c = PlannerConfig::default();
+        let (t, z0, h) = (0.02, 0.90, 0.30);
+        let wall = |name: &str, center: [f64; 3], size: [f64; 3]| StaticBox {
+            name: name.into(),
+            center,
+            size,
+        };
+        c.static_boxes.extend([
+            wall(
+                "left_wall",
+                [0.87, 0.35 + t / 2.0, z0 + h / 2.0],
+                [0.44, t, h],
+            ),
+            wall(
+                "right_wall",
+                [0.87, -0.35 - t / 2.0, z0 + h / 2.0],
+                [0.44, t, h],
+            ),
+            wall(
+                "back_wall",
+                [1.07 + t / 2.0, 0.0, z0 + h / 2.0],
+                [t, 0.74, h],
+            ),
+            wall(
+                "ceiling",
+                [0.87, 0.0, z0 + h + 0.1 + t / 2.0],
+                [0.44, 0.74, t],
+            ),
+        ]);
+        c
+    }
+}

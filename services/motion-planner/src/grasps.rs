@@ -1,0 +1,273 @@
+//! Geometric parallel-jaw grasps of boxes and upright cylinders.
+//!
+//! Tool frame convention (robot crate): z = approach direction, y = finger
+//! closing direction, origin = grasp centre.
+//!
+//! - **Top-down** grasps: approach along the object's −z; the closing
+//!   direction turns in `top_grasp_steps` yaw steps over π (parallel jaws
+//!   are symmetric) measured from the object's x axis; a step is kept when
+//!   the object's width along the closing direction fits the usable gripper
+//!   width. The grasp centre lies `grasp_depth` below the top face (at most
+//!   half the height).
+//! - **Side** grasps: horizontal approach directions in `side_grasp_steps`
+//!   steps over 2π (direction φ points from the gripper towards the object,
+//!   in the object's frame); kept when the width along the closing direction
+//!   (ẑ × approach) fits; at `grasp_heights` heights spread evenly over the
+//!   object's height (highest first). The grasp centre lies `grasp_depth`
+//!   past the approached face (at most the half extent).
+//! - Each grasp has a pre-grasp `pre_grasp_offset` back along the approach
+//!   and a lift `lift_height` straight up (world z).
+//!
+//! Order: top-down grasps by yaw step, then side grasps by height (highest
+//! first) and direction step. It depends only on the shape, pose and
+//! resolution.
+
+use crate::config::PlannerConfig;
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use rummage_geom::Shape;
+use rummage_msgs::motion::PlanResolution;
+use std::f64::consts::PI;
+
+/// Kind of grasp.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GraspKind {
+    /// Approach from above.
+    TopDown,
+    /// Horizontal approach.
+    Side,
+}
+
+/// One candidate grasp, in world poses of the tool frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Grasp {
+    /// Position in the enumeration.
+    pub index: u32,
+    /// Top-down or side.
+    pub kind: GraspKind,
+    /// Tool pose at the grasp.
+    pub grasp: Isometry3<f64>,
+    /// Tool pose at the pre-grasp (back along the approach).
+    pub pre_grasp: Isometry3<f64>,
+    /// Tool pose after the lift (straight up).
+    pub lift: Isometry3<f64>,
+    /// Pose of the object in the tool frame while held.
+    pub tool_to_object: Isometry3<f64>,
+    /// Object width between the fingers (m).
+    pub width: f64,
+}
+
+/// Geometry settings of grasp enumeration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GraspGeometry {
+    /// Usable finger opening (m).
+    pub gripper_width: f64,
+    /// Depth of the grasp centre past the approached face (m).
+    pub grasp_depth: f64,
+    /// Pre-grasp offset (m).
+    pub pre_grasp_offset: f64,
+    /// Lift height (m).
+    pub lift_height: f64,
+}
+
+impl GraspGeometry {
+    /// The geometry of a planner configuration.
+    pub fn from_config(c: &PlannerConfig) -> Self {
+        GraspGeometry {
+            gripper_width: c.gripper_width,
+            grasp_depth: c.grasp_depth,
+            pre_grasp_offset: c.pre_grasp_offset,
+            lift_height: c.lift_height,
+        }
+    }
+}
+
+/// Tool orientation with z = `approach` and y = `closing` (orthonormalised).
+pub fn tool_frame(approach: Vector3<f64>, closing: Vector3<f64>) -> UnitQuaternion<f64> {
+    let z = approach.normalize();
+    let y = (closing - z * z.dot(&closing)).normalize();
+    let x = y.cross(&z);
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(
+        &[x, y, z],
+    )))
+}
+
+/// Width of the shape along the horizontal local unit direction `d`.
+fn width_along(shape: &Shape, d: &Vector3<f64>) -> f64 {
+    match *shape {
+        Shape::Box { size } => d.x.abs() * size[0] + d.y.abs() * size[1],
+        Shape::Cylinder { radius, .. } => 2.0 * radius,
+    }
+}
+
+/// Enumerates the grasps of `shape` at `pose` (see the module docs).
+pub fn enumerate_grasps(
+    shape: &Shape,
+    pose: &Isometry3<f64>,
+    res: &PlanResolution,
+    geo: &GraspGeometry,
+) -> Vec<Grasp> {
+    let mut out = Vec::new();
+    let h = shape.height();
+    let up_world = Vector3::z();
+    let mut push =
+        |kind, local_pos: Vector3<f64>, approach: Vector3<f64>, closing: Vector3<f64>, width| {
+            let rot = pose.rotation * tool_frame(approach, closing);
+            let pos = pose * nalgebra::Point3::from(local_pos);
+            let grasp = Isometry3::from_parts(Translation3::from(pos.coords), rot);
+            let a_world = rot * Vector3::z();
+            let pre_grasp = Isometry3::from_parts(
+                Translation3::from(pos.coords - a_world * geo.pre_grasp_offset),
+                rot,
+            );
+            let lift = Isometry3::from_parts(
+                Translation3::from(pos.coords + up_world * geo.lift_height),
+                rot,
+            );
+            out.push(Grasp {
+                index: out.len() as u32,
+                kind,
+                grasp,
+                pre_grasp,
+                lift,
+                tool_to_object: grasp.inverse() * pose,
+                width,
+            });
+        };
+    let top_steps = res.top_grasp_steps.min(3600);
+    for k in 0..top_steps {
+        let yaw = PI * k as f64 / top_steps as f64;
+        let c = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+        let w = width_along(shape, &c);
+        if w > geo.gripper_width {
+            continue;
+        }
+        let depth = geo.grasp_depth.min(h * 0.5);
+        push(
+            GraspKind::TopDown,
+            Vector3::new(0.0, 0.0, h * 0.5 - depth),
+            -Vector3::z(),
+            c,
+            w,
+        );
+    }
+    let side_steps = res.side_grasp_steps.min(3600);
+    let heights = res.grasp_heights.clamp(1, 64);
+    for j in (0..heights).rev() {
+        let z = -h * 0.5 + h * (j + 1) as f64 / (heights + 1) as f64;
+        for k in 0..side_steps {
+            let phi = 2.0 * PI * k as f64 / side_steps as f64;
+            let d = Vector3::new(phi.cos(), phi.sin(), 0.0);
+            let c = Vector3::z().cross(&d);
+            let w = width_along(shape, &c);
+            if w > geo.gripper_width {
+                continue;
+            }
+            let e = 0.5 * width_along(shape, &d);
+            let back = e - geo.grasp_depth.min(e);
+            push(
+                GraspKind::Side,
+                d * -back + Vector3::new(0.0, 0.0, z),
+                d,
+                c,
+                w,
+            );
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn geo() -> GraspGeometry {
+        GraspGeometry::from_config(&PlannerConfig::default())
+    }
+
+    fn res(top: u32, side: u32, heights: u32) -> PlanResolution {
+        PlanResolution {
+            top_grasp_steps: top,
+            side_grasp_steps: side,
+            grasp_heights: heights,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn counts_per_resolution() {
+        let cube = Shape::Box {
+            size: [0.03, 0.03, 0.08],
+        };
+        let p = Isometry3::translation(0.9, 0.0, 0.94);
+        // A 3 cm cube fits at every yaw (diagonal 4.24 cm < 4.4 cm).
+        assert_eq!(
+            enumerate_grasps(&cube, &p, &res(4, 8, 2), &geo()).len(),
+            4 + 16
+        );
+        assert_eq!(
+            enumerate_grasps(&cube, &p, &res(8, 16, 3), &geo()).len(),
+            8 + 48
+        );
+        // A wall 3 × 15 cm: closing only across the thin side.
+        let wall = Shape::Box {
+            size: [0.03, 0.15, 0.15],
+        };
+        let g = enumerate_grasps(&wall, &p, &res(4, 8, 2), &geo());
+        let top = g.iter().filter(|g| g.kind == GraspKind::TopDown).count();
+        assert_eq!(top, 1);
+        // Side: approach along ±y (closing along x): 2 directions × 2 heights.
+        assert_eq!(g.len() - top, 4);
+        // Too wide: nothing.
+        let big = Shape::Box {
+            size: [0.06, 0.06, 0.1],
+        };
+        assert!(enumerate_grasps(&big, &p, &res(4, 8, 2), &geo()).is_empty());
+        let cyl = Shape::Cylinder {
+            radius: 0.015,
+            height: 0.12,
+        };
+        assert_eq!(enumerate_grasps(&cyl, &p, &res(4, 8, 2), &geo()).len(), 20);
+    }
+
+    #[test]
+    fn geometry_of_grasps() {
+        let cube = Shape::Box {
+            size: [0.03, 0.04, 0.08],
+        };
+        let pose = Isometry3::from_parts(
+            Translation3::new(0.9, 0.1, 0.94),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3),
+        );
+        let geo = geo();
+        let gs = enumerate_grasps(&cube, &pose, &res(4, 8, 2), &geo);
+        for (i, g) in gs.iter().enumerate() {
+            assert_eq!(g.index as usize, i);
+            let a = g.grasp.rotation * Vector3::z();
+            // Pre-grasp 2 cm back along the approach, same orientation.
+            let d = g.grasp.translation.vector - g.pre_grasp.translation.vector;
+            assert!((d - a * 0.02).norm() < 1e-12);
+            // Lift straight up.
+            let l = g.lift.translation.vector - g.grasp.translation.vector;
+            assert!((l - Vector3::z() * geo.lift_height).norm() < 1e-12);
+            // Width along the closing axis fits and matches the shape.
+            assert!(g.width <= geo.gripper_width + 1e-12);
+            // The object pose is recovered from the grasp.
+            let back = g.grasp * g.tool_to_object;
+            assert!((back.translation.vector - pose.translation.vector).norm() < 1e-12);
+            // The grasp centre is inside the object.
+            assert!(cube.contains_world(&pose, &g.grasp.translation.vector.into()));
+            match g.kind {
+                GraspKind::TopDown => {
+                    assert!((a + Vector3::z()).norm() < 1e-9);
+                    let top = pose.translation.z + 0.04;
+                    assert!((g.grasp.translation.z - (top - 0.02)).abs() < 1e-9);
+                }
+                GraspKind::Side => assert!(a.z.abs() < 1e-12),
+            }
+        }
+        // Side grasps: 8 directions, closing along x (3 cm) for approaches along
+        // ±y, along y (4 cm) for approaches along ±x; diagonals are too wide.
+        let side: Vec<_> = gs.iter().filter(|g| g.kind == GraspKind::Side).collect();
+        assert_eq!(side.len(), 8);
+    }
+}

@@ -1,0 +1,1086 @@
+//! The planner: answers a [`PlanRequest`] against a [`PlanningScene`].
+//!
+//! Plan kinds:
+//! - `GraspCheck`: enumerate grasps, solve IK, report blockers; always
+//!   `Planned` with an empty trajectory and the report (no path).
+//! - `Pick`: grasps in enumeration order; the first with a collision-free
+//!   IK solution at grasp and pre-grasp, a free straight approach and lift
+//!   and a transit path wins: start → pre-grasp → grasp (Attach) → lift.
+//! - `Place`: candidates in order; the first whose placed volume is free,
+//!   with IK at place and pre-place, a free descent, a free retreat and a
+//!   transit path wins: start → pre-place → place (Detach) → pre-place.
+//! - `MoveOutOfView`, `Home`, `Retrieve` (pick, then carry to
+//!   [`PlannerConfig::retrieve_position`]).
+//!
+//! Every trajectory is verified by [`crate::verify::verify_motion`] before
+//! it is returned (unless [`PlannerConfig::verify`] is off). Deterministic:
+//! the random streams derive from [`PlanRequest::seed`] only (a planning
+//! budget that runs out can cut a search short, which is the one source of
+//! timing dependence).
+
+use crate::cartesian::straight_line;
+use crate::config::PlannerConfig;
+use crate::grasps::{enumerate_grasps, tool_frame, Grasp, GraspGeometry};
+use crate::rrt::{rrt_connect, RrtStats};
+use crate::scene::{Blocker, PlanningScene, SceneObject};
+use crate::shortcut::shortcut;
+use crate::timing::time_parameterize;
+use crate::verify::{verify_motion, HeldSpec, PlannedMotion, SegmentMode};
+use nalgebra::{Isometry3, Translation3, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rummage_geom::Pose;
+use rummage_msgs::motion::{
+    BlockCount, GraspReport, PlanFailure, PlanGoal, PlanOutcome, PlanRequest, PlanSuccess,
+};
+use rummage_msgs::robot::{GripperAction, GripperEvent, JointTrajectory};
+use rummage_msgs::ObjectId;
+use rummage_robot::collision::{CheckOptions, ExemptScope, Exemption};
+use rummage_robot::environment::{EnvObject, Environment, HeldObject};
+use rummage_robot::{CollisionConfig, CollisionModel, IkConfig, IkTarget, RobotModel};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Budget used when a request gives 0 ms (the paper's MoveIt budget).
+pub const DEFAULT_BUDGET_MS: u32 = 14_000;
+
+/// The default robot's collision model (builds the allowed-pair matrix:
+/// about a second; build it once and share it).
+pub fn default_collision_model() -> CollisionModel {
+    CollisionModel::new(RobotModel::default_sda10f(), CollisionConfig::default())
+}
+
+/// Counters and timings of one plan request.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct PlanStats {
+    /// IK solves (grasp poses, goals and Cartesian waypoints).
+    pub ik_calls: u64,
+    /// Time in IK (s).
+    pub ik_s: f64,
+    /// Grasp-pose IK solves (full multi-seed solves).
+    pub grasp_ik_calls: u64,
+    /// Fast configuration checks.
+    pub config_checks: u64,
+    /// Fast motion checks.
+    pub motion_checks: u64,
+    /// RRT-Connect extensions.
+    pub rrt_iterations: u64,
+    /// Grasps evaluated.
+    pub grasps_evaluated: u64,
+    /// Time in the final exact verification (s).
+    pub verify_s: f64,
+    /// Segments verified.
+    pub verify_segments: u64,
+    /// Wall time of the whole request (s).
+    pub total_s: f64,
+}
+
+/// A motion planner for one robot and configuration (cheap to share:
+/// the collision model is behind an `Arc`).
+#[derive(Clone, Debug)]
+pub struct Planner {
+    cm: Arc<CollisionModel>,
+    cfg: PlannerConfig,
+    joint_names: Vec<String>,
+}
+
+/// Evaluation of one grasp (lazily extended).
+#[derive(Clone, Debug, Default)]
+struct GraspEval {
+    q_grasp: Option<Vec<f64>>,
+    /// Pre-grasp → grasp joint waypoints.
+    approach: Option<Vec<Vec<f64>>>,
+    grasp_free: bool,
+    pre_free: bool,
+    approach_free: bool,
+}
+
+impl GraspEval {
+    fn with_ik(&self) -> bool {
+        self.approach.is_some()
+    }
+    fn feasible(&self) -> bool {
+        self.with_ik() && self.grasp_free && self.pre_free && self.approach_free
+    }
+}
+
+impl Planner {
+    /// A planner for the default SDA10F (builds its collision model).
+    pub fn new(cfg: PlannerConfig) -> Self {
+        Self::with_collision_model(Arc::new(default_collision_model()), cfg)
+    }
+
+    /// A planner sharing an existing collision model.
+    pub fn with_collision_model(cm: Arc<CollisionModel>, cfg: PlannerConfig) -> Self {
+        let joint_names = cm
+            .model()
+            .active_joint_names()
+            .into_iter()
+            .map(String::from)
+            .collect();
+        Planner {
+            cm,
+            cfg,
+            joint_names,
+        }
+    }
+
+    /// The collision model.
+    pub fn collision_model(&self) -> &Arc<CollisionModel> {
+        &self.cm
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PlannerConfig {
+        &self.cfg
+    }
+
+    /// Plans `req` against `scene` (versions are not checked: see
+    /// [`PlanningScene::check_versions`]).
+    pub fn plan(&self, scene: &PlanningScene, req: &PlanRequest) -> PlanOutcome {
+        self.plan_with_stats(scene, req).0
+    }
+
+    /// Plans and returns the request's counters.
+    pub fn plan_with_stats(
+        &self,
+        scene: &PlanningScene,
+        req: &PlanRequest,
+    ) -> (PlanOutcome, PlanStats) {
+        let t0 = Instant::now();
+        let budget = if req.budget_ms == 0 {
+            DEFAULT_BUDGET_MS
+        } else {
+            req.budget_ms
+        };
+        let mut ctx = Ctx {
+            p: self,
+            scene,
+            req,
+            rng: ChaCha8Rng::seed_from_u64(req.seed ^ 0x6D6F_7469_6F6E),
+            stats: PlanStats::default(),
+            deadline: t0 + Duration::from_millis(budget as u64),
+            ik: IkConfig {
+                max_attempts: self.cfg.ik_attempts.max(1),
+                max_iterations: self.cfg.ik_iterations.max(1),
+                ..IkConfig::default()
+            },
+            geo: GraspGeometry::from_config(&self.cfg),
+        };
+        let out = match ctx.validate() {
+            Err(f) => Err(f),
+            Ok(held) => ctx.run(held),
+        };
+        ctx.stats.total_s = t0.elapsed().as_secs_f64();
+        let outcome = match out {
+            Ok(s) => PlanOutcome::Planned(s),
+            Err(f) => PlanOutcome::Failed(f),
+        };
+        (outcome, ctx.stats)
+    }
+}
+
+struct Ctx<'a> {
+    p: &'a Planner,
+    scene: &'a PlanningScene,
+    req: &'a PlanRequest,
+    rng: ChaCha8Rng,
+    stats: PlanStats,
+    deadline: Instant,
+    ik: IkConfig,
+    geo: GraspGeometry,
+}
+
+fn bad(reason: impl Into<String>) -> PlanFailure {
+    PlanFailure::BadRequest {
+        reason: reason.into(),
+    }
+}
+
+fn no_path(detail: impl Into<String>) -> PlanFailure {
+    PlanFailure::NoPath {
+        detail: detail.into(),
+    }
+}
+
+/// Fast conservative motion check, split so that no joint moves more than
+/// `max_step` between checked pieces when that is finer than the model's.
+fn motion_free(
+    cm: &CollisionModel,
+    env: &Environment,
+    a: &[f64],
+    b: &[f64],
+    o: &CheckOptions,
+    max_step: f64,
+    stats: &mut PlanStats,
+) -> bool {
+    let dmax = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (y - x).abs())
+        .fold(0.0, f64::max);
+    let model_step = cm.config().motion.max_joint_step;
+    let pieces = if max_step < model_step {
+        ((dmax / max_step).ceil() as usize).max(1)
+    } else {
+        1
+    };
+    if pieces == 1 {
+        stats.motion_checks += 1;
+        return cm.check_motion(env, a, b, o).is_free();
+    }
+    let mut prev = a.to_vec();
+    let mut next = a.to_vec();
+    for k in 1..=pieces {
+        let t = k as f64 / pieces as f64;
+        for i in 0..a.len() {
+            next[i] = a[i] + (b[i] - a[i]) * t;
+        }
+        stats.motion_checks += 1;
+        if !cm.check_motion(env, &prev, &next, o).is_free() {
+            return false;
+        }
+        std::mem::swap(&mut prev, &mut next);
+    }
+    true
+}
+
+impl<'a> Ctx<'a> {
+    fn cm(&self) -> &'a CollisionModel {
+        &self.p.cm
+    }
+
+    fn model(&self) -> &'a RobotModel {
+        self.p.cm.model()
+    }
+
+    /// Checks the request; returns the held object.
+    fn validate(&self) -> Result<Option<HeldSpec>, PlanFailure> {
+        let m = self.model();
+        let r = &self.req;
+        if r.start.len() != m.dof() {
+            return Err(bad(format!(
+                "start has {} joint values, the robot has {}",
+                r.start.len(),
+                m.dof()
+            )));
+        }
+        if r.start.iter().any(|v| !v.is_finite()) {
+            return Err(bad("start has a non-finite joint value"));
+        }
+        if !m.within_limits(&r.start, 1e-6) {
+            return Err(bad(format!(
+                "start {:?} is outside the joint limits",
+                r.start
+            )));
+        }
+        let res = &r.resolution;
+        if !(res.max_joint_step_rad.is_finite() && res.max_joint_step_rad > 0.0) {
+            return Err(bad(
+                "resolution.max_joint_step_rad must be finite and positive",
+            ));
+        }
+        if res.top_grasp_steps > 720 || res.side_grasp_steps > 720 || res.grasp_heights > 64 {
+            return Err(bad(
+                "resolution too fine (at most 720 yaw or direction steps, 64 heights)",
+            ));
+        }
+        let Some(h) = &r.held else {
+            return Ok(None);
+        };
+        if !h.tool_to_object.is_valid() {
+            return Err(bad("held.tool_to_object is not a valid pose"));
+        }
+        let o = self
+            .scene
+            .object(h.object)
+            .ok_or(PlanFailure::UnknownObject { object: h.object })?;
+        Ok(Some(HeldSpec {
+            id: h.object,
+            shape: o.shape,
+            tool_to_object: h.tool_to_object.to_isometry(),
+        }))
+    }
+
+    fn run(&mut self, held: Option<HeldSpec>) -> Result<PlanSuccess, PlanFailure> {
+        let goal = self.req.goal.clone();
+        let require_held = |object: ObjectId| -> Result<HeldSpec, PlanFailure> {
+            match held {
+                Some(h) if h.id == object => Ok(h),
+                Some(h) => Err(bad(format!("{object} is not held (holding {})", h.id))),
+                None => Err(bad(format!("{object} is not held (the gripper is empty)"))),
+            }
+        };
+        match goal {
+            PlanGoal::GraspCheck { object } => {
+                let obj = self.object(object)?;
+                let grasps = self.grasps(&obj);
+                let mut evals = Vec::new();
+                let report = self.report(&obj, &grasps, &mut evals);
+                Ok(PlanSuccess {
+                    trajectory: JointTrajectory {
+                        joint_names: self.p.joint_names.clone(),
+                        ..Default::default()
+                    },
+                    grasp: None,
+                    placement_index: None,
+                    grasp_report: Some(report),
+                })
+            }
+            PlanGoal::Pick { object } => {
+                if let Some(h) = held {
+                    return Err(bad(format!("cannot pick {object} while holding {}", h.id)));
+                }
+                let (motion, t2o, report) = self.pick(object)?;
+                self.finish(held, motion, Some(t2o), None, report)
+            }
+            PlanGoal::Place { object, candidates } => {
+                let h = require_held(object)?;
+                if candidates.is_empty() {
+                    return Err(bad("place without candidates"));
+                }
+                let (motion, idx) = self.place(&h, &candidates)?;
+                self.finish(Some(h), motion, None, Some(idx), None)
+            }
+            PlanGoal::MoveOutOfView { object } => {
+                let h = require_held(object)?;
+                let pos = self.p.cfg.out_of_view_position;
+                let motion = self.carry(&self.req.start.clone(), &h, pos)?;
+                self.finish(Some(h), motion, None, None, None)
+            }
+            PlanGoal::Home => {
+                let start = self.req.start.clone();
+                let home = self.model().home().to_vec();
+                let opts = CheckOptions {
+                    held: held.map(|h| h.full()),
+                    ..Default::default()
+                };
+                let path = self.transit(&start, &home, &opts)?;
+                let mut motion = PlannedMotion::start_at(&start);
+                motion.extend(&path, SegmentMode::Transit);
+                self.finish(held, motion, None, None, None)
+            }
+            PlanGoal::Retrieve { object } => {
+                let pos = self.p.cfg.retrieve_position;
+                match held {
+                    Some(h) if h.id == object => {
+                        let motion = self.carry(&self.req.start.clone(), &h, pos)?;
+                        self.finish(Some(h), motion, None, None, None)
+                    }
+                    Some(h) => Err(bad(format!(
+                        "cannot retrieve {object} while holding {}",
+                        h.id
+                    ))),
+                    None => {
+                        let (mut motion, t2o, report) = self.pick(object)?;
+                        let obj = self.object(object)?;
+                        let h = HeldSpec {
+                            id: object,
+                            shape: obj.shape,
+                            tool_to_object: t2o,
+                        };
+                        let lift = motion.points.last().cloned().unwrap_or_default();
+                        let carry = self.carry(&lift, &h, pos)?;
+                        motion.extend(&carry.points, SegmentMode::Transit);
+                        self.finish(None, motion, Some(t2o), None, report)
+                    }
+                }
+            }
+        }
+    }
+
+    fn object(&self, id: ObjectId) -> Result<SceneObject, PlanFailure> {
+        self.scene
+            .object(id)
+            .cloned()
+            .ok_or(PlanFailure::UnknownObject { object: id })
+    }
+
+    fn grasps(&self, obj: &SceneObject) -> Vec<Grasp> {
+        enumerate_grasps(&obj.shape, &obj.pose, &self.req.resolution, &self.geo)
+    }
+
+    fn solve(&mut self, target: IkTarget, seed: &[f64]) -> Option<Vec<f64>> {
+        let t = Instant::now();
+        self.stats.ik_calls += 1;
+        self.stats.grasp_ik_calls += 1;
+        let r = self.model().solve_ik(&target, Some(seed), &self.ik).ok();
+        self.stats.ik_s += t.elapsed().as_secs_f64();
+        r.map(|s| s.q)
+    }
+
+    fn line(&mut self, q: &[f64], to: &Isometry3<f64>) -> Option<Vec<Vec<f64>>> {
+        let t = Instant::now();
+        let c = &self.p.cfg;
+        let r = straight_line(
+            self.model(),
+            q,
+            to,
+            c.cartesian_step,
+            c.cartesian_max_joint_jump,
+            &self.ik,
+            &mut self.stats.ik_calls,
+        );
+        self.stats.ik_s += t.elapsed().as_secs_f64();
+        r
+    }
+
+    fn config_free(&mut self, env: &Environment, q: &[f64], o: &CheckOptions) -> bool {
+        self.stats.config_checks += 1;
+        self.cm().check_config(env, q, o).is_free()
+    }
+
+    fn motion_free(&mut self, env: &Environment, a: &[f64], b: &[f64], o: &CheckOptions) -> bool {
+        motion_free(
+            self.cm(),
+            env,
+            a,
+            b,
+            o,
+            self.req.resolution.max_joint_step_rad,
+            &mut self.stats,
+        )
+    }
+
+    fn path_free(&mut self, env: &Environment, path: &[Vec<f64>], o: &CheckOptions) -> bool {
+        path.windows(2)
+            .all(|w| self.motion_free(env, &w[0], &w[1], o))
+    }
+
+    fn fingers(object: ObjectId) -> Vec<Exemption> {
+        vec![Exemption {
+            object: object.0,
+            scope: ExemptScope::Fingers,
+        }]
+    }
+
+    /// IK and quick checks of one grasp.
+    fn eval_grasp(&mut self, obj: &SceneObject, g: &Grasp) -> GraspEval {
+        self.stats.grasps_evaluated += 1;
+        let mut ev = GraspEval::default();
+        let start = self.req.start.clone();
+        let Some(qg) = self.solve(IkTarget::pose(g.grasp), &start) else {
+            return ev;
+        };
+        let Some(mut back) = self.line(&qg, &g.pre_grasp) else {
+            ev.q_grasp = Some(qg);
+            return ev;
+        };
+        back.reverse();
+        let env = self.scene.environment();
+        let grasp_opts = CheckOptions {
+            exemptions: Self::fingers(obj.id),
+            ..Default::default()
+        };
+        ev.grasp_free = self.config_free(env, &qg, &grasp_opts);
+        ev.pre_free = ev.grasp_free && self.config_free(env, &back[0], &CheckOptions::default());
+        if ev.pre_free {
+            let free = CheckOptions::default();
+            let n = back.len();
+            ev.approach_free = (0..n - 1).all(|k| {
+                let o = if k + 2 == n { &grasp_opts } else { &free };
+                self.motion_free(env, &back[k], &back[k + 1], o)
+            });
+        }
+        ev.q_grasp = Some(qg);
+        ev.approach = Some(back);
+        ev
+    }
+
+    /// The lift (robot, swept held volume, held object against the arm).
+    fn lift_free(
+        &mut self,
+        obj: &SceneObject,
+        held: &HeldSpec,
+        lift: &[Vec<f64>],
+        height: f64,
+    ) -> bool {
+        let env = self.scene.environment();
+        let cfg = &self.p.cfg;
+        if !is_upright(&obj.pose) {
+            let o = CheckOptions {
+                held: Some(held.trimmed(cfg.support_clearance)),
+                ..Default::default()
+            };
+            return self.path_free(env, lift, &o);
+        }
+        let (shape, pose) = extruded(&obj.shape, &obj.pose, height);
+        if self
+            .scene
+            .volume_blocked(&shape, &pose, cfg.support_clearance, obj.id)
+            .is_some()
+        {
+            return false;
+        }
+        let robot = CheckOptions {
+            exemptions: vec![Exemption {
+                object: obj.id.0,
+                scope: ExemptScope::Gripper,
+            }],
+            ..Default::default()
+        };
+        let links = CheckOptions {
+            held: Some(held.full()),
+            ..Default::default()
+        };
+        self.config_free(&Environment::new(), &lift[0], &links) && self.path_free(env, lift, &robot)
+    }
+
+    /// The place descent (robot, swept held volume, held object against the arm).
+    fn descent_free(
+        &mut self,
+        h: &HeldSpec,
+        obj_pose: &Isometry3<f64>,
+        descent: &[Vec<f64>],
+        height: f64,
+    ) -> bool {
+        let env = self.scene.environment();
+        let cfg = &self.p.cfg;
+        if !is_upright(obj_pose) {
+            let o = CheckOptions {
+                held: Some(h.trimmed(cfg.support_clearance)),
+                ..Default::default()
+            };
+            return self
+                .scene
+                .volume_blocked(&h.shape, obj_pose, cfg.place_clearance, h.id)
+                .is_none()
+                && self.path_free(env, descent, &o);
+        }
+        let (shape, pose) = extruded(&h.shape, obj_pose, height);
+        if self
+            .scene
+            .volume_blocked(&shape, &pose, cfg.place_clearance, h.id)
+            .is_some()
+        {
+            return false;
+        }
+        // The held object's scene record is stale: ignore it for the arm.
+        let robot = CheckOptions {
+            exemptions: vec![Exemption {
+                object: h.id.0,
+                scope: ExemptScope::All,
+            }],
+            ..Default::default()
+        };
+        let links = CheckOptions {
+            held: Some(h.full()),
+            ..Default::default()
+        };
+        let last = descent.len() - 1;
+        self.config_free(&Environment::new(), &descent[last], &links)
+            && self.path_free(env, descent, &robot)
+    }
+
+    /// Approach, lift and transit of a feasible grasp.
+    fn complete_pick(
+        &mut self,
+        obj: &SceneObject,
+        g: &Grasp,
+        ev: &GraspEval,
+    ) -> Result<(PlannedMotion, Isometry3<f64>), String> {
+        let env = self.scene.environment();
+        let approach = ev.approach.clone().ok_or("no approach")?;
+        let qg = ev.q_grasp.clone().ok_or("no grasp configuration")?;
+        let free = CheckOptions::default();
+        let tool = self.model().tool_pose(&qg);
+        let t2o = tool.inverse() * obj.pose;
+        let held = HeldSpec {
+            id: obj.id,
+            shape: obj.shape,
+            tool_to_object: t2o,
+        };
+        // Lift straight up; higher when the held object's sphere cover does
+        // not clear the neighbours at the usual height (the vertical sweep is
+        // checked exactly, the next transit uses the cover).
+        let full = CheckOptions {
+            held: Some(held.full()),
+            ..Default::default()
+        };
+        let mut lifted = None;
+        for extra in [0.0, self.p.cfg.hover_height] {
+            let height = self.p.cfg.lift_height + extra;
+            let lift_pose = Isometry3::from_parts(
+                Translation3::from(tool.translation.vector + Vector3::z() * height),
+                tool.rotation,
+            );
+            let Some(lift) = self.line(&qg, &lift_pose) else {
+                continue;
+            };
+            if self.lift_free(obj, &held, &lift, height)
+                && self.config_free(env, &lift[lift.len() - 1], &full)
+            {
+                lifted = Some(lift);
+                break;
+            }
+        }
+        let lift = lifted.ok_or_else(|| format!("grasp {}: no free lift", g.index))?;
+        let start = self.req.start.clone();
+        let transit = self
+            .transit(&start, &approach[0], &free)
+            .map_err(|f| format!("grasp {}: {f:?}", g.index))?;
+        let mut m = PlannedMotion::start_at(&start);
+        m.extend(&transit, SegmentMode::Transit);
+        m.extend_with_last(
+            &approach,
+            SegmentMode::Approach {
+                object: obj.id,
+                to_grasp: false,
+            },
+            SegmentMode::Approach {
+                object: obj.id,
+                to_grasp: true,
+            },
+        );
+        m.events.push(GripperEvent {
+            at_point: m.last_index(),
+            action: GripperAction::Attach {
+                object: obj.id,
+                tool_to_object: Pose::from_isometry(&t2o),
+            },
+        });
+        m.extend(&lift, SegmentMode::Support);
+        Ok((m, t2o))
+    }
+
+    #[allow(clippy::type_complexity)]
+    fn pick(
+        &mut self,
+        object: ObjectId,
+    ) -> Result<(PlannedMotion, Isometry3<f64>, Option<GraspReport>), PlanFailure> {
+        let obj = self.object(object)?;
+        let grasps = self.grasps(&obj);
+        if grasps.is_empty() {
+            return Err(PlanFailure::NoIk {
+                detail: format!(
+                    "no grasp of {object} fits the gripper width {:.3} m",
+                    self.p.cfg.gripper_width
+                ),
+            });
+        }
+        let mut evals = Vec::with_capacity(grasps.len());
+        let mut last_failure = String::new();
+        for g in &grasps {
+            let ev = self.eval_grasp(&obj, g);
+            if ev.feasible() {
+                match self.complete_pick(&obj, g, &ev) {
+                    Ok((m, t2o)) => {
+                        evals.push(ev);
+                        let report = if self.p.cfg.report_on_pick {
+                            Some(self.report(&obj, &grasps, &mut evals))
+                        } else {
+                            None
+                        };
+                        return Ok((m, t2o, report));
+                    }
+                    Err(e) => last_failure = e,
+                }
+            }
+            evals.push(ev);
+            if Instant::now() >= self.deadline {
+                break;
+            }
+        }
+        let report = self.report(&obj, &grasps, &mut evals);
+        if report.with_ik == 0 {
+            Err(PlanFailure::NoIk {
+                detail: format!(
+                    "none of the {} grasps of {object} has an IK solution",
+                    report.total
+                ),
+            })
+        } else if report.feasible == 0 {
+            Err(PlanFailure::AllGraspsInCollision { report })
+        } else {
+            Err(no_path(format!(
+                "{} feasible grasps of {object}, none with a free approach, lift and path (last: {last_failure})",
+                report.feasible
+            )))
+        }
+    }
+
+    /// The grasp report (evaluates the grasps `evals` lacks).
+    fn report(
+        &mut self,
+        obj: &SceneObject,
+        grasps: &[Grasp],
+        evals: &mut Vec<GraspEval>,
+    ) -> GraspReport {
+        while evals.len() < grasps.len() {
+            let g = grasps[evals.len()].clone();
+            let ev = self.eval_grasp(obj, &g);
+            evals.push(ev);
+        }
+        let env = self.scene.environment();
+        let mut rep = GraspReport {
+            object: obj.id,
+            total: grasps.len() as u32,
+            with_ik: 0,
+            feasible: 0,
+            blocked_by: Vec::new(),
+            blocked_by_environment: 0,
+        };
+        let mut counts: BTreeMap<ObjectId, u32> = BTreeMap::new();
+        for ev in evals.iter() {
+            let (Some(qg), Some(app)) = (&ev.q_grasp, &ev.approach) else {
+                continue;
+            };
+            rep.with_ik += 1;
+            if ev.feasible() {
+                rep.feasible += 1;
+                continue;
+            }
+            let mut blockers: Vec<ObjectId> = Vec::new();
+            let all = CheckOptions {
+                all_contacts: true,
+                ..Default::default()
+            };
+            let grasp_all = CheckOptions {
+                exemptions: Self::fingers(obj.id),
+                ..all.clone()
+            };
+            self.stats.config_checks += 2;
+            let r1 = self.cm().check_config(env, qg, &grasp_all);
+            let r2 = self.cm().check_config(env, &app[0], &all);
+            let mut rest = Vec::new();
+            if r1.is_free() && r2.is_free() {
+                // Blocked along the approach only.
+                for (k, q) in app.iter().enumerate().skip(1) {
+                    let o = if k + 1 == app.len() { &grasp_all } else { &all };
+                    self.stats.config_checks += 1;
+                    rest.extend(self.cm().check_config(env, q, o).contacts);
+                }
+            }
+            for c in r1.contacts.iter().chain(&r2.contacts).chain(&rest) {
+                if let Blocker::Object(id) = self.scene.attribute(c) {
+                    if id != obj.id && !blockers.contains(&id) {
+                        blockers.push(id);
+                    }
+                }
+            }
+            if blockers.is_empty() {
+                rep.blocked_by_environment += 1;
+            }
+            for b in blockers {
+                *counts.entry(b).or_default() += 1;
+            }
+        }
+        rep.blocked_by = counts
+            .into_iter()
+            .map(|(object, grasps)| BlockCount { object, grasps })
+            .collect();
+        rep
+    }
+
+    /// Transit path (RRT-Connect + shortcutting), start and goal included.
+    fn transit(
+        &mut self,
+        start: &[f64],
+        goal: &[f64],
+        opts: &CheckOptions,
+    ) -> Result<Vec<Vec<f64>>, PlanFailure> {
+        let env = self.scene.environment();
+        if !self.config_free(env, start, opts) {
+            let r = self.cm().check_config(env, start, opts);
+            return Err(no_path(format!(
+                "start configuration in collision: {}",
+                r.describe(self.model()).join("; ")
+            )));
+        }
+        if !self.config_free(env, goal, opts) {
+            return Err(no_path("goal configuration in collision"));
+        }
+        if self.motion_free(env, start, goal, opts) {
+            return Ok(vec![start.to_vec(), goal.to_vec()]);
+        }
+        // Hover waypoints: the tool raised above the goal and above the start.
+        let mut hovers = Vec::new();
+        for q in [goal, start] {
+            let t = self.model().tool_pose(q);
+            let up = Isometry3::translation(0.0, 0.0, self.p.cfg.hover_height) * t;
+            let ik = IkConfig {
+                max_attempts: 1,
+                ..self.ik.clone()
+            };
+            self.stats.ik_calls += 1;
+            let tt = Instant::now();
+            let sol = self
+                .model()
+                .solve_ik(&IkTarget::pose(up), Some(q), &ik)
+                .ok();
+            self.stats.ik_s += tt.elapsed().as_secs_f64();
+            if let Some(sol) = sol {
+                if self.config_free(env, &sol.q, opts) {
+                    hovers.push(sol.q);
+                }
+            }
+        }
+        let mut candidates: Vec<Vec<Vec<f64>>> = hovers
+            .iter()
+            .map(|h| vec![start.to_vec(), h.clone(), goal.to_vec()])
+            .collect();
+        if hovers.len() == 2 {
+            candidates.push(vec![
+                start.to_vec(),
+                hovers[1].clone(),
+                hovers[0].clone(),
+                goal.to_vec(),
+            ]);
+        }
+        for c in candidates {
+            if self.path_free(env, &c, opts) {
+                return Ok(c);
+            }
+        }
+        let cm = self.cm();
+        let model = self.model();
+        let step = self.req.resolution.max_joint_step_rad;
+        let rrt = self.p.cfg.rrt.clone();
+        for _ in 0..rrt.attempts.max(1) {
+            let mut st = RrtStats::default();
+            let stats = &mut self.stats;
+            let found = rrt_connect(
+                start,
+                goal,
+                model.lower_limits(),
+                model.upper_limits(),
+                &rrt,
+                &mut self.rng,
+                Some(self.deadline),
+                &mut st,
+                |a, b| motion_free(cm, env, a, b, opts, step, stats),
+            );
+            self.stats.rrt_iterations += st.iterations;
+            if let Some(path) = found {
+                let stats = &mut self.stats;
+                let path = shortcut(path, rrt.shortcut_iterations, &mut self.rng, |a, b| {
+                    motion_free(cm, env, a, b, opts, step, stats)
+                });
+                return Ok(path);
+            }
+            if Instant::now() >= self.deadline {
+                return Err(no_path("planning budget exhausted"));
+            }
+        }
+        Err(no_path(format!(
+            "RRT-Connect found no path in {} attempts of {} iterations",
+            rrt.attempts, rrt.max_iterations
+        )))
+    }
+
+    /// IK for a goal tool position keeping the start's tool rotation (the
+    /// held object keeps its orientation), else any top-down rotation.
+    fn goal_config(
+        &mut self,
+        from: &[f64],
+        pos: [f64; 3],
+        opts: &CheckOptions,
+    ) -> Result<Vec<f64>, PlanFailure> {
+        let rot = self.model().tool_pose(from).rotation;
+        let t = Translation3::new(pos[0], pos[1], pos[2]);
+        let env = self.scene.environment();
+        let targets = [
+            IkTarget::pose(Isometry3::from_parts(t, rot)),
+            IkTarget::free_z(Isometry3::from_parts(
+                t,
+                tool_frame(-Vector3::z(), Vector3::y()),
+            )),
+        ];
+        let mut any_ik = false;
+        for target in targets {
+            if let Some(q) = self.solve(target, from) {
+                any_ik = true;
+                if self.config_free(env, &q, opts) {
+                    return Ok(q);
+                }
+            }
+        }
+        if any_ik {
+            Err(no_path(format!(
+                "goal tool position {pos:?} is in collision"
+            )))
+        } else {
+            Err(PlanFailure::NoIk {
+                detail: format!("no IK solution for the tool at {pos:?}"),
+            })
+        }
+    }
+
+    /// Carry the held object from `from` to a tool position.
+    fn carry(
+        &mut self,
+        from: &[f64],
+        h: &HeldSpec,
+        pos: [f64; 3],
+    ) -> Result<PlannedMotion, PlanFailure> {
+        let opts = CheckOptions {
+            held: Some(h.full()),
+            ..Default::default()
+        };
+        let goal = self.goal_config(from, pos, &opts)?;
+        let path = self.transit(from, &goal, &opts)?;
+        let mut m = PlannedMotion::start_at(from);
+        m.extend(&path, SegmentMode::Transit);
+        Ok(m)
+    }
+
+    fn place(
+        &mut self,
+        h: &HeldSpec,
+        candidates: &[Pose],
+    ) -> Result<(PlannedMotion, u32), PlanFailure> {
+        let start = self.req.start.clone();
+        let cfg = self.p.cfg.clone();
+        let held_full = CheckOptions {
+            held: Some(h.full()),
+            ..Default::default()
+        };
+        let mut tried = 0;
+        for (i, c) in candidates.iter().enumerate() {
+            if Instant::now() >= self.deadline {
+                break;
+            }
+            tried += 1;
+            if !c.is_valid() {
+                continue;
+            }
+            let obj_pose = c.to_isometry();
+            let tool = obj_pose * h.tool_to_object.inverse();
+            let Some(qp) = self.solve(IkTarget::pose(tool), &start) else {
+                tracing::debug!(candidate = i, "place: no IK");
+                continue;
+            };
+            // Descent from the pre-place (or from higher up, through the
+            // pre-place, when the held cover does not clear the neighbours).
+            let mut found = None;
+            for extra in [0.0, cfg.hover_height] {
+                let height = cfg.pre_place_offset + extra;
+                let pre = Isometry3::translation(0.0, 0.0, height) * tool;
+                let Some(mut d) = self.line(&qp, &pre) else {
+                    continue;
+                };
+                d.reverse();
+                if self.descent_free(h, &obj_pose, &d, height)
+                    && self.config_free(self.scene.environment(), &d[0], &held_full)
+                {
+                    found = Some(d);
+                    break;
+                }
+            }
+            let Some(descent) = found else {
+                tracing::debug!(candidate = i, "place: descent blocked");
+                continue;
+            };
+            // Retreat: the descent reversed, against the released object.
+            let placed = EnvObject {
+                id: h.id.0,
+                shape: h.shape,
+                pose: self.model().tool_pose(&qp) * h.tool_to_object,
+            };
+            let mut local = Environment::new();
+            local.add_object(placed);
+            let retreat_opts = CheckOptions {
+                exemptions: Self::fingers(h.id),
+                skip_self: true,
+                ..Default::default()
+            };
+            let retreat: Vec<Vec<f64>> = descent.iter().rev().cloned().collect();
+            if !self.path_free(&local, &retreat, &retreat_opts) {
+                tracing::debug!(candidate = i, "place: retreat blocked");
+                continue;
+            }
+            let transit = match self.transit(&start, &descent[0], &held_full) {
+                Ok(t) => t,
+                Err(e) => {
+                    tracing::debug!(candidate = i, "place: no transit: {e:?}");
+                    continue;
+                }
+            };
+            let mut m = PlannedMotion::start_at(&start);
+            m.extend(&transit, SegmentMode::Transit);
+            m.extend(&descent, SegmentMode::Support);
+            m.events.push(GripperEvent {
+                at_point: m.last_index(),
+                action: GripperAction::Detach { object: h.id },
+            });
+            m.extend(&retreat, SegmentMode::Retreat { object: h.id });
+            return Ok((m, i as u32));
+        }
+        Err(PlanFailure::PlacementInfeasible { tried })
+    }
+
+    /// Times, verifies and packages a motion.
+    fn finish(
+        &mut self,
+        held_at_start: Option<HeldSpec>,
+        motion: PlannedMotion,
+        grasp: Option<Isometry3<f64>>,
+        placement_index: Option<u32>,
+        grasp_report: Option<GraspReport>,
+    ) -> Result<PlanSuccess, PlanFailure> {
+        if self.p.cfg.verify {
+            let t = Instant::now();
+            let r = verify_motion(
+                self.cm(),
+                self.scene,
+                held_at_start,
+                &motion,
+                self.p.cfg.support_clearance,
+            );
+            self.stats.verify_s += t.elapsed().as_secs_f64();
+            match r {
+                Ok(s) => self.stats.verify_segments += s.segments,
+                Err(e) => return Err(no_path(format!("final exact check failed: {e}"))),
+            }
+        }
+        let mut trajectory = time_parameterize(
+            self.p.joint_names.clone(),
+            &motion.points,
+            self.model().velocity_limits(),
+            self.p.cfg.velocity_scale,
+            self.p.cfg.fallback_velocity,
+        );
+        trajectory.events = motion.events;
+        Ok(PlanSuccess {
+            trajectory,
+            grasp: grasp.map(|g| Pose::from_isometry(&g)),
+            placement_index,
+            grasp_report,
+        })
+    }
+}
+
+fn is_upright(pose: &Isometry3<f64>) -> bool {
+    (pose.rotation * Vector3::z()).z > 0.9999
+}
+
+/// The shape extruded `up` metres along its (vertical) z axis: the volume
+/// it sweeps in a straight vertical motion of `up` from `pose`.
+fn extruded(
+    shape: &rummage_geom::Shape,
+    pose: &Isometry3<f64>,
+    up: f64,
+) -> (rummage_geom::Shape, Isometry3<f64>) {
+    use rummage_geom::Shape;
+    let s = match *shape {
+        Shape::Box { size } => Shape::Box {
+            size: [size[0], size[1], size[2] + up],
+        },
+        Shape::Cylinder { radius, height } => Shape::Cylinder {
+            radius,
+            height: height + up,
+        },
+    };
+    (s, Isometry3::translation(0.0, 0.0, up * 0.5) * pose)
+}
+
+/// Convenience for callers holding a robot-crate held object.
+pub fn held_from_robot(h: &HeldObject) -> HeldSpec {
+    HeldSpec {
+        id: ObjectId(h.id),
+        shape: h.shape,
+        tool_to_object: h.tool_from_object,
+    }
+}

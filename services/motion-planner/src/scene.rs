@@ -1,0 +1,439 @@
+//! [`PlanningScene`]: the world as the planner knows it, built only from
+//! messages (model library, perceived objects, voxel map) and the static
+//! workspace boxes of the configuration.
+//!
+//! # Obstacle rules
+//! - Static boxes come from [`PlannerConfig::static_boxes`].
+//! - Every **recognised** object becomes an exact shape (its model at its
+//!   estimated pose), reported by id. Its voxels are *replaced* by that
+//!   shape: every `Occupied(id)` voxel of a recognised object, and every
+//!   other blocked voxel whose cube intersects a recognised object's shape
+//!   (the object's own rim, at most one voxel thick), is removed from the
+//!   voxel obstacles. The held or grasped object can then be exempted
+//!   exactly (the robot crate ignores the held object's record and the
+//!   fingers may touch the grasped one at the grasp), and other objects are
+//!   checked with their exact shapes instead of 1 cm blocks.
+//! - **Partially seen** objects stay voxels: their `Occupied` voxels and the
+//!   voxels containing their points are blocked and attributed to them.
+//! - Every other voxel that is not `Free` (`Occluded`, `Unknown`, occupied
+//!   by an object perception no longer reports) is blocked: the arm never
+//!   enters space not seen to be free. Space outside the map's grid is free.
+
+use crate::config::PlannerConfig;
+use nalgebra::{Isometry3, Point3, Vector3};
+use parry3d_f64::query::intersection_test;
+use parry3d_f64::shape::Cuboid;
+use rummage_geom::{GridSpec, Pose, Shape};
+use rummage_msgs::map::{MapError, VoxelMap, VoxelState};
+use rummage_msgs::motion::PlanFailure;
+use rummage_msgs::objects::{ModelLibrary, ObjectStatus, PerceivedObjects};
+use rummage_msgs::{ModelId, ObjectId};
+use rummage_robot::collision::{Contact, Obstacle};
+use rummage_robot::environment::{EnvObject, Environment, WorkspaceBox};
+
+/// Why a planning scene cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SceneError {
+    /// The voxel map is malformed.
+    #[error("voxel map: {0}")]
+    Map(#[from] MapError),
+    /// A static box has a bad size or centre.
+    #[error("static box `{name}`: size and centre must be finite, sizes positive")]
+    BadBox {
+        /// The box.
+        name: String,
+    },
+}
+
+/// A recognised object: its model's shape at its estimated pose.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneObject {
+    /// Perception's id.
+    pub id: ObjectId,
+    /// The recognised model.
+    pub model: ModelId,
+    /// The model's shape.
+    pub shape: Shape,
+    /// Estimated pose (world).
+    pub pose: Isometry3<f64>,
+}
+
+/// What a contact was attributed to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Blocker {
+    /// A known object (recognised or partially seen).
+    Object(ObjectId),
+    /// The workspace, unseen space, or the robot itself.
+    Environment,
+}
+
+/// The planner's world, built from messages.
+#[derive(Clone, Debug)]
+pub struct PlanningScene {
+    map_version: u64,
+    objects_version: u64,
+    objects: Vec<SceneObject>,
+    partial: Vec<ObjectId>,
+    unusable: Vec<ObjectId>,
+    box_names: Vec<String>,
+    grid: Option<GridSpec>,
+    /// Per voxel: the object it is attributed to (partially seen objects).
+    owner: Vec<Option<ObjectId>>,
+    blocked: Vec<bool>,
+    /// Summed-volume table of `blocked` ((nx+1)(ny+1)(nz+1)).
+    blocked_sum: Vec<u32>,
+    env: Environment,
+    env_voxels: Option<Environment>,
+}
+
+impl PlanningScene {
+    /// Builds the scene (see the module docs for the obstacle rules).
+    /// Recognised objects whose model is missing from the library, or whose
+    /// pose or shape is unusable, are treated as partially seen.
+    pub fn build(
+        library: &ModelLibrary,
+        objects: &PerceivedObjects,
+        map: Option<&VoxelMap>,
+        cfg: &PlannerConfig,
+    ) -> Result<PlanningScene, SceneError> {
+        let mut env = Environment::new();
+        let mut box_names = Vec::new();
+        for b in &cfg.static_boxes {
+            let ok = b.center.iter().all(|v| v.is_finite())
+                && b.size.iter().all(|v| v.is_finite() && *v > 0.0);
+            if !ok {
+                return Err(SceneError::BadBox {
+                    name: b.name.clone(),
+                });
+            }
+            let h = Vector3::from(b.size) * 0.5;
+            let c = Vector3::from(b.center);
+            env.add_box(WorkspaceBox::aabb((c - h).into(), (c + h).into()));
+            box_names.push(b.name.clone());
+        }
+        let mut recognised = Vec::new();
+        let mut partial = Vec::new();
+        let mut unusable = Vec::new();
+        for o in &objects.objects {
+            let model = o.model.and_then(|m| library.get(m));
+            match (o.status, model) {
+                (ObjectStatus::Recognised, Some(m))
+                    if o.pose.is_valid() && m.shape.validate().is_ok() =>
+                {
+                    recognised.push(SceneObject {
+                        id: o.id,
+                        model: m.id,
+                        shape: m.shape,
+                        pose: o.pose.to_isometry(),
+                    });
+                }
+                (ObjectStatus::Recognised, _) => {
+                    unusable.push(o.id);
+                    partial.push(o.id);
+                }
+                (ObjectStatus::PartiallySeen, _) => partial.push(o.id),
+            }
+        }
+        for o in &recognised {
+            env.add_object(EnvObject {
+                id: o.id.0,
+                shape: o.shape,
+                pose: o.pose,
+            });
+        }
+        let mut scene = PlanningScene {
+            map_version: map.map_or(0, |m| m.version),
+            objects_version: objects.version,
+            objects: recognised,
+            partial,
+            unusable,
+            box_names,
+            grid: None,
+            owner: Vec::new(),
+            blocked: Vec::new(),
+            blocked_sum: Vec::new(),
+            env,
+            env_voxels: None,
+        };
+        if let Some(map) = map {
+            scene.add_voxels(map, objects)?;
+        }
+        Ok(scene)
+    }
+
+    fn add_voxels(&mut self, map: &VoxelMap, objects: &PerceivedObjects) -> Result<(), SceneError> {
+        let states = map.expand()?;
+        let g = map.grid;
+        let mut recognised: Vec<u32> = self.objects.iter().map(|o| o.id.0).collect();
+        recognised.sort_unstable();
+        let is_rec = |id: ObjectId| recognised.binary_search(&id.0).is_ok();
+        let mut blocked = Vec::with_capacity(states.len());
+        let mut owner = vec![None; states.len()];
+        for (i, s) in states.iter().enumerate() {
+            let b = match *s {
+                VoxelState::Free => false,
+                VoxelState::Occupied(id) if is_rec(id) => false,
+                VoxelState::Occupied(id) => {
+                    owner[i] = Some(id);
+                    true
+                }
+                VoxelState::Unknown | VoxelState::Occluded { .. } => true,
+            };
+            blocked.push(b);
+        }
+        // Points of partially seen objects.
+        for o in &objects.objects {
+            if !self.partial.contains(&o.id) {
+                continue;
+            }
+            for p in &o.points {
+                let p = Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                if let Some(ijk) = g.locate(&p) {
+                    let i = g.linear(ijk);
+                    blocked[i] = true;
+                    owner[i] = Some(o.id);
+                }
+            }
+        }
+        // Recognised objects' rims: voxels whose cube meets the exact shape.
+        let cube = Cuboid::new(Vector3::repeat(g.resolution * 0.5));
+        for o in &self.objects {
+            let aabb = o.shape.world_aabb(&o.pose);
+            let Some((lo, hi)) = g.index_range(aabb.mins.into(), aabb.maxs.into()) else {
+                continue;
+            };
+            let (s, local) = o.shape.to_parry();
+            let sp = o.pose * local;
+            for k in lo[2]..hi[2] {
+                for j in lo[1]..hi[1] {
+                    for i in lo[0]..hi[0] {
+                        let idx = g.linear([i, j, k]);
+                        if !blocked[idx] {
+                            continue;
+                        }
+                        let c = g.center([i, j, k]);
+                        let cp = Isometry3::translation(c.x, c.y, c.z);
+                        if intersection_test(&sp, s.as_ref(), &cp, &cube).unwrap_or(false) {
+                            blocked[idx] = false;
+                            owner[idx] = None;
+                        }
+                    }
+                }
+            }
+        }
+        self.blocked_sum = summed_volume(&g, &blocked);
+        let mut vox_env = Environment::new();
+        vox_env.set_voxels(g, blocked.clone());
+        self.env.voxels = vox_env.voxels.clone();
+        self.env_voxels = Some(vox_env);
+        self.blocked = blocked;
+        self.owner = owner;
+        self.grid = Some(g);
+        Ok(())
+    }
+
+    /// Version of the voxel map the scene was built from (0 without a map).
+    pub fn map_version(&self) -> u64 {
+        self.map_version
+    }
+
+    /// Version of the perceived objects the scene was built from.
+    pub fn objects_version(&self) -> u64 {
+        self.objects_version
+    }
+
+    /// `Err(StaleMap)` unless the request names exactly this scene's map and
+    /// objects versions (for the service shell; [`crate::Planner::plan`] does
+    /// not check versions).
+    pub fn check_versions(
+        &self,
+        map_version: u64,
+        objects_version: u64,
+    ) -> Result<(), PlanFailure> {
+        if map_version != self.map_version {
+            return Err(PlanFailure::StaleMap {
+                requested: map_version,
+                latest: self.map_version,
+            });
+        }
+        if objects_version != self.objects_version {
+            return Err(PlanFailure::StaleMap {
+                requested: objects_version,
+                latest: self.objects_version,
+            });
+        }
+        Ok(())
+    }
+
+    /// Recognised objects.
+    pub fn objects(&self) -> &[SceneObject] {
+        &self.objects
+    }
+
+    /// The recognised object with this id.
+    pub fn object(&self, id: ObjectId) -> Option<&SceneObject> {
+        self.objects.iter().find(|o| o.id == id)
+    }
+
+    /// Partially seen objects (obstacles only, never grasped), including
+    /// recognised ones whose model or pose was unusable.
+    pub fn partial_objects(&self) -> &[ObjectId] {
+        &self.partial
+    }
+
+    /// Recognised objects that had to be treated as partially seen.
+    pub fn unusable_objects(&self) -> &[ObjectId] {
+        &self.unusable
+    }
+
+    /// Names of the static boxes (indexed like the environment's boxes).
+    pub fn box_names(&self) -> &[String] {
+        &self.box_names
+    }
+
+    /// The full collision environment (boxes, recognised objects, voxels).
+    pub fn environment(&self) -> &Environment {
+        &self.env
+    }
+
+    /// The voxel obstacles alone, if the scene has a map.
+    pub fn voxel_environment(&self) -> Option<&Environment> {
+        self.env_voxels.as_ref()
+    }
+
+    /// The map's grid, if any.
+    pub fn grid(&self) -> Option<&GridSpec> {
+        self.grid.as_ref()
+    }
+
+    /// Number of blocked voxels.
+    pub fn blocked_voxels(&self) -> usize {
+        self.blocked.iter().filter(|b| **b).count()
+    }
+
+    /// True when some blocked voxel lies in the world box `[min, max]`.
+    pub fn any_blocked_in(&self, min: [f64; 3], max: [f64; 3]) -> bool {
+        let Some(g) = &self.grid else {
+            return false;
+        };
+        let Some((lo, hi)) = g.index_range(min, max) else {
+            return false;
+        };
+        box_sum(g, &self.blocked_sum, lo, hi) > 0
+    }
+
+    /// What a contact is attributed to.
+    pub fn attribute(&self, c: &Contact) -> Blocker {
+        match c.obstacle {
+            Obstacle::Object(id) => Blocker::Object(ObjectId(id)),
+            Obstacle::Voxel(ijk) => match &self.grid {
+                Some(g) => self.owner[g.linear(ijk)].map_or(Blocker::Environment, Blocker::Object),
+                None => Blocker::Environment,
+            },
+            _ => Blocker::Environment,
+        }
+    }
+
+    /// Why the object `shape` at `pose` (raised by `clearance`) would
+    /// collide with the scene, ignoring object `ignore`; `None` when free.
+    /// Exact (parry) against boxes, recognised objects and blocked voxels.
+    pub fn volume_blocked(
+        &self,
+        shape: &Shape,
+        pose: &Isometry3<f64>,
+        clearance: f64,
+        ignore: ObjectId,
+    ) -> Option<String> {
+        let pose = Isometry3::translation(0.0, 0.0, clearance) * pose;
+        let (s, local) = shape.to_parry();
+        let sp = pose * local;
+        for (i, b) in self.env.boxes.iter().enumerate() {
+            if intersection_test(&sp, s.as_ref(), &b.pose, &Cuboid::new(b.half_extents))
+                .unwrap_or(true)
+            {
+                return Some(format!("static box `{}`", self.box_names[i]));
+            }
+        }
+        for o in &self.objects {
+            if o.id == ignore {
+                continue;
+            }
+            let (os, ol) = o.shape.to_parry();
+            if intersection_test(&sp, s.as_ref(), &(o.pose * ol), os.as_ref()).unwrap_or(true) {
+                return Some(format!("object {}", o.id));
+            }
+        }
+        let g = self.grid.as_ref()?;
+        let aabb = shape.world_aabb(&pose);
+        let (lo, hi) = g.index_range(aabb.mins.into(), aabb.maxs.into())?;
+        if box_sum(g, &self.blocked_sum, lo, hi) == 0 {
+            return None;
+        }
+        let cube = Cuboid::new(Vector3::repeat(g.resolution * 0.5));
+        for k in lo[2]..hi[2] {
+            for j in lo[1]..hi[1] {
+                for i in lo[0]..hi[0] {
+                    if !self.blocked[g.linear([i, j, k])] {
+                        continue;
+                    }
+                    let c = g.center([i, j, k]);
+                    if intersection_test(
+                        &sp,
+                        s.as_ref(),
+                        &Isometry3::translation(c.x, c.y, c.z),
+                        &cube,
+                    )
+                    .unwrap_or(true)
+                    {
+                        return Some(format!("unseen or occupied voxel [{i}, {j}, {k}]"));
+                    }
+                }
+            }
+        }
+        None
+    }
+
+    /// The pose message of a recognised object.
+    pub fn object_pose(&self, id: ObjectId) -> Option<Pose> {
+        self.object(id).map(|o| Pose::from_isometry(&o.pose))
+    }
+}
+
+fn summed_volume(g: &GridSpec, blocked: &[bool]) -> Vec<u32> {
+    let [nx, ny, nz] = g.dims.map(|d| d as usize);
+    let (sx, sy) = (nx + 1, ny + 1);
+    let mut s = vec![0u32; sx * sy * (nz + 1)];
+    let at = |i: usize, j: usize, k: usize| i + sx * (j + sy * k);
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                let v = blocked[i + nx * (j + ny * k)] as u32;
+                s[at(i + 1, j + 1, k + 1)] = v
+                    .wrapping_add(s[at(i, j + 1, k + 1)])
+                    .wrapping_add(s[at(i + 1, j, k + 1)])
+                    .wrapping_add(s[at(i + 1, j + 1, k)])
+                    .wrapping_sub(s[at(i, j, k + 1)])
+                    .wrapping_sub(s[at(i, j + 1, k)])
+                    .wrapping_sub(s[at(i + 1, j, k)])
+                    .wrapping_add(s[at(i, j, k)]);
+            }
+        }
+    }
+    s
+}
+
+/// Blocked voxels in the index box `[lo, hi)`.
+fn box_sum(g: &GridSpec, s: &[u32], lo: [u32; 3], hi: [u32; 3]) -> u32 {
+    let (sx, sy) = (g.dims[0] as usize + 1, g.dims[1] as usize + 1);
+    let at = |i: u32, j: u32, k: u32| i as usize + sx * (j as usize + sy * k as usize);
+    let [a, b, c] = lo;
+    let [d, e, f] = hi;
+    s[at(d, e, f)]
+        .wrapping_sub(s[at(a, e, f)])
+        .wrapping_sub(s[at(d, b, f)])
+        .wrapping_sub(s[at(d, e, c)])
+        .wrapping_add(s[at(a, b, f)])
+        .wrapping_add(s[at(a, e, c)])
+        .wrapping_add(s[at(d, b, c)])
+        .wrapping_sub(s[at(a, b, c)])
+}

@@ -1,0 +1,315 @@
+//! Dense exact re-check of a planned motion with the robot crate's
+//! independent parry-based checker ([`CollisionModel::exact_check_motion`])
+//! before anything is returned.
+//!
+//! Rules, per segment (straight joint motion between consecutive waypoints):
+//! - The held object follows the gripper events: the request's held object
+//!   from the start, the grasped object after `Attach`, nothing after
+//!   `Detach`. The scene record of an object held at the start or attached
+//!   during the motion is stale and ignored; a released object is added at
+//!   the pose it was released at.
+//! - [`SegmentMode::Approach`] ending at the grasp: the grasped object is
+//!   exempt for the finger links at the grasp configuration only.
+//! - [`SegmentMode::Support`] (lift off and descent onto a support): the
+//!   held object's bottom `support_clearance` slab is trimmed (it only
+//!   sweeps the object's own space, or the placement volume the planner
+//!   checked exactly).
+//! - [`SegmentMode::Retreat`]: the fingers may touch the just-released object.
+//! - A broad phase keeps only obstacles whose bounding box meets a bound
+//!   of the segment's swept volume (link bounding spheres at the segment's
+//!   start grown by the robot crate's displacement bound); blocked voxels
+//!   are checked only when some lie in that bound.
+
+use crate::scene::PlanningScene;
+use nalgebra::{Isometry3, Point3, Vector3};
+use rummage_geom::Shape;
+use rummage_msgs::robot::{GripperAction, GripperEvent};
+use rummage_msgs::ObjectId;
+use rummage_robot::collision::{CheckOptions, ExemptScope, Exemption, MotionCheck};
+use rummage_robot::environment::{EnvObject, Environment, HeldObject};
+use rummage_robot::CollisionModel;
+
+/// How a segment is checked.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SegmentMode {
+    /// Free motion (the held object, if any, with its full shape).
+    Transit,
+    /// Straight approach towards `object`; `to_grasp` when the segment ends
+    /// at the grasp (where the fingers may touch the object).
+    Approach {
+        /// The object to be grasped.
+        object: ObjectId,
+        /// The segment ends at the grasp configuration.
+        to_grasp: bool,
+    },
+    /// Lift off or descent onto a support while holding.
+    Support,
+    /// Moving away from the just-released `object`.
+    Retreat {
+        /// The released object.
+        object: ObjectId,
+    },
+}
+
+/// A planned joint path with per-segment check modes and gripper events.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PlannedMotion {
+    /// Waypoints, the start configuration first.
+    pub points: Vec<Vec<f64>>,
+    /// One mode per segment (`points.len() − 1`).
+    pub modes: Vec<SegmentMode>,
+    /// Gripper events (waypoint indices into `points`).
+    pub events: Vec<GripperEvent>,
+}
+
+impl PlannedMotion {
+    /// A motion starting at `q`.
+    pub fn start_at(q: &[f64]) -> Self {
+        PlannedMotion {
+            points: vec![q.to_vec()],
+            modes: Vec::new(),
+            events: Vec::new(),
+        }
+    }
+
+    /// Appends `path` (whose first waypoint must equal the current last one
+    /// and is skipped) with one mode for all its segments.
+    pub fn extend(&mut self, path: &[Vec<f64>], mode: SegmentMode) {
+        for q in path.iter().skip(1) {
+            self.points.push(q.clone());
+            self.modes.push(mode);
+        }
+    }
+
+    /// Appends `path` whose last segment gets `last` and the others `mode`.
+    pub fn extend_with_last(&mut self, path: &[Vec<f64>], mode: SegmentMode, last: SegmentMode) {
+        let n = path.len();
+        for (k, q) in path.iter().enumerate().skip(1) {
+            self.points.push(q.clone());
+            self.modes.push(if k + 1 == n { last } else { mode });
+        }
+    }
+
+    /// Index of the last waypoint.
+    pub fn last_index(&self) -> u32 {
+        self.points.len() as u32 - 1
+    }
+}
+
+/// An object in the gripper (planner side).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HeldSpec {
+    /// The object.
+    pub id: ObjectId,
+    /// Its shape.
+    pub shape: Shape,
+    /// Its pose in the tool frame.
+    pub tool_to_object: Isometry3<f64>,
+}
+
+impl HeldSpec {
+    /// The robot crate's held object, full shape.
+    pub fn full(&self) -> HeldObject {
+        HeldObject {
+            id: self.id.0,
+            shape: self.shape,
+            tool_from_object: self.tool_to_object,
+        }
+    }
+
+    /// The held object with its bottom slab (local −z) of `cut` metres
+    /// removed (kept at least a quarter of the height).
+    pub fn trimmed(&self, cut: f64) -> HeldObject {
+        let h = self.shape.height();
+        let cut = cut.clamp(0.0, 0.75 * h);
+        let shape = match self.shape {
+            Shape::Box { size } => Shape::Box {
+                size: [size[0], size[1], size[2] - cut],
+            },
+            Shape::Cylinder { radius, height } => Shape::Cylinder {
+                radius,
+                height: height - cut,
+            },
+        };
+        HeldObject {
+            id: self.id.0,
+            shape,
+            tool_from_object: self.tool_to_object * Isometry3::translation(0.0, 0.0, cut * 0.5),
+        }
+    }
+}
+
+/// Counters of one verification.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct VerifyStats {
+    /// Segments checked.
+    pub segments: u64,
+    /// Segments whose voxel check could not be skipped.
+    pub voxel_segments: u64,
+}
+
+/// Checks `motion` densely and exactly; `Err` names the first collision.
+pub fn verify_motion(
+    cm: &CollisionModel,
+    scene: &PlanningScene,
+    held_at_start: Option<HeldSpec>,
+    motion: &PlannedMotion,
+    support_clearance: f64,
+) -> Result<VerifyStats, String> {
+    let model = cm.model();
+    let mut stats = VerifyStats::default();
+    if motion.modes.len() + 1 != motion.points.len() {
+        return Err("motion has a mode count that does not match its waypoints".into());
+    }
+    let mut held = held_at_start;
+    let mut stale: Vec<ObjectId> = held.iter().map(|h| h.id).collect();
+    let mut placed: Vec<EnvObject> = Vec::new();
+    let mut poses = vec![Isometry3::identity(); model.link_count()];
+    let apply_events = |k: usize,
+                        held: &mut Option<HeldSpec>,
+                        stale: &mut Vec<ObjectId>,
+                        placed: &mut Vec<EnvObject>|
+     -> Result<(), String> {
+        for e in motion.events.iter().filter(|e| e.at_point as usize == k) {
+            match &e.action {
+                GripperAction::Attach {
+                    object,
+                    tool_to_object,
+                } => {
+                    let o = scene
+                        .object(*object)
+                        .ok_or_else(|| format!("attach of unknown object {object}"))?;
+                    *held = Some(HeldSpec {
+                        id: *object,
+                        shape: o.shape,
+                        tool_to_object: tool_to_object.to_isometry(),
+                    });
+                    stale.push(*object);
+                    placed.retain(|p| p.id != object.0);
+                }
+                GripperAction::Detach { object } => {
+                    let h = held
+                        .take()
+                        .filter(|h| h.id == *object)
+                        .ok_or_else(|| format!("detach of {object}, which is not held"))?;
+                    let tool = model.tool_pose(&motion.points[k]);
+                    placed.push(EnvObject {
+                        id: object.0,
+                        shape: h.shape,
+                        pose: tool * h.tool_to_object,
+                    });
+                }
+            }
+        }
+        Ok(())
+    };
+    apply_events(0, &mut held, &mut stale, &mut placed)?;
+    for (s, mode) in motion.modes.iter().enumerate() {
+        let (q0, q1) = (&motion.points[s], &motion.points[s + 1]);
+        let robot_held = match (mode, &held) {
+            (SegmentMode::Support, Some(h)) => Some(h.trimmed(support_clearance)),
+            (_, Some(h)) => Some(h.full()),
+            _ => None,
+        };
+        let exemptions = match mode {
+            SegmentMode::Retreat { object } => vec![Exemption {
+                object: object.0,
+                scope: ExemptScope::Fingers,
+            }],
+            _ => Vec::new(),
+        };
+        let opts = CheckOptions {
+            held: robot_held.clone(),
+            exemptions,
+            ..Default::default()
+        };
+        // Broad phase: a bound of the swept volume.
+        let d = cm.displacement_bound(q0, q1, robot_held.as_ref());
+        model.link_poses_into(q0, &mut poses);
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        let mut grow = |c: Point3<f64>, r: f64| {
+            lo = lo.inf(&(c.coords - Vector3::repeat(r)));
+            hi = hi.sup(&(c.coords + Vector3::repeat(r)));
+        };
+        for (l, p) in poses.iter().enumerate() {
+            let (c, r) = cm.spheres().link_bound(l);
+            if r > 0.0 {
+                grow(p * c, r + d);
+            }
+        }
+        if let Some(h) = &robot_held {
+            let p = model.tool_pose(q0) * h.tool_from_object;
+            grow(
+                Point3::from(p.translation.vector),
+                h.shape.half_extents().norm() + d,
+            );
+        }
+        let meets = |aabb: &parry3d_f64::bounding_volume::Aabb| {
+            (0..3).all(|a| aabb.mins[a] <= hi[a] && aabb.maxs[a] >= lo[a])
+        };
+        let mut env = Environment::new();
+        env.boxes = scene.environment().boxes.clone();
+        for o in scene.objects() {
+            if !stale.contains(&o.id) && meets(&o.shape.world_aabb(&o.pose)) {
+                env.add_object(EnvObject {
+                    id: o.id.0,
+                    shape: o.shape,
+                    pose: o.pose,
+                });
+            }
+        }
+        for p in &placed {
+            if meets(&p.shape.world_aabb(&p.pose)) {
+                env.add_object(p.clone());
+            }
+        }
+        stats.segments += 1;
+        let grasp_end = match mode {
+            SegmentMode::Approach {
+                object,
+                to_grasp: true,
+            } => Some(*object),
+            _ => None,
+        };
+        let check = |env: &Environment, opts: &CheckOptions| -> Result<(), String> {
+            match cm.exact_check_motion(env, q0, q1, opts) {
+                MotionCheck::Free => Ok(()),
+                MotionCheck::Collision { t, report, .. } => {
+                    if let (Some(obj), true) = (grasp_end, t >= 1.0 - 1e-12) {
+                        let mut o2 = opts.clone();
+                        o2.exemptions.push(Exemption {
+                            object: obj.0,
+                            scope: ExemptScope::Fingers,
+                        });
+                        let r = cm.exact_check_config(env, q1, &o2);
+                        if r.is_free() {
+                            return Ok(());
+                        }
+                        return Err(format!(
+                            "segment {s} ({mode:?}) at the grasp: {}",
+                            r.describe(model).join("; ")
+                        ));
+                    }
+                    Err(format!(
+                        "segment {s} ({mode:?}) at t = {t:.3}: {}",
+                        report.describe(model).join("; ")
+                    ))
+                }
+            }
+        };
+        check(&env, &opts)?;
+        if let Some(venv) = scene.voxel_environment() {
+            if scene.any_blocked_in(lo.into(), hi.into()) {
+                stats.voxel_segments += 1;
+                let vopts = CheckOptions {
+                    skip_self: true,
+                    ..opts.clone()
+                };
+                check(venv, &vopts)?;
+            }
+        }
+        apply_events(s + 1, &mut held, &mut stale, &mut placed)?;
+    }
+    Ok(stats)
+}

@@ -1,0 +1,470 @@
+//! Planner tests on simulated paper scenes.
+
+#![allow(clippy::needless_range_loop)]
+
+mod common;
+
+use common::*;
+use rummage_geom::{Pose, Shape};
+use rummage_motion_planner::synthetic::{
+    paper_grid, perceived_objects, voxel_map, TruthObject, PAPER_CAMERA,
+};
+use rummage_motion_planner::{PlannerConfig, PlanningScene};
+use rummage_msgs::motion::{HeldObject, PlanFailure, PlanGoal, PlanOutcome};
+use rummage_msgs::objects::{ModelLibrary, ObjectModel};
+use rummage_msgs::robot::GripperAction;
+use rummage_msgs::{ModelId, ObjectId};
+use std::time::Instant;
+
+fn planned(out: PlanOutcome) -> rummage_msgs::motion::PlanSuccess {
+    match out {
+        PlanOutcome::Planned(s) => s,
+        PlanOutcome::Failed(f) => panic!("expected a plan, got {f:?}"),
+    }
+}
+
+fn failed(out: PlanOutcome) -> PlanFailure {
+    match out {
+        PlanOutcome::Failed(f) => f,
+        PlanOutcome::Planned(_) => panic!("expected a failure"),
+    }
+}
+
+#[test]
+fn bad_requests_are_typed() {
+    let p = problem(3, 14);
+    let pl = planner();
+    let obj = p.scene.objects()[0].id;
+    let mut r = request(PlanGoal::Pick { object: obj }, 1);
+    r.start.pop();
+    assert!(matches!(
+        failed(pl.plan(&p.scene, &r)),
+        PlanFailure::BadRequest { .. }
+    ));
+    let mut r = request(PlanGoal::Pick { object: obj }, 1);
+    r.start[2] = f64::NAN;
+    assert!(matches!(
+        failed(pl.plan(&p.scene, &r)),
+        PlanFailure::BadRequest { .. }
+    ));
+    let mut r = request(PlanGoal::Pick { object: obj }, 1);
+    r.start[1] = 100.0;
+    assert!(matches!(
+        failed(pl.plan(&p.scene, &r)),
+        PlanFailure::BadRequest { .. }
+    ));
+    let r = request(
+        PlanGoal::Pick {
+            object: ObjectId(999),
+        },
+        1,
+    );
+    assert_eq!(
+        failed(pl.plan(&p.scene, &r)),
+        PlanFailure::UnknownObject {
+            object: ObjectId(999)
+        }
+    );
+    let r = request(
+        PlanGoal::GraspCheck {
+            object: ObjectId(999),
+        },
+        1,
+    );
+    assert!(matches!(
+        failed(pl.plan(&p.scene, &r)),
+        PlanFailure::UnknownObject { .. }
+    ));
+    // Place without holding.
+    let r = request(
+        PlanGoal::Place {
+            object: obj,
+            candidates: vec![Pose::IDENTITY],
+        },
+        1,
+    );
+    assert!(matches!(
+        failed(pl.plan(&p.scene, &r)),
+        PlanFailure::BadRequest { .. }
+    ));
+    // Stale versions are the shell's business, but the scene tells.
+    assert!(matches!(
+        p.scene.check_versions(2, 1),
+        Err(PlanFailure::StaleMap {
+            requested: 2,
+            latest: 1
+        })
+    ));
+    assert!(p.scene.check_versions(1, 1).is_ok());
+}
+
+/// A 3 cm cube boxed in by four tall walls 1 cm away.
+fn enclosed() -> (ModelLibrary, Vec<TruthObject>) {
+    let cube = Shape::Box {
+        size: [0.03, 0.03, 0.07],
+    };
+    let wall_x = Shape::Box {
+        size: [0.02, 0.12, 0.16],
+    };
+    let wall_y = Shape::Box {
+        size: [0.08, 0.02, 0.16],
+    };
+    let lib = ModelLibrary {
+        models: vec![
+            ObjectModel {
+                id: ModelId(1),
+                name: "target".into(),
+                shape: cube,
+                color: [220, 30, 30],
+            },
+            ObjectModel {
+                id: ModelId(2),
+                name: "wall_x".into(),
+                shape: wall_x,
+                color: [0, 0, 200],
+            },
+            ObjectModel {
+                id: ModelId(3),
+                name: "wall_y".into(),
+                shape: wall_y,
+                color: [0, 200, 0],
+            },
+        ],
+    };
+    let (cx, cy) = (0.90, 0.0);
+    let mk = |id: u32, model: u32, shape: Shape, x: f64, y: f64| TruthObject {
+        id: ObjectId(id),
+        model: ModelId(model),
+        shape,
+        pose: Pose::from_xyz_yaw([x, y, 0.90 + shape.height() / 2.0], 0.0),
+    };
+    let objs = vec![
+        mk(1, 1, cube, cx, cy),
+        mk(2, 2, wall_x, cx - 0.035, cy),
+        mk(3, 2, wall_x, cx + 0.035, cy),
+        mk(4, 3, wall_y, cx, cy - 0.035),
+        mk(5, 3, wall_y, cx, cy + 0.035),
+    ];
+    (lib, objs)
+}
+
+#[test]
+fn enclosed_object_reports_its_neighbours() {
+    let (lib, objs) = enclosed();
+    let scene = PlanningScene::build(
+        &lib,
+        &perceived_objects(&objs, 1),
+        Some(&voxel_map(&objs, paper_grid(), PAPER_CAMERA, 1, 1)),
+        &PlannerConfig::default(),
+    )
+    .unwrap();
+    let pl = planner();
+    let f = failed(pl.plan(
+        &scene,
+        &request(
+            PlanGoal::Pick {
+                object: ObjectId(1),
+            },
+            5,
+        ),
+    ));
+    let PlanFailure::AllGraspsInCollision { report } = f else {
+        panic!("expected AllGraspsInCollision, got {f:?}");
+    };
+    eprintln!("enclosed report: {report:?}");
+    assert_eq!(report.object, ObjectId(1));
+    assert_eq!(report.feasible, 0);
+    assert!(report.with_ik > 0);
+    let names: Vec<ObjectId> = report.blocked_by.iter().map(|b| b.object).collect();
+    assert!(names.iter().all(|id| (2..=5).contains(&id.0)), "{names:?}");
+    assert!(names.len() >= 2, "{names:?}");
+    // The grasp check gives the same report.
+    let s = planned(pl.plan(
+        &scene,
+        &request(
+            PlanGoal::GraspCheck {
+                object: ObjectId(1),
+            },
+            5,
+        ),
+    ));
+    assert_eq!(s.grasp_report.unwrap(), report);
+    assert!(s.trajectory.points.is_empty());
+    // A wall itself is graspable from above.
+    let s = pl.plan(
+        &scene,
+        &request(
+            PlanGoal::GraspCheck {
+                object: ObjectId(2),
+            },
+            5,
+        ),
+    );
+    assert!(planned(s).grasp_report.unwrap().with_ik > 0);
+}
+
+#[test]
+fn pick_place_and_out_of_view_are_checked_and_timed() {
+    let p = problem(11, 14);
+    let pl = planner();
+    let model = cm();
+    let lim = model.model().velocity_limits().to_vec();
+    let mut picked = 0;
+    let mut placed = 0;
+    for o in p.scene.objects() {
+        let r = request(PlanGoal::Pick { object: o.id }, 7);
+        let PlanOutcome::Planned(s) = pl.plan(&p.scene, &r) else {
+            continue;
+        };
+        picked += 1;
+        let tr = &s.trajectory;
+        assert_eq!(tr.points[0].positions, r.start);
+        assert_eq!(tr.points[0].time_from_start_s, 0.0);
+        assert_eq!(tr.joint_names.len(), 7);
+        for w in tr.points.windows(2) {
+            let dt = w[1].time_from_start_s - w[0].time_from_start_s;
+            assert!(dt >= 0.0);
+            for i in 0..7 {
+                assert!(
+                    (w[1].positions[i] - w[0].positions[i]).abs()
+                        <= lim[i] * dt * (1.0 + 1e-9) + 1e-12
+                );
+                assert!(w[1].velocities[i].abs() <= lim[i] + 1e-9);
+            }
+        }
+        assert_eq!(tr.events.len(), 1);
+        let GripperAction::Attach {
+            object,
+            tool_to_object,
+        } = &tr.events[0].action
+        else {
+            panic!("pick must attach");
+        };
+        assert_eq!(*object, o.id);
+        assert_eq!(s.grasp, Some(*tool_to_object));
+        // The attach waypoint holds the tool at the grasp.
+        let at = &tr.points[tr.events[0].at_point as usize].positions;
+        let obj = model.model().tool_pose(at) * tool_to_object.to_isometry();
+        assert!((obj.translation.vector - o.pose.translation.vector).norm() < 1e-9);
+        truth_check(&model, &p.sim, tr, None, 0.02).unwrap();
+        // Lift ends about lift_height above the grasp.
+        let lift = &tr.points.last().unwrap().positions;
+        let dz =
+            model.model().tool_pose(lift).translation.z - model.model().tool_pose(at).translation.z;
+        assert!((dz - 0.12).abs() < 2e-3, "lift {dz}");
+        // Move out of view, then place back.
+        let held = HeldObject {
+            object: o.id,
+            tool_to_object: *tool_to_object,
+        };
+        let mut r2 = request(PlanGoal::MoveOutOfView { object: o.id }, 8);
+        r2.start = lift.clone();
+        r2.held = Some(held);
+        let s2 = planned(pl.plan(&p.scene, &r2));
+        truth_check(
+            &model,
+            &p.sim,
+            &s2.trajectory,
+            Some((o.id, *tool_to_object)),
+            0.02,
+        )
+        .unwrap();
+        let away = &s2.trajectory.points.last().unwrap().positions;
+        let tool = model.model().tool_pose(away);
+        assert!(
+            (tool.translation.vector - nalgebra::Vector3::new(0.60, -0.50, 1.30)).norm() < 2e-3
+        );
+        let mut r3 = request(
+            PlanGoal::Place {
+                object: o.id,
+                candidates: vec![
+                    Pose::from_xyz_yaw([3.0, 0.0, 1.0], 0.0), // unreachable
+                    Pose::from_isometry(&o.pose),
+                ],
+            },
+            9,
+        );
+        r3.start = away.clone();
+        r3.held = Some(held);
+        let s3 = match pl.plan(&p.scene, &r3) {
+            PlanOutcome::Planned(s3) => s3,
+            PlanOutcome::Failed(f) => {
+                // Placing back can fail (see the report); the failure is typed.
+                assert_eq!(f, PlanFailure::PlacementInfeasible { tried: 2 });
+                continue;
+            }
+        };
+        placed += 1;
+        assert_eq!(s3.placement_index, Some(1));
+        assert!(matches!(
+            s3.trajectory.events[0].action,
+            GripperAction::Detach { object } if object == o.id
+        ));
+        truth_check(
+            &model,
+            &p.sim,
+            &s3.trajectory,
+            Some((o.id, *tool_to_object)),
+            0.02,
+        )
+        .unwrap();
+        // Home from the retreat.
+        let mut r4 = request(PlanGoal::Home, 10);
+        r4.start = s3.trajectory.points.last().unwrap().positions.clone();
+        let s4 = planned(pl.plan(&p.scene, &r4));
+        assert_eq!(
+            s4.trajectory.points.last().unwrap().positions,
+            model.model().home().to_vec()
+        );
+        if placed >= 1 && picked >= 3 {
+            break;
+        }
+    }
+    eprintln!("picked {picked}, placed back {placed}");
+    assert!(picked >= 2, "picked {picked}");
+}
+
+#[test]
+fn unreachable_or_blocked_placements_are_infeasible() {
+    let p = problem(11, 14);
+    let pl = planner();
+    let o = p
+        .scene
+        .objects()
+        .iter()
+        .find_map(
+            |o| match pl.plan(&p.scene, &request(PlanGoal::Pick { object: o.id }, 3)) {
+                PlanOutcome::Planned(s) => Some((o.clone(), s)),
+                _ => None,
+            },
+        )
+        .expect("some object can be picked");
+    let (o, s) = o;
+    let other = p.scene.objects().iter().find(|x| x.id != o.id).unwrap();
+    let mut r = request(
+        PlanGoal::Place {
+            object: o.id,
+            candidates: vec![
+                Pose::from_xyz_yaw([3.0, 0.0, 1.0], 0.0),
+                Pose::from_isometry(&other.pose), // inside another object
+                Pose::from_xyz_yaw([0.87, 0.0, 0.80], 0.0), // inside the table
+            ],
+        },
+        4,
+    );
+    r.start = s.trajectory.points.last().unwrap().positions.clone();
+    r.held = Some(HeldObject {
+        object: o.id,
+        tool_to_object: s.grasp.unwrap(),
+    });
+    assert_eq!(
+        failed(pl.plan(&p.scene, &r)),
+        PlanFailure::PlacementInfeasible { tried: 3 }
+    );
+}
+
+#[test]
+fn same_seed_same_trajectory() {
+    let p = problem(21, 14);
+    let pl = planner();
+    let mut compared = 0;
+    for o in p.scene.objects() {
+        let r = request(PlanGoal::Retrieve { object: o.id }, 42);
+        let a = pl.plan(&p.scene, &r);
+        let b = pl.plan(&p.scene, &r);
+        assert_eq!(a, b);
+        if let PlanOutcome::Planned(s) = &a {
+            compared += 1;
+            truth_check(&cm(), &p.sim, &s.trajectory, None, 0.02).unwrap();
+            let end = cm()
+                .model()
+                .tool_pose(&s.trajectory.points.last().unwrap().positions);
+            assert!(end.translation.y < -0.35, "retrieved out of the workspace");
+        }
+        if compared >= 3 {
+            break;
+        }
+    }
+    assert!(compared >= 1);
+}
+
+/// The loop: many plans over generated scenes, every returned
+/// trajectory checked against ground truth. `RUMMAGE_PLAN_LOOP` sets the
+/// number of plans (default 300; the full run is 1000).
+#[test]
+fn many_plans_are_all_collision_free() {
+    let target: usize = std::env::var("RUMMAGE_PLAN_LOOP")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(300);
+    let pl = planner();
+    let model = cm();
+    let (mut plans, mut returned, mut feasible, mut picked) = (0usize, 0usize, 0usize, 0usize);
+    let mut pick_ms = Vec::new();
+    let t0 = Instant::now();
+    let mut seed = 100;
+    while plans < target {
+        seed += 1;
+        let p = problem(seed, 14);
+        for o in p.scene.objects() {
+            if plans >= target {
+                break;
+            }
+            let rep = planned(pl.plan(
+                &p.scene,
+                &request(PlanGoal::GraspCheck { object: o.id }, seed),
+            ))
+            .grasp_report
+            .unwrap();
+            let r = request(PlanGoal::Pick { object: o.id }, seed);
+            let t = Instant::now();
+            let out = pl.plan(&p.scene, &r);
+            pick_ms.push(t.elapsed().as_secs_f64() * 1e3);
+            plans += 1;
+            if rep.feasible > 0 {
+                feasible += 1;
+            }
+            let PlanOutcome::Planned(s) = out else {
+                continue;
+            };
+            returned += 1;
+            if rep.feasible > 0 {
+                picked += 1;
+            }
+            truth_check(&model, &p.sim, &s.trajectory, None, 0.02)
+                .unwrap_or_else(|e| panic!("scene {seed} pick {}: {e}", o.id));
+            let g = s.grasp.unwrap();
+            let mut r2 = request(
+                PlanGoal::Place {
+                    object: o.id,
+                    candidates: vec![Pose::from_isometry(&o.pose)],
+                },
+                seed,
+            );
+            r2.start = s.trajectory.points.last().unwrap().positions.clone();
+            r2.held = Some(HeldObject {
+                object: o.id,
+                tool_to_object: g,
+            });
+            plans += 1;
+            if let PlanOutcome::Planned(s2) = pl.plan(&p.scene, &r2) {
+                returned += 1;
+                truth_check(&model, &p.sim, &s2.trajectory, Some((o.id, g)), 0.02)
+                    .unwrap_or_else(|e| panic!("scene {seed} place {}: {e}", o.id));
+            }
+        }
+    }
+    pick_ms.sort_by(f64::total_cmp);
+    eprintln!(
+        "{plans} plans over {} scenes in {:.1} s: {returned} trajectories returned, all collision-free against ground truth; picks {picked}/{feasible} feasible planned; pick median {:.2} ms",
+        seed - 100,
+        t0.elapsed().as_secs_f64(),
+        pick_ms[pick_ms.len() / 2]
+    );
+    // The 95 % target is not met yet (see the crate report); keep a
+    // floor so regressions show.
+    assert!(
+        picked as f64 >= 0.4 * feasible as f64,
+        "{picked}/{feasible}"
+    );
+}

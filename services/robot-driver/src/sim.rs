@@ -1,0 +1,402 @@
+//! The simulator backend: owns the simulated world and its camera.
+//!
+//! Gripper events name perception's object ids, which the simulator does
+//! not know; an `Attach` grasps the true object nearest to where the
+//! planner believes the object is (tool pose × `tool_to_object`), within
+//! [`GRASP_MATCH_DISTANCE`]. A `Detach` releases the held object where the
+//! gripper holds it and lets it settle onto the support below (a drop of at
+//! most [`MAX_SETTLE_DROP`]); the world's rules then accept or refuse it.
+//!
+//! Pre-flight checks every segment of a trajectory with the robot crate's
+//! exact checker against the **true** world: workspace boxes and every
+//! object, hidden ones included.
+
+use crate::backend::{BackendError, JointLimits, RobotBackend};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+use rummage_msgs::robot::{GripperAction, JointState, JointTrajectory};
+use rummage_msgs::sensor::{RgbdFrame, LABEL_OBJECT_BASE, LABEL_ROBOT};
+use rummage_msgs::ObjectId;
+use rummage_robot::collision::{CheckOptions, CollisionModel, ExemptScope, Exemption};
+use rummage_robot::environment::{EnvObject, Environment, HeldObject, WorkspaceBox};
+use rummage_robot::RobotModel;
+use rummage_sim::{Renderable, Scene, World};
+
+/// Largest distance between the planner's belief of a grasped object's
+/// centre and the true centre (m).
+pub const GRASP_MATCH_DISTANCE: f64 = 0.03;
+/// Largest drop when a released object settles onto its support (m).
+pub const MAX_SETTLE_DROP: f64 = 0.02;
+
+/// The simulated robot, world and camera.
+pub struct SimBackend {
+    world: World,
+    collision: CollisionModel,
+    q: Vec<f64>,
+    seq: u64,
+    stamp_ns: u64,
+    retrieved: bool,
+}
+
+impl SimBackend {
+    /// A simulator of `scene` with the robot at its home configuration.
+    pub fn new(scene: Scene, robot: RobotModel) -> Self {
+        let q = robot.home().to_vec();
+        let collision = CollisionModel::new(robot, Default::default());
+        let mut world = World::new(scene);
+        world.set_joints(&q);
+        SimBackend {
+            world,
+            collision,
+            q,
+            seq: 0,
+            stamp_ns: 0,
+            retrieved: false,
+        }
+    }
+
+    /// The simulated world (ground truth).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    fn model(&self) -> &RobotModel {
+        self.collision.model()
+    }
+
+    /// The robot's links and the held object as renderables for the camera.
+    pub fn robot_renderables(&self) -> Vec<Renderable> {
+        let m = self.model();
+        let poses = m.link_poses(&self.q);
+        let mut out = Vec::new();
+        for (i, link) in m.tree().links.iter().enumerate() {
+            for c in &link.collisions {
+                let (shape, local) = c.shape.to_parry();
+                out.push(Renderable {
+                    shape,
+                    iso: poses[i] * c.origin * local,
+                    label: LABEL_ROBOT,
+                    color: [200, 200, 210],
+                });
+            }
+        }
+        out
+    }
+
+    /// Renders the camera at its native size, robot included.
+    pub fn render_frame(&mut self, with_segmentation: bool) -> RgbdFrame {
+        let cam = self.world.scene().camera.clone();
+        let robot = self.robot_renderables();
+        let view = self
+            .world
+            .render(cam.intrinsics.width, cam.intrinsics.height, &robot);
+        self.seq += 1;
+        view.to_frame(&cam, self.seq, self.stamp_ns, true, with_segmentation)
+    }
+
+    fn environment(&self, except: Option<ObjectId>) -> Environment {
+        let mut env = Environment::new();
+        for b in &self.world.scene().workspace.boxes {
+            let h = Vector3::from(b.size) * 0.5;
+            env.add_box(WorkspaceBox {
+                pose: Isometry3::translation(b.center[0], b.center[1], b.center[2]),
+                half_extents: h,
+            });
+        }
+        for (id, shape, pose) in self.world.objects() {
+            if Some(id) != except {
+                env.add_object(EnvObject {
+                    id: id.0,
+                    shape,
+                    pose,
+                });
+            }
+        }
+        env
+    }
+
+    /// The true object the planner means when it grasps with `tool_to_object` at `q`.
+    fn match_object(
+        &self,
+        q: &[f64],
+        tool_to_object: &Isometry3<f64>,
+    ) -> Option<(ObjectId, Isometry3<f64>)> {
+        let tool = self.model().tool_pose(q);
+        let believed = tool * tool_to_object;
+        let c = Point3::from(believed.translation.vector);
+        let (id, _, pose) = self
+            .world
+            .objects()
+            .map(|(id, s, p)| (id, s, p))
+            .min_by(|a, b| {
+                let da = (Point3::from(a.2.translation.vector) - c).norm();
+                let db = (Point3::from(b.2.translation.vector) - c).norm();
+                da.total_cmp(&db)
+            })?;
+        let d = (Point3::from(pose.translation.vector) - c).norm();
+        (d <= GRASP_MATCH_DISTANCE).then(|| (id, tool.inverse() * pose))
+    }
+
+    /// Where a released object comes to rest: upright, on the highest support under it.
+    fn settle(&self, id: ObjectId, pose: &Isometry3<f64>) -> Isometry3<f64> {
+        let shape = self
+            .world
+            .shape(id)
+            .unwrap_or(rummage_geom::Shape::Box { size: [0.01; 3] });
+        let yaw = pose.rotation.euler_angles().2;
+        let (x, y) = (pose.translation.x, pose.translation.y);
+        let bottom = pose.translation.z - shape.height() * 0.5;
+        let mut support = self.world.scene().workspace.table_z();
+        for (other, s, p) in self.world.objects() {
+            if other == id {
+                continue;
+            }
+            let top = p.translation.z + s.height() * 0.5;
+            let dxy = ((p.translation.x - x).powi(2) + (p.translation.y - y).powi(2)).sqrt();
+            if top <= bottom + 1e-3
+                && top > support
+                && dxy < s.footprint_radius() + shape.footprint_radius()
+            {
+                support = top;
+            }
+        }
+        let z = if bottom - support <= MAX_SETTLE_DROP && bottom - support >= -MAX_SETTLE_DROP {
+            support
+        } else {
+            bottom
+        };
+        Isometry3::from_parts(
+            nalgebra::Translation3::new(x, y, z + shape.height() * 0.5),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+        )
+    }
+
+    /// Checks every segment of the trajectory against the true world.
+    fn check(&self, t: &JointTrajectory) -> Result<(), BackendError> {
+        let model = self.model();
+        let mut held: Option<(ObjectId, Isometry3<f64>)> = self.world.held();
+        let mut detached: Option<ObjectId> = None;
+        let mut exempt: Option<ObjectId> = None;
+        let mut events = t.events.iter().peekable();
+        let mut env = self.environment(held.map(|h| h.0));
+        for i in 0..t.points.len() {
+            // Events at waypoint i change what is held after it.
+            let mut attach_here = None;
+            while let Some(e) = events.peek() {
+                if e.at_point as usize != i {
+                    break;
+                }
+                match &e.action {
+                    GripperAction::Attach { tool_to_object, .. } => {
+                        let q = &t.points[i].positions;
+                        let (id, tool_to_true) = self
+                            .match_object(q, &tool_to_object.to_isometry())
+                            .ok_or_else(|| {
+                                BackendError::Refused(format!("nothing to grasp at waypoint {i}"))
+                            })?;
+                        attach_here = Some((id, tool_to_true));
+                    }
+                    GripperAction::Detach { .. } => {
+                        detached = held.map(|h| h.0);
+                    }
+                }
+                events.next();
+            }
+            if let Some(a) = attach_here {
+                // The approach to this waypoint may touch the grasped object with the fingers.
+                if i > 0 {
+                    self.segment(&env, t, i - 1, held, Some(a.0))?;
+                }
+                held = Some(a);
+                env = self.environment(Some(a.0));
+                exempt = Some(a.0);
+                continue;
+            }
+            if let Some(d) = detached.take() {
+                if i > 0 {
+                    self.segment(&env, t, i - 1, held, exempt)?;
+                }
+                // Released: the object joins the environment where it settles.
+                let tool = model.tool_pose(&t.points[i].positions);
+                let at = held.map(|h| tool * h.1).unwrap_or_else(Isometry3::identity);
+                let rest = self.settle(d, &at);
+                held = None;
+                env = self.environment(None);
+                let shape = self
+                    .world
+                    .shape(d)
+                    .unwrap_or(rummage_geom::Shape::Box { size: [0.01; 3] });
+                // The object now rests where it settled, not where it was picked.
+                env.objects.retain(|o| o.id != d.0);
+                env.objects.push(EnvObject {
+                    id: d.0,
+                    shape,
+                    pose: rest,
+                });
+                exempt = Some(d);
+                continue;
+            }
+            if i > 0 {
+                self.segment(&env, t, i - 1, held, exempt)?;
+                // The exemption lasts one segment beyond the grasp or release point.
+                exempt = None;
+            }
+        }
+        Ok(())
+    }
+
+    fn segment(
+        &self,
+        env: &Environment,
+        t: &JointTrajectory,
+        i: usize,
+        held: Option<(ObjectId, Isometry3<f64>)>,
+        exempt: Option<ObjectId>,
+    ) -> Result<(), BackendError> {
+        let opts = CheckOptions {
+            held: held.map(|(id, tf)| HeldObject {
+                id: id.0,
+                shape: self
+                    .world
+                    .shape(id)
+                    .unwrap_or(rummage_geom::Shape::Box { size: [0.01; 3] }),
+                tool_from_object: tf,
+            }),
+            exemptions: exempt
+                .map(|o| {
+                    vec![Exemption {
+                        object: o.0,
+                        scope: ExemptScope::Fingers,
+                    }]
+                })
+                .unwrap_or_default(),
+            all_contacts: false,
+            skip_self: false,
+        };
+        let r = self.collision.exact_check_motion(
+            env,
+            &t.points[i].positions,
+            &t.points[i + 1].positions,
+            &opts,
+        );
+        if r.is_free() {
+            Ok(())
+        } else {
+            let what = match &r {
+                rummage_robot::collision::MotionCheck::Collision { report, .. } => {
+                    report.describe(self.model()).join("; ")
+                }
+                _ => String::new(),
+            };
+            Err(BackendError::Collision(format!(
+                "segment {i}→{}: {what}",
+                i + 1
+            )))
+        }
+    }
+}
+
+impl RobotBackend for SimBackend {
+    fn limits(&self) -> JointLimits {
+        let m = self.model();
+        JointLimits {
+            names: m
+                .active_joint_names()
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            lower: m.lower_limits().to_vec(),
+            upper: m.upper_limits().to_vec(),
+            velocity: m.velocity_limits().to_vec(),
+        }
+    }
+
+    fn joint_state(&self) -> JointState {
+        JointState {
+            stamp_ns: self.stamp_ns,
+            names: self
+                .model()
+                .active_joint_names()
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            positions: self.q.clone(),
+            velocities: vec![0.0; self.q.len()],
+            held: self.world.held().map(|h| h.0),
+        }
+    }
+
+    fn preflight(&self, t: &JointTrajectory) -> Result<(), BackendError> {
+        self.check(t)
+    }
+
+    fn execute(&mut self, t: &JointTrajectory) -> Result<f64, BackendError> {
+        let mut events = t.events.iter().peekable();
+        for (i, p) in t.points.iter().enumerate() {
+            self.q.clone_from(&p.positions);
+            self.world.set_joints(&self.q);
+            let tool = self.model().tool_pose(&self.q);
+            self.world.move_held(&tool);
+            while let Some(e) = events.peek() {
+                if e.at_point as usize != i {
+                    break;
+                }
+                match &e.action {
+                    GripperAction::Attach { tool_to_object, .. } => {
+                        let (id, tf) = self
+                            .match_object(&self.q, &tool_to_object.to_isometry())
+                            .ok_or_else(|| {
+                                BackendError::Failed(format!("nothing to grasp at waypoint {i}"))
+                            })?;
+                        self.world
+                            .attach(id, tf)
+                            .map_err(|e| BackendError::Failed(e.to_string()))?;
+                    }
+                    GripperAction::Detach { .. } => {
+                        if let Some((id, tf)) = self.world.held() {
+                            let rest = self.settle(id, &(tool * tf));
+                            self.world
+                                .place(id, &rest)
+                                .map_err(|e| BackendError::Failed(e.to_string()))?;
+                        }
+                    }
+                }
+                events.next();
+            }
+        }
+        // Retrieved: the target is held outside the workspace volume.
+        if let Some((id, _)) = self.world.held() {
+            if id == self.world.scene().target {
+                let p = self
+                    .world
+                    .pose(id)
+                    .map(|p| p.translation.vector)
+                    .unwrap_or_default();
+                let ws = &self.world.scene().workspace;
+                let inside = p.x >= ws.min[0]
+                    && p.x <= ws.max[0]
+                    && p.y >= ws.min[1]
+                    && p.y <= ws.max[1]
+                    && p.z <= ws.max[2];
+                if !inside {
+                    self.retrieved = true;
+                }
+            }
+        }
+        let dt = t.duration_s();
+        self.stamp_ns += (dt * 1e9) as u64;
+        Ok(dt)
+    }
+
+    fn capture(&mut self, with_segmentation: bool) -> Option<RgbdFrame> {
+        Some(self.render_frame(with_segmentation))
+    }
+
+    fn target_retrieved(&self) -> bool {
+        self.retrieved
+    }
+}
+
+/// The label of an object of the simulated world in camera frames.
+pub fn object_label(id: ObjectId) -> u32 {
+    LABEL_OBJECT_BASE + id.0
+}
