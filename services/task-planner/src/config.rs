@@ -1,0 +1,226 @@
+//! Planner configuration and the resolution levels it escalates through.
+
+use rummage_msgs::motion::PlanResolution;
+use rummage_msgs::task::Algorithm;
+use serde::{Deserialize, Serialize};
+
+/// How each resolution-escalation level refines the discretisation: level
+/// `L` multiplies yaw and grasp steps by `factor^L`, adds `L` grasp heights
+/// and divides the placement stride by `stride_divisor^L` (never below 1).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Refinement {
+    /// Multiplier of placement yaw steps per level; default `2`.
+    pub yaw_factor: u32,
+    /// Multiplier of top and side grasp steps per level; default `2`.
+    pub grasp_factor: u32,
+    /// Grasp heights added per level; default `1`.
+    pub grasp_heights_step: u32,
+    /// Divisor of the placement stride per level; default `2`.
+    pub stride_divisor: u32,
+}
+
+impl Default for Refinement {
+    fn default() -> Self {
+        Refinement {
+            yaw_factor: 2,
+            grasp_factor: 2,
+            grasp_heights_step: 1,
+            stride_divisor: 2,
+        }
+    }
+}
+
+/// Settings of the task planner; every field has a documented default (the
+/// seed paper's protocol where it fixes one).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Algorithm when the request names none; default `rc-heuristic`.
+    pub algorithm: Algorithm,
+    /// Seed when the request names none; default `0`.
+    pub seed: u64,
+    /// Time limit (s) when the request names none; default `1200` (20 min).
+    /// Elapsed time counts wall-clock time outside execute calls plus the
+    /// execution time the robot reports, so a simulator that executes
+    /// faster than real time is charged as a real robot would be.
+    pub time_limit_s: f64,
+    /// Candidates planned at once in TryMoveOne; `0` (default) = the cell's
+    /// live worker count.
+    pub top_k: usize,
+    /// Grasp and motion discretisation at level 0; default
+    /// [`PlanResolution::default`].
+    pub resolution: PlanResolution,
+    /// Placement yaw steps for boxes at level 0, over π (a box footprint is
+    /// symmetric under a half turn); default `12`.
+    pub box_yaw_steps: u32,
+    /// Placement yaw steps for cylinders at level 0, over π; default `1`.
+    pub cylinder_yaw_steps: u32,
+    /// Footprint padding in voxels; default `2`.
+    pub footprint_padding: u32,
+    /// Placement stride in cells at level 0 (every `stride`-th cell along x
+    /// and y is a candidate centre); default `2`.
+    pub placement_stride: u32,
+    /// Shadow bias: candidates are sampled without replacement with weight
+    /// `exp(−cost / shadow_temperature)`, cost in newly shadowed columns;
+    /// `0` sorts strictly by cost; default `8`.
+    pub shadow_temperature: f64,
+    /// Longest candidate list sent in one place request; default `64`.
+    pub max_place_candidates: usize,
+    /// Candidates whose shadow cost is evaluated (a uniformly shuffled pool
+    /// of the free placements); default `2048`.
+    pub shadow_pool: usize,
+    /// Also place on the top face of another object that fully supports the
+    /// footprint; default `false` (the paper's implementation never
+    /// re-stacks, which makes stacked scenes irreversible).
+    pub allow_restacking: bool,
+    /// Drop placements whose (unpadded) footprint overlaps the columns the
+    /// object occupies now, so TryMoveOne failing means "no placement except
+    /// its current spot" (the paper's detectable failure); default `true`.
+    pub avoid_current_spot: bool,
+    /// Resolution escalation levels after the first; default `2`.
+    pub max_escalations: u32,
+    /// How each level refines; default [`Refinement::default`].
+    pub refinement: Refinement,
+    /// Budget of one plan request (ms); default `14000` (the paper's 14 s).
+    pub plan_budget_ms: u32,
+    /// Safety cap on outer-loop iterations; default `500`.
+    pub max_iterations: u64,
+    /// Largest contact gap (m) of a "below" edge; default `0.002`.
+    pub contact_gap_m: f64,
+    /// Extra contact tolerance (m) absorbing pose-estimation error; default `0.003`.
+    pub contact_slack_m: f64,
+    /// Largest tilt (degrees) of a "below" contact normal from vertical; default `30`.
+    pub contact_max_tilt_deg: f64,
+    /// Table height (m); `None` (default) = the voxel grid's bottom face.
+    pub table_z: Option<f64>,
+    /// Cap on DFS node expansions when ranking (ranks are partial sums past
+    /// it); default `200000`.
+    pub max_rank_expansions: usize,
+    /// Retries of an execute request whose reply was lost (same action
+    /// id, so the robot never moves twice); default `2`.
+    pub execute_retries: u32,
+    /// Retries of sensing; default `2`.
+    pub sense_retries: u32,
+    /// Re-sends of plan requests refused with `StaleMap`; default `2`.
+    pub stale_retries: u32,
+    /// Task id used in action ids and the planner state; `None` (default)
+    /// = `task-<seed>`. The shell sets a fresh one per task so action ids
+    /// never repeat across tasks.
+    pub task_id: Option<String>,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        PlannerConfig {
+            algorithm: Algorithm::RcHeuristic,
+            seed: 0,
+            time_limit_s: 1200.0,
+            top_k: 0,
+            resolution: PlanResolution::default(),
+            box_yaw_steps: 12,
+            cylinder_yaw_steps: 1,
+            footprint_padding: 2,
+            placement_stride: 2,
+            shadow_temperature: 8.0,
+            max_place_candidates: 64,
+            shadow_pool: 2048,
+            allow_restacking: false,
+            avoid_current_spot: true,
+            max_escalations: 2,
+            refinement: Refinement::default(),
+            plan_budget_ms: 14_000,
+            max_iterations: 500,
+            contact_gap_m: 0.002,
+            contact_slack_m: 0.003,
+            contact_max_tilt_deg: 30.0,
+            table_z: None,
+            max_rank_expansions: 200_000,
+            execute_retries: 2,
+            sense_retries: 2,
+            stale_retries: 2,
+            task_id: None,
+        }
+    }
+}
+
+/// The discretisation at one resolution level.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Level {
+    /// Level index (0 = the configured base resolution).
+    pub index: u32,
+    /// Grasp and motion discretisation.
+    pub resolution: PlanResolution,
+    /// Placement yaw steps for boxes.
+    pub box_yaw_steps: u32,
+    /// Placement yaw steps for cylinders.
+    pub cylinder_yaw_steps: u32,
+    /// Placement stride in cells.
+    pub stride: u32,
+}
+
+impl Level {
+    /// One-line description, used in failure reports.
+    pub fn describe(&self) -> String {
+        format!(
+            "level {} (grasp steps {}/{}, heights {}, box yaws {}, stride {})",
+            self.index,
+            self.resolution.top_grasp_steps,
+            self.resolution.side_grasp_steps,
+            self.resolution.grasp_heights,
+            self.box_yaw_steps,
+            self.stride
+        )
+    }
+}
+
+impl PlannerConfig {
+    /// The discretisation at escalation level `index`.
+    pub fn level(&self, index: u32) -> Level {
+        let r = &self.refinement;
+        let mul = |base: u32, f: u32| base.saturating_mul(f.max(1).saturating_pow(index)).max(1);
+        let mut res = self.resolution;
+        res.top_grasp_steps = mul(res.top_grasp_steps, r.grasp_factor);
+        res.side_grasp_steps = mul(res.side_grasp_steps, r.grasp_factor);
+        res.grasp_heights = res
+            .grasp_heights
+            .saturating_add(r.grasp_heights_step.saturating_mul(index))
+            .max(1);
+        let div = r.stride_divisor.max(1).saturating_pow(index).max(1);
+        Level {
+            index,
+            resolution: res,
+            box_yaw_steps: mul(self.box_yaw_steps, r.yaw_factor),
+            cylinder_yaw_steps: mul(self.cylinder_yaw_steps, r.yaw_factor),
+            stride: (self.placement_stride.max(1) / div).max(1),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn levels_refine() {
+        let c = PlannerConfig::default();
+        let l0 = c.level(0);
+        assert_eq!(l0.box_yaw_steps, 12);
+        assert_eq!(l0.cylinder_yaw_steps, 1);
+        assert_eq!(l0.stride, 2);
+        let l2 = c.level(2);
+        assert_eq!(l2.box_yaw_steps, 48);
+        assert_eq!(l2.resolution.top_grasp_steps, 16);
+        assert_eq!(l2.resolution.grasp_heights, 4);
+        assert_eq!(l2.stride, 1);
+    }
+
+    #[test]
+    fn config_round_trips_and_defaults_fill_in() {
+        let c: PlannerConfig = serde_json::from_str(r#"{"seed": 7}"#).unwrap();
+        assert_eq!(c.seed, 7);
+        assert_eq!(c.box_yaw_steps, 12);
+        let s = serde_json::to_string(&c).unwrap();
+        assert_eq!(serde_json::from_str::<PlannerConfig>(&s).unwrap(), c);
+    }
+}

@@ -1,0 +1,50 @@
+//! rummage task planner: the pure library of the task-planner service.
+//!
+//! It retrieves a target hidden among stacked, occluding objects with pick
+//! and in-workspace place actions only, implementing the seed paper's
+//! resolution-complete pipeline (Algorithm 1) and the RAND-ACT baseline.
+//! It talks to the world only through [`Cell`] — wire messages in, wire
+//! messages out — so the same code runs over Zenoh (the service shell) and
+//! in process (tests over the simulator and the service libraries).
+//!
+//! | module | what |
+//! |---|---|
+//! | [`cell`] | the [`Cell`] trait and the [`Observation`] it senses |
+//! | [`config`] | [`PlannerConfig`] and resolution levels |
+//! | [`graph`] | the dependency graph: below / grasp-blocked-by / hidden-by edges, sinks |
+//! | [`rank`] | sink ranks (sums of path products) and biased sampling |
+//! | [`placement`] | placement sampling with the shadow cost |
+//! | [`pipeline`] | Algorithm 1: TryMoveOne, MoveOrPlaceback, failure detection |
+//! | [`random`] | RAND-ACT |
+//! | [`runner`] | shared machinery and the [`run`] entry point |
+//! | [`state`] | the planner state and its observer |
+//! | [`log`] | action kinds and ids |
+//! | [`seeds`] | deterministic seed derivation |
+//!
+//! Determinism: every randomised choice derives its seed from (task seed,
+//! iteration, object, attempt, purpose), and parallel plan replies are
+//! consumed in ranked order, so the action sequence does not depend on the
+//! number of motion-planner workers or on reply timing.
+
+pub mod cell;
+pub mod config;
+pub mod graph;
+pub mod log;
+pub mod pipeline;
+pub mod placement;
+pub mod random;
+pub mod rank;
+pub mod runner;
+pub mod seeds;
+pub mod state;
+
+#[cfg(test)]
+mod mock;
+#[cfg(test)]
+mod tests;
+
+pub use cell::{CameraModel, Cell, CellError, Observation};
+pub use config::{Level, PlannerConfig, Refinement};
+pub use graph::{BuiltGraph, VIRTUAL_TARGET};
+pub use rank::RankMode;
+pub use runner::{run, TaskOutcome};

@@ -1,0 +1,526 @@
+//! The RC pipeline: Algorithm 1 of the seed paper, with failure detection
+//! and resolution escalation.
+//!
+//! ```text
+//! loop {
+//!   sense → graph → rank
+//!   if target ∈ sinks: Retrieve(target); done
+//!   if !TryMoveOne(sinks, ranks):
+//!     failure = true
+//!     for sink in sinks:
+//!       if !MoveOrPlaceback(sink): continue      // pick, lift out of view, re-sense
+//!       if discovered something: failure = false; break   (after putting it down)
+//!       put it down (new spot, or back where it was); re-sense
+//!       if TryMoveOne(sinks, uniform): failure = false; break
+//!   if failure: escalate the resolution, or report
+//!     "infeasible up to resolution …: no object can be grasped / placed"
+//! }
+//! ```
+//!
+//! TryMoveOne plans the top-k sinks at once (k = live workers): a batch
+//! of picks, then a batch of places for the picks that succeeded, and
+//! executes the best-ranked candidate whose pick and place both planned.
+//! Every request's seed and every placement list derive from (task seed,
+//! iteration, object, attempt) and results are consumed in ranked order,
+//! so the executed sequence (and the action log) does not depend on k.
+
+use crate::cell::Cell;
+use crate::graph::{self, ContactParams, GraphInput};
+use crate::log::{pose_text, ActionKind};
+use crate::rank::{sample_order, RankMode};
+use crate::runner::{Exec, Halt, Held, PickPlan, RetrieveResult, Runner, Scene};
+use crate::seeds::{self, Purpose};
+use rummage_msgs::motion::{HeldObject, PlanGoal};
+use rummage_msgs::task::{ActionOutcome, Algorithm, Phase};
+use rummage_msgs::ObjectId;
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// What TryMoveOne did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum MoveResult {
+    /// An object was picked and placed at a new spot.
+    Moved,
+    /// An execution broke off (or a place was refused while holding):
+    /// re-sense before anything else.
+    Disturbed,
+    /// Nothing moved; `picked` tells whether any pick planned.
+    NotMoved {
+        /// Some sink had a pick plan.
+        picked: bool,
+    },
+}
+
+/// What MoveOrPlaceback did.
+enum MopResult {
+    /// Nothing moved (pick or move-out not possible).
+    Failed { picked: bool },
+    /// Something unexpected: re-sense.
+    Disturbed,
+    /// A new object (or the target) was discovered; the object is down.
+    Discovered,
+    /// Nothing new; the object is down again; the fresh scene.
+    PutDown(Box<Scene>),
+}
+
+/// One TryMoveOne candidate in flight.
+struct Candidate {
+    object: ObjectId,
+    pick: Result<PickPlan, String>,
+    pick_planning_s: f64,
+    candidates: Vec<rummage_msgs::Pose>,
+    /// Index into the place batch, when a place was requested.
+    place: Option<usize>,
+}
+
+/// Attempt numbers: TryMoveOne calls and MoveOrPlaceback calls of one
+/// iteration never share one.
+fn try_attempt(call: u64) -> u64 {
+    2 * call
+}
+
+fn mop_attempt(n: u64) -> u64 {
+    2 * n + 1
+}
+
+impl<C: Cell + ?Sized> Runner<'_, C> {
+    /// TryMoveOne: tries the sinks in `order`, k at a time.
+    pub(crate) fn try_move_one(
+        &mut self,
+        scene: &Scene,
+        order: &[ObjectId],
+        call: u64,
+        uniform_places: bool,
+    ) -> Result<MoveResult, Halt> {
+        self.tracker
+            .phase(Phase::TryMoveOne, "trying to move one object");
+        let k = self.top_k().max(1);
+        let attempt = try_attempt(call);
+        let mut picked = false;
+        for chunk in order.chunks(k) {
+            self.check_limits()?;
+            let start = scene.obs.joints.positions.clone();
+            let picks: Vec<_> = chunk
+                .iter()
+                .map(|&o| {
+                    let seed = self.seed_for(Purpose::Pick, o, attempt);
+                    self.request(
+                        &scene.obs,
+                        start.clone(),
+                        None,
+                        PlanGoal::Pick { object: o },
+                        seed,
+                    )
+                })
+                .collect();
+            let replies = self.plan_batch(picks);
+            let mut cands: Vec<Candidate> = Vec::with_capacity(chunk.len());
+            let mut places = Vec::new();
+            for (&o, reply) in chunk.iter().zip(&replies) {
+                let pick = Self::pick_plan(reply);
+                let mut c = Candidate {
+                    object: o,
+                    pick_planning_s: Self::planning_s(reply),
+                    pick,
+                    candidates: vec![],
+                    place: None,
+                };
+                if let Ok(p) = &c.pick {
+                    let t0 = Instant::now();
+                    c.candidates = self.placements(scene, o, attempt, uniform_places);
+                    self.tracker.add_planning(t0.elapsed().as_secs_f64());
+                    if !c.candidates.is_empty() {
+                        let seed = self.seed_for(Purpose::Place, o, attempt);
+                        let held = HeldObject {
+                            object: o,
+                            tool_to_object: p.grasp,
+                        };
+                        let goal = PlanGoal::Place {
+                            object: o,
+                            candidates: c.candidates.clone(),
+                        };
+                        c.place = Some(places.len());
+                        places.push(self.request(&scene.obs, p.end(), Some(held), goal, seed));
+                    }
+                }
+                cands.push(c);
+            }
+            let place_replies = self.plan_batch(places);
+            // Consume in ranked order; results past the chosen candidate are discarded.
+            for c in cands {
+                let o = c.object;
+                let pick = match c.pick {
+                    Ok(p) => p,
+                    Err(reason) => {
+                        self.tracker.record(
+                            ActionKind::Pick,
+                            Some(o),
+                            ActionOutcome::Failed { reason },
+                            c.pick_planning_s,
+                            format!("pick {o}"),
+                        );
+                        continue;
+                    }
+                };
+                picked = true;
+                let pick_rec = self.tracker.record(
+                    ActionKind::Pick,
+                    Some(o),
+                    ActionOutcome::Planned,
+                    pick.planning_s,
+                    format!("pick {o}"),
+                );
+                let Some(pi) = c.place else {
+                    self.tracker.record(
+                        ActionKind::Place,
+                        Some(o),
+                        ActionOutcome::Failed {
+                            reason: "no valid placement".into(),
+                        },
+                        0.0,
+                        format!("place {o}"),
+                    );
+                    continue;
+                };
+                let reply = &place_replies[pi];
+                let (traj, idx) = match Self::motion_plan(reply) {
+                    Ok((t, i, _)) => (t, i),
+                    Err(reason) => {
+                        self.tracker.record(
+                            ActionKind::Place,
+                            Some(o),
+                            ActionOutcome::Failed { reason },
+                            Self::planning_s(reply),
+                            format!("place {o}"),
+                        );
+                        continue;
+                    }
+                };
+                let i = idx.map_or(0, |i| i as usize).min(c.candidates.len() - 1);
+                let place_rec = self.tracker.record(
+                    ActionKind::Place,
+                    Some(o),
+                    ActionOutcome::Planned,
+                    Self::planning_s(reply),
+                    format!("place {o} at {}", pose_text(&c.candidates[i])),
+                );
+                let shape = scene
+                    .obs
+                    .objects
+                    .objects
+                    .iter()
+                    .find(|x| x.id == o)
+                    .and_then(|x| graph::shape_of(x, &scene.obs.library));
+                let origin = scene
+                    .obs
+                    .objects
+                    .objects
+                    .iter()
+                    .find(|x| x.id == o)
+                    .map(|x| x.pose)
+                    .unwrap_or_default();
+                match self.execute(pick_rec, ActionKind::Pick, Some(o), pick.trajectory.clone())? {
+                    Exec::Done => {
+                        self.held = Some(Held {
+                            object: o,
+                            tool_to_object: pick.grasp,
+                            origin,
+                            shape,
+                        });
+                    }
+                    Exec::Refused => {
+                        self.tracker.update(
+                            place_rec,
+                            ActionOutcome::Failed {
+                                reason: "pick refused".into(),
+                            },
+                            0.0,
+                        );
+                        continue;
+                    }
+                    Exec::Broken => return Ok(MoveResult::Disturbed),
+                }
+                return Ok(
+                    match self.execute(place_rec, ActionKind::Place, Some(o), traj)? {
+                        Exec::Done => {
+                            self.held = None;
+                            MoveResult::Moved
+                        }
+                        Exec::Refused | Exec::Broken => MoveResult::Disturbed,
+                    },
+                );
+            }
+        }
+        Ok(MoveResult::NotMoved { picked })
+    }
+
+    /// MoveOrPlaceback(sink): pick it, lift it out of the camera's view,
+    /// re-sense, and put it down at a new spot or back where it was.
+    fn move_or_placeback(
+        &mut self,
+        scene: &Scene,
+        sink: ObjectId,
+        n: u64,
+    ) -> Result<MopResult, Halt> {
+        self.tracker.phase(
+            Phase::MoveOrPlaceback,
+            &format!("moving {sink} out of view"),
+        );
+        let attempt = mop_attempt(n);
+        let start = scene.obs.joints.positions.clone();
+        let seed = self.seed_for(Purpose::Pick, sink, attempt);
+        let req = self.request(
+            &scene.obs,
+            start,
+            None,
+            PlanGoal::Pick { object: sink },
+            seed,
+        );
+        let reply = self
+            .plan_batch(vec![req])
+            .pop()
+            .unwrap_or(Err(crate::cell::CellError::Plan("no reply".into())));
+        let pick = match Self::pick_plan(&reply) {
+            Ok(p) => p,
+            Err(reason) => {
+                self.tracker.record(
+                    ActionKind::Pick,
+                    Some(sink),
+                    ActionOutcome::Failed { reason },
+                    Self::planning_s(&reply),
+                    format!("pick {sink} to look behind it"),
+                );
+                return Ok(MopResult::Failed { picked: false });
+            }
+        };
+        let pick_rec = self.tracker.record(
+            ActionKind::Pick,
+            Some(sink),
+            ActionOutcome::Planned,
+            pick.planning_s,
+            format!("pick {sink} to look behind it"),
+        );
+        let held = HeldObject {
+            object: sink,
+            tool_to_object: pick.grasp,
+        };
+        let seed = self.seed_for(Purpose::MoveOut, sink, attempt);
+        let req = self.request(
+            &scene.obs,
+            pick.end(),
+            Some(held),
+            PlanGoal::MoveOutOfView { object: sink },
+            seed,
+        );
+        let reply = self
+            .plan_batch(vec![req])
+            .pop()
+            .unwrap_or(Err(crate::cell::CellError::Plan("no reply".into())));
+        let (out_traj, _, out_s) = match Self::motion_plan(&reply) {
+            Ok(v) => v,
+            Err(reason) => {
+                self.tracker.record(
+                    ActionKind::MoveOutOfView,
+                    Some(sink),
+                    ActionOutcome::Failed { reason },
+                    Self::planning_s(&reply),
+                    format!("lift {sink} out of view"),
+                );
+                return Ok(MopResult::Failed { picked: true });
+            }
+        };
+        let out_rec = self.tracker.record(
+            ActionKind::MoveOutOfView,
+            Some(sink),
+            ActionOutcome::Planned,
+            out_s,
+            format!("lift {sink} out of view"),
+        );
+        let shape = scene
+            .obs
+            .objects
+            .objects
+            .iter()
+            .find(|x| x.id == sink)
+            .and_then(|x| graph::shape_of(x, &scene.obs.library));
+        let origin = scene
+            .obs
+            .objects
+            .objects
+            .iter()
+            .find(|x| x.id == sink)
+            .map(|x| x.pose)
+            .unwrap_or_default();
+        match self.execute(
+            pick_rec,
+            ActionKind::Pick,
+            Some(sink),
+            pick.trajectory.clone(),
+        )? {
+            Exec::Done => {
+                self.held = Some(Held {
+                    object: sink,
+                    tool_to_object: pick.grasp,
+                    origin,
+                    shape,
+                })
+            }
+            Exec::Refused => {
+                self.tracker.update(
+                    out_rec,
+                    ActionOutcome::Failed {
+                        reason: "pick refused".into(),
+                    },
+                    0.0,
+                );
+                return Ok(MopResult::Failed { picked: true });
+            }
+            Exec::Broken => return Ok(MopResult::Disturbed),
+        }
+        if !matches!(
+            self.execute(out_rec, ActionKind::MoveOutOfView, Some(sink), out_traj)?,
+            Exec::Done
+        ) {
+            // Still holding it near the table: the next iteration puts it down.
+            return Ok(MopResult::Disturbed);
+        }
+        let lifted = self.sense()?;
+        let discovered = !lifted.obs.objects.discovered.is_empty()
+            || (lifted.target.is_some() && scene.target.is_none());
+        if discovered {
+            self.tracker.event(&format!(
+                "discovered {:?} while {sink} was out of view",
+                lifted.obs.objects.discovered
+            ));
+        }
+        if lifted.obs.joints.held != Some(sink) {
+            // Dropped or swapped: re-sense and start over.
+            self.tracker.event(&format!(
+                "{sink} is no longer in the gripper after lifting it"
+            ));
+            return Ok(MopResult::Disturbed);
+        }
+        // Put it down: a new spot, or back where it was (last candidate).
+        self.release_held(&lifted)?;
+        if discovered {
+            return Ok(MopResult::Discovered);
+        }
+        let fresh = self.sense()?;
+        Ok(MopResult::PutDown(Box::new(fresh)))
+    }
+}
+
+/// Runs Algorithm 1 until the target is retrieved (`Ok`) or the task stops.
+pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt> {
+    let mode = if r.algorithm == Algorithm::RcUniform {
+        RankMode::Uniform
+    } else {
+        RankMode::Heuristic
+    };
+    loop {
+        r.next_iteration()?;
+        let scene = r.sense()?;
+        if scene.obs.joints.held.is_some() {
+            r.release_held(&scene)?;
+            continue;
+        }
+        r.tracker
+            .phase(Phase::Ranking, "building the dependency graph");
+        let t0 = Instant::now();
+        let grasps = r.grasp_checks(&scene);
+        let built = graph::build(&GraphInput {
+            iteration: r.iteration,
+            objects: &scene.obs.objects,
+            library: &scene.obs.library,
+            map: &scene.obs.map,
+            target_model: scene.target_model,
+            grasps: &grasps,
+            contact: ContactParams {
+                gap: r.cfg.contact_gap_m,
+                slack: r.cfg.contact_slack_m,
+                max_tilt_rad: r.cfg.contact_max_tilt_deg.to_radians(),
+            },
+            max_rank_expansions: r.cfg.max_rank_expansions,
+        });
+        r.tracker.add_planning(t0.elapsed().as_secs_f64());
+        if built.ranks.truncated {
+            r.tracker
+                .event("ranking hit its work cap: ranks are partial sums");
+        }
+        r.tracker.set_graph(built.graph.clone());
+        let mut sinks = built.sinks.clone();
+        if let Some(t) = built.target_object.filter(|t| sinks.contains(t)) {
+            match r.retrieve(&scene, t)? {
+                RetrieveResult::Retrieved => return Ok(()),
+                RetrieveResult::Disturbed => continue,
+                RetrieveResult::NotPossible => sinks.retain(|&s| s != t),
+            }
+        }
+        let ranks: BTreeMap<ObjectId, f64> = sinks
+            .iter()
+            .map(|s| (*s, built.ranks.ranks.get(s).copied().unwrap_or(0.0)))
+            .collect();
+        let mut rng = seeds::rng(r.seed, Purpose::SinkOrder, r.iteration, 0, 0);
+        let order = sample_order(&ranks, mode, &mut rng);
+        let mut any_pick = match r.try_move_one(&scene, &order, 0, false)? {
+            MoveResult::Moved | MoveResult::Disturbed => continue,
+            MoveResult::NotMoved { picked } => picked,
+        };
+        let mut failure = true;
+        for (n, &sink) in order.iter().enumerate() {
+            match r.move_or_placeback(&scene, sink, n as u64)? {
+                MopResult::Failed { picked } => {
+                    any_pick |= picked;
+                }
+                MopResult::Disturbed | MopResult::Discovered => {
+                    failure = false;
+                    break;
+                }
+                MopResult::PutDown(fresh) => {
+                    any_pick = true;
+                    let present: BTreeMap<ObjectId, f64> = order
+                        .iter()
+                        .filter(|s| fresh.obs.objects.objects.iter().any(|o| o.id == **s))
+                        .map(|s| (*s, 1.0))
+                        .collect();
+                    let mut rng =
+                        seeds::rng(r.seed, Purpose::SinkOrder, r.iteration, 0, 1 + n as u64);
+                    let uniform = sample_order(&present, RankMode::Uniform, &mut rng);
+                    match r.try_move_one(&fresh, &uniform, 1 + n as u64, false)? {
+                        MoveResult::Moved | MoveResult::Disturbed => {
+                            failure = false;
+                            break;
+                        }
+                        MoveResult::NotMoved { .. } => {}
+                    }
+                }
+            }
+        }
+        if failure {
+            let mut reason = if sinks.is_empty() || !any_pick {
+                "no object can be grasped".to_string()
+            } else {
+                "no object can be placed".to_string()
+            };
+            if built.target_object.is_some() {
+                reason.push_str("; the target is discovered but cannot be picked");
+            }
+            let level = r.level();
+            r.tracker.event(&format!(
+                "failure at resolution {}: {reason}",
+                level.describe()
+            ));
+            if r.level < r.cfg.max_escalations {
+                r.level += 1;
+                let next = r.level();
+                r.tracker
+                    .event(&format!("escalating to resolution {}", next.describe()));
+                continue;
+            }
+            return Err(Halt(format!(
+                "infeasible up to resolution {}: {reason}",
+                level.describe()
+            )));
+        }
+    }
+}

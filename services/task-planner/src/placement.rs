@@ -1,0 +1,675 @@
+//! Placement sampling (§ Placement Sampling).
+//!
+//! The top-down mask of the map (a column is blocked when any voxel in it
+//! is occupied, occluded or unknown; the moved object's own voxels do not
+//! block) is correlated with the object's footprint, padded by a few
+//! voxels, at every yaw step: every cell where the kernel covers no blocked
+//! cell and stays inside the workspace is a collision-free placement.
+//!
+//! Candidates are ordered by a biased shuffle towards low **shadow cost**:
+//! the number of currently free columns the object would newly hide from
+//! the camera. The shadow of an object of height `h` whose top is `H`
+//! below the camera, at horizontal distance `d` from it, is the footprint
+//! swept away from the camera by `h · d / H` (the exact length where the
+//! ray grazing the object's top edge meets the table, for a point camera).
+//! Candidates are sampled without replacement with weight
+//! `exp(−cost / temperature)` (Gumbel-top-k), from a uniformly shuffled
+//! pool of bounded size.
+
+use rand::seq::SliceRandom;
+use rand::Rng;
+use rummage_geom::footprint::footprint_contains;
+use rummage_geom::{GridSpec, Mask2, Pose, Shape};
+use rummage_msgs::map::{VoxelMap, VoxelState};
+use rummage_msgs::objects::{ModelLibrary, PerceivedObjects};
+use rummage_msgs::ObjectId;
+
+/// Parameters of one sampling.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlacementParams {
+    /// Yaw steps over π.
+    pub yaw_steps: u32,
+    /// Footprint padding (cells).
+    pub padding: u32,
+    /// Candidate centres every `stride` cells along x and y.
+    pub stride: u32,
+    /// Shadow-bias temperature (columns); `0` sorts by cost.
+    pub temperature: f64,
+    /// Longest list returned.
+    pub max_candidates: usize,
+    /// Candidates whose shadow cost is evaluated.
+    pub pool: usize,
+    /// Also place on top of other objects.
+    pub allow_restacking: bool,
+    /// Table height (m).
+    pub table_z: f64,
+}
+
+/// One candidate placement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Placement {
+    /// Pose of the object (its local frame) in the world.
+    pub pose: Pose,
+    /// Grid column under its centre.
+    pub cell: [u32; 2],
+    /// Yaw (rad).
+    pub yaw: f64,
+    /// Free columns it would newly shadow.
+    pub shadow_cost: u32,
+    /// The object it would rest on (re-stacking), `None` for the table.
+    pub support: Option<ObjectId>,
+}
+
+/// What placement sampling looks at.
+#[derive(Clone, Copy, Debug)]
+pub struct PlacementScene<'a> {
+    /// The map's grid.
+    pub grid: &'a GridSpec,
+    /// The map's expanded voxel states.
+    pub states: &'a [VoxelState],
+    /// Perceived objects (supports for re-stacking).
+    pub objects: &'a PerceivedObjects,
+    /// Model library.
+    pub library: &'a ModelLibrary,
+    /// Camera position in the world.
+    pub camera: [f64; 3],
+}
+
+/// World xy of the centre of column `(i, j)`.
+fn column_xy(grid: &GridSpec, i: u32, j: u32) -> [f64; 2] {
+    [
+        grid.origin[0] + (i as f64 + 0.5) * grid.resolution,
+        grid.origin[1] + (j as f64 + 0.5) * grid.resolution,
+    ]
+}
+
+/// The set cells of a kernel as offsets from its centre.
+fn offsets(kernel: &Mask2) -> Vec<(i64, i64)> {
+    let hx = (kernel.width / 2) as i64;
+    let hy = (kernel.height / 2) as i64;
+    (0..kernel.height as i64)
+        .flat_map(|j| (0..kernel.width as i64).map(move |i| (i, j)))
+        .filter(|&(i, j)| kernel.get_or(i, j, false))
+        .map(|(i, j)| (i - hx, j - hy))
+        .collect()
+}
+
+/// Yaw of step `s` of `steps` over π.
+fn yaw_of(s: u32, steps: u32) -> f64 {
+    std::f64::consts::PI * s as f64 / steps.max(1) as f64
+}
+
+/// Length (m) of the shadow of an object of `height` whose top is at
+/// `top_z`, at horizontal distance `dist` from a camera at height `cam_z`:
+/// `height · dist / (cam_z − top_z)`, capped at `cap`.
+pub fn shadow_length(height: f64, top_z: f64, dist: f64, cam_z: f64, cap: f64) -> f64 {
+    let above = cam_z - top_z;
+    if above <= 1e-3 {
+        return cap;
+    }
+    (height * dist / above).clamp(0.0, cap)
+}
+
+/// Reusable scratch for [`shadow_cost`].
+struct Stamp {
+    marks: Vec<u32>,
+    gen: u32,
+}
+
+/// Free columns of `mask` the footprint `fp` (offsets) centred at `cell`
+/// would newly shadow: the footprint swept `len_cells` along `dir`, minus
+/// the footprint itself and minus blocked columns.
+fn shadow_cost(
+    mask: &Mask2,
+    fp: &[(i64, i64)],
+    cell: [i64; 2],
+    dir: [f64; 2],
+    len_cells: f64,
+    stamp: &mut Stamp,
+) -> u32 {
+    stamp.gen = stamp.gen.wrapping_add(1);
+    if stamp.gen == 0 {
+        stamp.marks.iter_mut().for_each(|m| *m = 0);
+        stamp.gen = 1;
+    }
+    let w = mask.width as i64;
+    let h = mask.height as i64;
+    for &(di, dj) in fp {
+        let (i, j) = (cell[0] + di, cell[1] + dj);
+        if i >= 0 && j >= 0 && i < w && j < h {
+            // Footprint cells are occupied, not shadowed.
+            stamp.marks[(i + w * j) as usize] = stamp.gen;
+        }
+    }
+    let steps = (len_cells * 2.0).ceil() as i64;
+    let mut cost = 0u32;
+    for &(di, dj) in fp {
+        for s in 1..=steps {
+            let t = (s as f64 * 0.5).min(len_cells);
+            let i = cell[0] + di + (dir[0] * t).round() as i64;
+            let j = cell[1] + dj + (dir[1] * t).round() as i64;
+            if i < 0 || j < 0 || i >= w || j >= h {
+                continue;
+            }
+            let k = (i + w * j) as usize;
+            if stamp.marks[k] != stamp.gen {
+                stamp.marks[k] = stamp.gen;
+                if !mask.cells[k] {
+                    cost += 1;
+                }
+            }
+        }
+    }
+    cost
+}
+
+/// A raw candidate before scoring.
+#[derive(Clone, Copy, Debug)]
+struct Raw {
+    cell: [u32; 2],
+    yaw_step: u32,
+    /// Top of the support (table or object).
+    base_z: f64,
+    support: Option<ObjectId>,
+}
+
+/// Every collision-free table placement of `shape` on `mask` (centres on the
+/// stride lattice), as `(cell, yaw step)`.
+pub fn table_placements(
+    mask: &Mask2,
+    grid: &GridSpec,
+    shape: &Shape,
+    p: &PlacementParams,
+) -> Vec<([u32; 2], u32)> {
+    let stride = p.stride.max(1);
+    let mut out = Vec::new();
+    for s in 0..p.yaw_steps.max(1) {
+        let kernel = Mask2::footprint(shape, yaw_of(s, p.yaw_steps), grid.resolution, p.padding);
+        for (i, j) in mask.free_placements(&kernel) {
+            if i % stride == 0 && j % stride == 0 {
+                out.push(([i, j], s));
+            }
+        }
+    }
+    out
+}
+
+/// Voxel layer index of the first voxel whose bottom is at or above `z`.
+fn layer_at_or_above(grid: &GridSpec, z: f64) -> u32 {
+    let k = ((z - grid.origin[2]) / grid.resolution - 1e-6).ceil();
+    k.clamp(0.0, grid.dims[2] as f64) as u32
+}
+
+/// Re-stacking candidates: on top of recognised upright objects other than
+/// `object` and those in `no_support`, with the (unpadded) footprint fully
+/// on the support's top face and the padded footprint's columns free above it.
+fn restack_candidates(
+    scene: &PlacementScene<'_>,
+    object: ObjectId,
+    no_support: &[ObjectId],
+    shape: &Shape,
+    p: &PlacementParams,
+) -> Vec<Raw> {
+    let grid = scene.grid;
+    let [nx, ny, nz] = grid.dims;
+    let stride = p.stride.max(1);
+    let mut out = Vec::new();
+    for s in &scene.objects.objects {
+        if s.id == object || no_support.contains(&s.id) || !s.pose.is_upright(10f64.to_radians()) {
+            continue;
+        }
+        let Some(sshape) = crate::graph::shape_of(s, scene.library) else {
+            continue;
+        };
+        let iso = s.pose.to_isometry();
+        let top = s.pose.position[2] + 0.5 * sshape.height();
+        let k0 = layer_at_or_above(grid, top);
+        if top + shape.height() > grid.max_corner()[2] {
+            // It would stick out of the mapped (known) volume.
+            continue;
+        }
+        let k1 = layer_at_or_above(grid, top + shape.height()).min(nz);
+        let aabb = sshape.world_aabb(&iso);
+        let Some((lo, hi)) = grid.index_range(
+            [aabb.mins.x, aabb.mins.y, grid.origin[2]],
+            [aabb.maxs.x, aabb.maxs.y, grid.max_corner()[2]],
+        ) else {
+            continue;
+        };
+        for ys in 0..p.yaw_steps.max(1) {
+            let yaw = yaw_of(ys, p.yaw_steps);
+            let fp = offsets(&Mask2::footprint(shape, yaw, grid.resolution, 0));
+            let padded = offsets(&Mask2::footprint(shape, yaw, grid.resolution, p.padding));
+            for j in lo[1]..hi[1] {
+                for i in lo[0]..hi[0] {
+                    if i % stride != 0 || j % stride != 0 {
+                        continue;
+                    }
+                    let supported = fp.iter().all(|&(di, dj)| {
+                        let (ci, cj) = (i as i64 + di, j as i64 + dj);
+                        if ci < 0 || cj < 0 || ci >= nx as i64 || cj >= ny as i64 {
+                            return false;
+                        }
+                        let [x, y] = column_xy(grid, ci as u32, cj as u32);
+                        footprint_contains(&sshape, &iso, x, y)
+                    });
+                    if !supported {
+                        continue;
+                    }
+                    let clear = padded.iter().all(|&(di, dj)| {
+                        let (ci, cj) = (i as i64 + di, j as i64 + dj);
+                        if ci < 0 || cj < 0 || ci >= nx as i64 || cj >= ny as i64 {
+                            return false;
+                        }
+                        (k0..k1).all(|k| {
+                            matches!(
+                                scene.states[grid.linear([ci as u32, cj as u32, k])],
+                                VoxelState::Free
+                            ) || scene.states[grid.linear([ci as u32, cj as u32, k])]
+                                == VoxelState::Occupied(object)
+                        })
+                    });
+                    if clear {
+                        out.push(Raw {
+                            cell: [i, j],
+                            yaw_step: ys,
+                            base_z: top,
+                            support: Some(s.id),
+                        });
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Samples placements of `object` (of `shape`): every free table placement
+/// (plus re-stacking ones when enabled; never on `no_support`, e.g. the
+/// target), scored by shadow cost, ordered by the biased shuffle, at most
+/// `max_candidates`.
+pub fn sample<R: Rng + ?Sized>(
+    scene: &PlacementScene<'_>,
+    object: ObjectId,
+    no_support: &[ObjectId],
+    shape: &Shape,
+    p: &PlacementParams,
+    rng: &mut R,
+) -> Vec<Placement> {
+    let grid = scene.grid;
+    if scene.states.len() != grid.len() || p.max_candidates == 0 {
+        return vec![];
+    }
+    let mask = VoxelMap::top_down_mask(grid, scene.states, &[object]);
+    let mut raws: Vec<Raw> = table_placements(&mask, grid, shape, p)
+        .into_iter()
+        .map(|(cell, yaw_step)| Raw {
+            cell,
+            yaw_step,
+            base_z: p.table_z,
+            support: None,
+        })
+        .collect();
+    if p.allow_restacking {
+        raws.extend(restack_candidates(scene, object, no_support, shape, p));
+    }
+    raws.shuffle(rng);
+    raws.truncate(p.pool.max(p.max_candidates));
+    let fps: Vec<Vec<(i64, i64)>> = (0..p.yaw_steps.max(1))
+        .map(|s| {
+            offsets(&Mask2::footprint(
+                shape,
+                yaw_of(s, p.yaw_steps),
+                grid.resolution,
+                0,
+            ))
+        })
+        .collect();
+    let mut stamp = Stamp {
+        marks: vec![0; mask.cells.len()],
+        gen: 0,
+    };
+    let ext = grid.max_corner();
+    let cap_m = ((ext[0] - grid.origin[0]).powi(2) + (ext[1] - grid.origin[1]).powi(2)).sqrt();
+    let mut scored: Vec<(f64, Placement)> = raws
+        .iter()
+        .map(|r| {
+            let [x, y] = column_xy(grid, r.cell[0], r.cell[1]);
+            let (dx, dy) = (x - scene.camera[0], y - scene.camera[1]);
+            let dist = (dx * dx + dy * dy).sqrt();
+            let dir = if dist > 1e-9 {
+                [dx / dist, dy / dist]
+            } else {
+                [0.0, 0.0]
+            };
+            let top = r.base_z + shape.height();
+            let len =
+                shadow_length(top - p.table_z, top, dist, scene.camera[2], cap_m) / grid.resolution;
+            let cost = shadow_cost(
+                &mask,
+                &fps[r.yaw_step as usize],
+                [r.cell[0] as i64, r.cell[1] as i64],
+                dir,
+                len,
+                &mut stamp,
+            );
+            let yaw = yaw_of(r.yaw_step, p.yaw_steps);
+            let u: f64 = rng.random::<f64>().clamp(1e-300, 1.0 - 1e-16);
+            let gumbel = -(-u.ln()).ln();
+            let key = if p.temperature > 0.0 {
+                -(cost as f64) / p.temperature + gumbel
+            } else {
+                -(cost as f64) + gumbel.tanh() * 0.49
+            };
+            let placement = Placement {
+                pose: Pose::from_xyz_yaw([x, y, r.base_z + 0.5 * shape.height()], yaw),
+                cell: r.cell,
+                yaw,
+                shadow_cost: cost,
+                support: r.support,
+            };
+            (key, placement)
+        })
+        .collect();
+    scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+    scored.truncate(p.max_candidates);
+    scored.into_iter().map(|(_, pl)| pl).collect()
+}
+
+/// The columns (top-down cells) holding a voxel occupied by `object`.
+pub fn own_columns(grid: &GridSpec, states: &[VoxelState], object: ObjectId) -> Mask2 {
+    let [nx, ny, _] = grid.dims;
+    let mut m = Mask2::filled(nx, ny, false);
+    let cols = grid.columns();
+    for (idx, s) in states.iter().enumerate() {
+        if *s == VoxelState::Occupied(object) {
+            let c = idx % cols;
+            m.set((c % nx as usize) as u32, (c / nx as usize) as u32, true);
+        }
+    }
+    m
+}
+
+/// True when the (unpadded) footprint of `shape` at `placement` covers a
+/// set cell of `columns` (e.g. the object's current spot).
+pub fn overlaps(columns: &Mask2, shape: &Shape, placement: &Placement, resolution: f64) -> bool {
+    offsets(&Mask2::footprint(shape, placement.yaw, resolution, 0))
+        .iter()
+        .any(|&(di, dj)| {
+            columns.get_or(
+                placement.cell[0] as i64 + di,
+                placement.cell[1] as i64 + dj,
+                false,
+            )
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rummage_msgs::objects::{ObjectModel, ObjectStatus, PerceivedObject};
+    use rummage_msgs::ModelId;
+
+    fn grid() -> GridSpec {
+        GridSpec {
+            origin: [0.6, -0.2, 0.9],
+            resolution: 0.01,
+            dims: [40, 40, 20],
+        }
+    }
+
+    fn params() -> PlacementParams {
+        PlacementParams {
+            yaw_steps: 12,
+            padding: 2,
+            stride: 1,
+            temperature: 0.0,
+            max_candidates: 10_000,
+            pool: 100_000,
+            allow_restacking: false,
+            table_z: 0.9,
+        }
+    }
+
+    const BOX: Shape = Shape::Box {
+        size: [0.04, 0.02, 0.06],
+    };
+
+    fn fill(states: &mut [VoxelState], g: &GridSpec, lo: [u32; 3], hi: [u32; 3], s: VoxelState) {
+        for k in lo[2]..hi[2] {
+            for j in lo[1]..hi[1] {
+                for i in lo[0]..hi[0] {
+                    states[g.linear([i, j, k])] = s;
+                }
+            }
+        }
+    }
+
+    fn empty_objects() -> PerceivedObjects {
+        PerceivedObjects::default()
+    }
+
+    #[test]
+    fn placements_are_free_and_inside() {
+        let g = grid();
+        let mut states = vec![VoxelState::Free; g.len()];
+        fill(
+            &mut states,
+            &g,
+            [10, 10, 0],
+            [20, 25, 6],
+            VoxelState::Occupied(ObjectId(3)),
+        );
+        fill(
+            &mut states,
+            &g,
+            [20, 10, 0],
+            [30, 25, 4],
+            VoxelState::Occluded {
+                direct: ObjectId(3),
+                set: 0,
+            },
+        );
+        fill(
+            &mut states,
+            &g,
+            [0, 30, 10],
+            [5, 40, 20],
+            VoxelState::Unknown,
+        );
+        // The moved object's own voxels do not block.
+        fill(
+            &mut states,
+            &g,
+            [32, 32, 0],
+            [36, 34, 6],
+            VoxelState::Occupied(ObjectId(7)),
+        );
+        let objects = empty_objects();
+        let lib = ModelLibrary::default();
+        let scene = PlacementScene {
+            grid: &g,
+            states: &states,
+            objects: &objects,
+            library: &lib,
+            camera: [0.3, 0.0, 1.25],
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let out = sample(&scene, ObjectId(7), &[], &BOX, &params(), &mut rng);
+        assert!(!out.is_empty());
+        let blocked = VoxelMap::top_down_mask(&g, &states, &[ObjectId(7)]);
+        assert!(
+            out.iter().any(|p| p.cell == [34, 33]),
+            "own cells stay usable"
+        );
+        for p in &out {
+            let kernel = Mask2::footprint(&BOX, p.yaw, g.resolution, 2);
+            for (di, dj) in offsets(&kernel) {
+                let (i, j) = (p.cell[0] as i64 + di, p.cell[1] as i64 + dj);
+                assert!(i >= 0 && j >= 0 && i < 40 && j < 40, "inside the workspace");
+                assert!(!blocked.get_or(i, j, true), "free at {:?}", p.cell);
+            }
+            assert!((p.pose.position[2] - 0.93).abs() < 1e-12);
+            assert!((p.pose.yaw() - p.yaw).abs() < 1e-9 || (p.pose.yaw() - p.yaw).abs() > 3.0);
+        }
+        // Sorted by cost with temperature 0.
+        assert!(out.windows(2).all(|w| w[0].shadow_cost <= w[1].shadow_cost));
+    }
+
+    #[test]
+    fn blocked_workspace_yields_none() {
+        let g = grid();
+        let states = vec![VoxelState::Unknown; g.len()];
+        let objects = empty_objects();
+        let lib = ModelLibrary::default();
+        let scene = PlacementScene {
+            grid: &g,
+            states: &states,
+            objects: &objects,
+            library: &lib,
+            camera: [0.3, 0.0, 1.25],
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        assert!(sample(&scene, ObjectId(1), &[], &BOX, &params(), &mut rng).is_empty());
+        // A gap narrower than the padded footprint is not enough either.
+        let mut states = vec![VoxelState::Occupied(ObjectId(2)); g.len()];
+        fill(&mut states, &g, [0, 0, 0], [40, 5, 20], VoxelState::Free);
+        let scene = PlacementScene {
+            states: &states,
+            ..scene
+        };
+        assert!(sample(&scene, ObjectId(1), &[], &BOX, &params(), &mut rng).is_empty());
+    }
+
+    #[test]
+    fn shadow_cost_grows_away_from_camera_and_bias_prefers_low_cost() {
+        let g = grid();
+        let states = vec![VoxelState::Free; g.len()];
+        let objects = empty_objects();
+        let lib = ModelLibrary::default();
+        let scene = PlacementScene {
+            grid: &g,
+            states: &states,
+            objects: &objects,
+            library: &lib,
+            camera: [0.3, 0.0, 1.25],
+        };
+        let p = PlacementParams {
+            temperature: 0.0,
+            yaw_steps: 1,
+            ..params()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let out = sample(&scene, ObjectId(1), &[], &BOX, &p, &mut rng);
+        let near = out.iter().find(|q| q.cell == [6, 20]).unwrap().shadow_cost;
+        let far = out.iter().find(|q| q.cell == [20, 20]).unwrap().shadow_cost;
+        assert!(far > near, "{near} {far}");
+        assert!(shadow_length(0.1, 1.0, 0.5, 1.25, 1.0) - 0.2 < 1e-12);
+        // Far-edge placements (whose shadow leaves the grid) are cheap: the best is cheaper than the median.
+        let median = out[out.len() / 2].shadow_cost;
+        assert!(out[0].shadow_cost < median);
+        // With a temperature the order is a biased shuffle: mean cost of the
+        // first ten is below the overall mean, and seeds change the order.
+        let q = PlacementParams {
+            temperature: 4.0,
+            max_candidates: 10,
+            ..p
+        };
+        let a = sample(
+            &scene,
+            ObjectId(1),
+            &[],
+            &BOX,
+            &q,
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(5),
+        );
+        let b = sample(
+            &scene,
+            ObjectId(1),
+            &[],
+            &BOX,
+            &q,
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(6),
+        );
+        assert_ne!(a, b);
+        let mean_all = out.iter().map(|q| q.shadow_cost as f64).sum::<f64>() / out.len() as f64;
+        let mean_a = a.iter().map(|q| q.shadow_cost as f64).sum::<f64>() / a.len() as f64;
+        assert!(mean_a < mean_all, "{mean_a} {mean_all}");
+        assert_eq!(a.len(), 10);
+    }
+
+    #[test]
+    fn restacking_uses_supporting_tops_only_when_enabled() {
+        let g = grid();
+        let lib = ModelLibrary {
+            models: vec![ObjectModel {
+                id: ModelId(1),
+                name: "slab".into(),
+                shape: Shape::Box {
+                    size: [0.1, 0.1, 0.04],
+                },
+                color: [0; 3],
+            }],
+        };
+        let objects = PerceivedObjects {
+            version: 1,
+            frame_seq: 1,
+            objects: vec![PerceivedObject {
+                id: ObjectId(2),
+                model: Some(ModelId(1)),
+                pose: Pose::from_xyz_yaw([0.8, 0.0, 0.92], 0.0),
+                confidence: 1.0,
+                visible_fraction: 1.0,
+                status: ObjectStatus::Recognised,
+                points: vec![],
+                last_seen_seq: 1,
+            }],
+            discovered: vec![],
+        };
+        // Everything unknown except the slab and the free space above it.
+        let mut states = vec![VoxelState::Unknown; g.len()];
+        fill(
+            &mut states,
+            &g,
+            [15, 15, 0],
+            [25, 25, 4],
+            VoxelState::Occupied(ObjectId(2)),
+        );
+        fill(&mut states, &g, [10, 10, 4], [30, 30, 20], VoxelState::Free);
+        let scene = PlacementScene {
+            grid: &g,
+            states: &states,
+            objects: &objects,
+            library: &lib,
+            camera: [0.3, 0.0, 1.25],
+        };
+        let small = Shape::Box {
+            size: [0.03, 0.03, 0.05],
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        assert!(sample(&scene, ObjectId(1), &[], &small, &params(), &mut rng).is_empty());
+        let p = PlacementParams {
+            allow_restacking: true,
+            ..params()
+        };
+        let out = sample(&scene, ObjectId(1), &[], &small, &p, &mut rng);
+        assert!(!out.is_empty());
+        for q in &out {
+            assert_eq!(q.support, Some(ObjectId(2)));
+            assert!((q.pose.position[2] - (0.94 + 0.025)).abs() < 1e-9);
+            let iso = objects.objects[0].pose.to_isometry();
+            let slab = lib.models[0].shape;
+            for (di, dj) in offsets(&Mask2::footprint(&small, q.yaw, 0.01, 0)) {
+                let [x, y] = column_xy(
+                    &g,
+                    (q.cell[0] as i64 + di) as u32,
+                    (q.cell[1] as i64 + dj) as u32,
+                );
+                assert!(footprint_contains(&slab, &iso, x, y));
+            }
+        }
+        // Never on a forbidden support.
+        assert!(sample(&scene, ObjectId(1), &[ObjectId(2)], &small, &p, &mut rng).is_empty());
+    }
+}

@@ -1,0 +1,707 @@
+//! Machinery shared by the RC pipeline and the random baseline: sensing,
+//! batched planning with derived seeds, execution with safe retries,
+//! placement candidates, putting down a held object, retrieving the
+//! target, and the [`run`] entry point.
+
+use crate::cell::{Cell, CellError, Observation};
+use crate::config::{Level, PlannerConfig};
+use crate::graph::{self, find_target, shape_of};
+use crate::log::{action_id, failure_text, pose_text, ActionKind};
+use crate::placement::{self, PlacementParams, PlacementScene};
+use crate::seeds::{self, Purpose};
+use crate::state::{Observer, Tracker};
+use rummage_msgs::map::VoxelState;
+use rummage_msgs::motion::{
+    GraspReport, HeldObject, PlanFailure, PlanGoal, PlanOutcome, PlanReply, PlanRequest,
+    PlanSuccess,
+};
+use rummage_msgs::robot::{ExecuteOutcome, ExecuteRequest, JointTrajectory};
+use rummage_msgs::task::{
+    ActionOutcome, Algorithm, Phase, PlannerState, TargetSpec, TargetStatus, TaskRequest,
+};
+use rummage_msgs::{ModelId, ObjectId, Pose};
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+/// How a task ended.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TaskOutcome {
+    /// True when the target was retrieved.
+    pub success: bool,
+    /// Why it failed (`None` on success).
+    pub failure: Option<String>,
+    /// The final planner state (action log, last graph, timings).
+    pub state: PlannerState,
+    /// Outer-loop iterations run.
+    pub iterations: u64,
+    /// Resolution level reached.
+    pub resolution_level: u32,
+    /// Actions executed on the robot.
+    pub actions_executed: u32,
+}
+
+/// Runs one retrieval task to the end with the request's algorithm (or the
+/// configured one), reporting progress to `observer`.
+pub fn run<C: Cell + ?Sized>(
+    cell: &mut C,
+    request: &TaskRequest,
+    config: &PlannerConfig,
+    observer: &mut dyn FnMut(&PlannerState, &str),
+) -> TaskOutcome {
+    let algorithm = request.algorithm.unwrap_or(config.algorithm);
+    let mut runner = Runner::new(cell, request, config, algorithm, observer);
+    runner.tracker.event(&format!(
+        "task started: {algorithm}, seed {}, time limit {:.0} s",
+        runner.seed, runner.time_limit_s
+    ));
+    let result = match algorithm {
+        Algorithm::RcHeuristic | Algorithm::RcUniform => crate::pipeline::run_rc(&mut runner),
+        Algorithm::Random => crate::random::run_random(&mut runner),
+    };
+    let failure = result.err().map(|h| h.0);
+    runner.tracker.finish(failure.clone());
+    let iterations = runner.iteration;
+    let resolution_level = runner.level;
+    let actions_executed = runner.executed;
+    let state = runner.tracker.into_state();
+    TaskOutcome {
+        success: failure.is_none(),
+        failure,
+        state,
+        iterations,
+        resolution_level,
+        actions_executed,
+    }
+}
+
+/// The task must stop, for this reason.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Halt(pub String);
+
+impl From<CellError> for Halt {
+    fn from(e: CellError) -> Self {
+        Halt(match e {
+            CellError::Cancelled => "cancelled".into(),
+            other => format!("cell error: {other}"),
+        })
+    }
+}
+
+/// An object in the gripper and where it came from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Held {
+    pub object: ObjectId,
+    pub tool_to_object: Pose,
+    pub origin: Pose,
+    /// Its shape (perception may drop an object while it is out of view).
+    pub shape: Option<rummage_msgs::Shape>,
+}
+
+/// A planned pick.
+#[derive(Clone, Debug)]
+pub(crate) struct PickPlan {
+    pub trajectory: JointTrajectory,
+    pub grasp: Pose,
+    pub planning_s: f64,
+}
+
+impl PickPlan {
+    /// Joint positions at the end of the pick.
+    pub fn end(&self) -> Vec<f64> {
+        self.trajectory
+            .points
+            .last()
+            .map(|p| p.positions.clone())
+            .unwrap_or_default()
+    }
+}
+
+/// How an execution ended.
+#[derive(Clone, Debug)]
+pub(crate) enum Exec {
+    /// Executed to the end.
+    Done,
+    /// Refused before moving.
+    Refused,
+    /// Started but did not finish: the world is not what we think.
+    Broken,
+}
+
+/// What the retrieval attempt did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum RetrieveResult {
+    /// The target left the workspace.
+    Retrieved,
+    /// Not possible now (plan failed or refused); nothing moved.
+    NotPossible,
+    /// Execution broke off; re-sense.
+    Disturbed,
+}
+
+/// Per-observation data the planners reuse.
+pub(crate) struct Scene {
+    pub obs: Observation,
+    pub states: Vec<VoxelState>,
+    pub target_model: ModelId,
+    pub target: Option<ObjectId>,
+}
+
+/// The running task.
+pub(crate) struct Runner<'a, C: Cell + ?Sized> {
+    pub cell: &'a mut C,
+    pub cfg: PlannerConfig,
+    pub algorithm: Algorithm,
+    pub seed: u64,
+    pub time_limit_s: f64,
+    pub task_id: String,
+    pub target_spec: TargetSpec,
+    pub tracker: Tracker<'a>,
+    pub level: u32,
+    pub iteration: u64,
+    pub held: Option<Held>,
+    pub executed: u32,
+    request_seq: u64,
+}
+
+impl<'a, C: Cell + ?Sized> Runner<'a, C> {
+    fn new(
+        cell: &'a mut C,
+        request: &TaskRequest,
+        config: &PlannerConfig,
+        algorithm: Algorithm,
+        observer: Observer<'a>,
+    ) -> Self {
+        let seed = request.seed.unwrap_or(config.seed);
+        let task_id = config
+            .task_id
+            .clone()
+            .unwrap_or_else(|| format!("task-{seed}"));
+        Runner {
+            cell,
+            cfg: config.clone(),
+            algorithm,
+            seed,
+            time_limit_s: request.time_limit_s.unwrap_or(config.time_limit_s),
+            tracker: Tracker::new(&task_id, algorithm, observer),
+            task_id,
+            target_spec: request.target.clone(),
+            level: 0,
+            iteration: 0,
+            held: None,
+            executed: 0,
+            request_seq: 0,
+        }
+    }
+
+    /// The current resolution level.
+    pub fn level(&self) -> Level {
+        self.cfg.level(self.level)
+    }
+
+    /// Candidates planned at once.
+    pub fn top_k(&self) -> usize {
+        if self.cfg.top_k > 0 {
+            self.cfg.top_k
+        } else {
+            self.cell.workers().max(1)
+        }
+    }
+
+    /// Stops on cancellation, time limit or iteration cap.
+    pub fn check_limits(&mut self) -> Result<(), Halt> {
+        if self.cell.cancelled() {
+            return Err(Halt("cancelled".into()));
+        }
+        if self.tracker.charged_s() >= self.time_limit_s {
+            return Err(Halt("time limit".into()));
+        }
+        if self.iteration > self.cfg.max_iterations {
+            return Err(Halt(format!(
+                "iteration limit ({})",
+                self.cfg.max_iterations
+            )));
+        }
+        Ok(())
+    }
+
+    /// Starts the next outer-loop iteration.
+    pub fn next_iteration(&mut self) -> Result<(), Halt> {
+        self.iteration += 1;
+        self.tracker.set_iteration(self.iteration);
+        self.check_limits()
+    }
+
+    /// The target's model in `obs`' library.
+    fn target_model(&self, obs: &Observation) -> Result<ModelId, Halt> {
+        match &self.target_spec {
+            TargetSpec::Model(m) => obs
+                .library
+                .get(*m)
+                .map(|m| m.id)
+                .ok_or_else(|| Halt(format!("target model {m} is not in the model library"))),
+            TargetSpec::Name(n) => obs
+                .library
+                .by_name(n)
+                .map(|m| m.id)
+                .ok_or_else(|| Halt(format!("target model `{n}` is not in the model library"))),
+        }
+    }
+
+    /// Senses (with retries), expands the map and updates the target status.
+    pub fn sense(&mut self) -> Result<Scene, Halt> {
+        self.tracker.phase(Phase::Sensing, "sensing");
+        let mut attempt = 0;
+        let obs = loop {
+            if self.cell.cancelled() {
+                return Err(Halt("cancelled".into()));
+            }
+            match self.cell.sense() {
+                Ok(o) => break o,
+                Err(CellError::Cancelled) => return Err(Halt("cancelled".into())),
+                Err(e) if attempt < self.cfg.sense_retries => {
+                    attempt += 1;
+                    self.tracker
+                        .event(&format!("sensing failed, retrying: {e}"));
+                }
+                Err(e) => return Err(e.into()),
+            }
+        };
+        let states = obs
+            .map
+            .expand()
+            .map_err(|e| Halt(format!("unusable voxel map: {e}")))?;
+        let target_model = self.target_model(&obs)?;
+        let target = find_target(&obs.objects, target_model);
+        if let Some(t) = target {
+            self.tracker
+                .set_target(TargetStatus::Discovered { object: t });
+        }
+        if obs.joints.held.is_none() {
+            self.held = None;
+        }
+        Ok(Scene {
+            obs,
+            states,
+            target_model,
+            target,
+        })
+    }
+
+    /// A plan request against `obs`.
+    pub fn request(
+        &mut self,
+        obs: &Observation,
+        start: Vec<f64>,
+        held: Option<HeldObject>,
+        goal: PlanGoal,
+        seed: u64,
+    ) -> PlanRequest {
+        self.request_seq += 1;
+        PlanRequest {
+            request_id: self.request_seq,
+            map_version: obs.map.version,
+            objects_version: obs.objects.version,
+            start,
+            held,
+            goal,
+            resolution: self.level().resolution,
+            seed,
+            budget_ms: self.cfg.plan_budget_ms,
+        }
+    }
+
+    /// A derived seed at the current iteration.
+    pub fn seed_for(&self, purpose: Purpose, object: ObjectId, attempt: u64) -> u64 {
+        seeds::derive(self.seed, purpose, self.iteration, object.0 as u64, attempt)
+    }
+
+    /// Plans a batch; requests refused with `StaleMap` are re-sent a few
+    /// times (same request, same seed). Planning wall time is accounted.
+    pub fn plan_batch(&mut self, requests: Vec<PlanRequest>) -> Vec<Result<PlanReply, CellError>> {
+        if requests.is_empty() {
+            return vec![];
+        }
+        let t0 = Instant::now();
+        let mut replies = self.cell.plan(requests.clone());
+        replies.resize_with(requests.len(), || Err(CellError::Plan("no reply".into())));
+        for retry in 0..self.cfg.stale_retries {
+            let stale: Vec<usize> = replies
+                .iter()
+                .enumerate()
+                .filter(|(_, r)| {
+                    matches!(
+                        r,
+                        Ok(PlanReply {
+                            outcome: PlanOutcome::Failed(PlanFailure::StaleMap { .. }),
+                            ..
+                        })
+                    )
+                })
+                .map(|(i, _)| i)
+                .collect();
+            if stale.is_empty() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50 * (retry as u64 + 1)));
+            let again = self
+                .cell
+                .plan(stale.iter().map(|&i| requests[i].clone()).collect());
+            for (&i, r) in stale.iter().zip(again) {
+                replies[i] = r;
+            }
+        }
+        self.tracker.add_planning(t0.elapsed().as_secs_f64());
+        replies
+    }
+
+    /// Grasp checks for every recognised object, in one batch.
+    pub fn grasp_checks(&mut self, scene: &Scene) -> BTreeMap<ObjectId, GraspReport> {
+        let mut ids: Vec<ObjectId> = scene
+            .obs
+            .objects
+            .objects
+            .iter()
+            .filter(|o| shape_of(o, &scene.obs.library).is_some())
+            .map(|o| o.id)
+            .collect();
+        ids.sort();
+        ids.dedup();
+        let start = scene.obs.joints.positions.clone();
+        let reqs: Vec<PlanRequest> = ids
+            .iter()
+            .map(|&o| {
+                let seed = self.seed_for(Purpose::GraspCheck, o, 0);
+                self.request(
+                    &scene.obs,
+                    start.clone(),
+                    None,
+                    PlanGoal::GraspCheck { object: o },
+                    seed,
+                )
+            })
+            .collect();
+        let replies = self.plan_batch(reqs);
+        let mut out = BTreeMap::new();
+        for (o, r) in ids.into_iter().zip(replies) {
+            match r {
+                Ok(reply) => {
+                    if let Some(rep) = graph::grasp_report(&reply.outcome, o) {
+                        out.insert(o, rep);
+                    }
+                }
+                Err(e) => tracing::warn!("grasp check of {o} failed: {e}"),
+            }
+        }
+        out
+    }
+
+    /// Placement candidates for `object` in `scene` (best first, at most the
+    /// configured number); `uniform` ignores the shadow bias (the random
+    /// baseline). Never on the target when re-stacking.
+    pub fn placements(
+        &self,
+        scene: &Scene,
+        object: ObjectId,
+        attempt: u64,
+        uniform: bool,
+    ) -> Vec<Pose> {
+        let known = self
+            .held
+            .filter(|h| h.object == object)
+            .and_then(|h| h.shape);
+        let Some(shape) = scene
+            .obs
+            .objects
+            .objects
+            .iter()
+            .find(|o| o.id == object)
+            .and_then(|o| shape_of(o, &scene.obs.library))
+            .or(known)
+        else {
+            return vec![];
+        };
+        let lvl = self.level();
+        let grid = &scene.obs.map.grid;
+        let yaw_steps = match shape {
+            rummage_msgs::Shape::Box { .. } => lvl.box_yaw_steps,
+            rummage_msgs::Shape::Cylinder { .. } => lvl.cylinder_yaw_steps,
+        };
+        let params = PlacementParams {
+            yaw_steps,
+            padding: self.cfg.footprint_padding,
+            stride: lvl.stride,
+            temperature: if uniform {
+                f64::INFINITY
+            } else {
+                self.cfg.shadow_temperature
+            },
+            max_candidates: self.cfg.max_place_candidates.max(1),
+            pool: self.cfg.shadow_pool,
+            allow_restacking: self.cfg.allow_restacking,
+            table_z: self.cfg.table_z.unwrap_or(grid.origin[2]),
+        };
+        let ps = PlacementScene {
+            grid,
+            states: &scene.states,
+            objects: &scene.obs.objects,
+            library: &scene.obs.library,
+            camera: scene.obs.camera.pose.position,
+        };
+        let no_support: Vec<ObjectId> = scene.target.into_iter().collect();
+        let mut rng = seeds::rng(
+            self.seed,
+            Purpose::Placement,
+            self.iteration,
+            object.0 as u64,
+            attempt,
+        );
+        let mut out = placement::sample(&ps, object, &no_support, &shape, &params, &mut rng);
+        if self.cfg.avoid_current_spot {
+            let own = placement::own_columns(grid, &scene.states, object);
+            out.retain(|p| !placement::overlaps(&own, &shape, p, grid.resolution));
+        }
+        out.into_iter().map(|p| p.pose).collect()
+    }
+
+    /// The pick plan in a reply, or why there is none.
+    pub fn pick_plan(reply: &Result<PlanReply, CellError>) -> Result<PickPlan, String> {
+        let r = reply.as_ref().map_err(|e| e.to_string())?;
+        match &r.outcome {
+            PlanOutcome::Planned(PlanSuccess {
+                trajectory,
+                grasp: Some(grasp),
+                ..
+            }) if !trajectory.points.is_empty() => Ok(PickPlan {
+                trajectory: trajectory.clone(),
+                grasp: *grasp,
+                planning_s: r.planning_ms / 1000.0,
+            }),
+            PlanOutcome::Planned(_) => Err("pick plan without grasp or trajectory".into()),
+            PlanOutcome::Failed(f) => Err(failure_text(f)),
+        }
+    }
+
+    /// The trajectory (and chosen placement index) in a reply, or why there is none.
+    pub fn motion_plan(
+        reply: &Result<PlanReply, CellError>,
+    ) -> Result<(JointTrajectory, Option<u32>, f64), String> {
+        let r = reply.as_ref().map_err(|e| e.to_string())?;
+        match &r.outcome {
+            PlanOutcome::Planned(s) if !s.trajectory.points.is_empty() => Ok((
+                s.trajectory.clone(),
+                s.placement_index,
+                r.planning_ms / 1000.0,
+            )),
+            PlanOutcome::Planned(_) => Err("empty trajectory".into()),
+            PlanOutcome::Failed(f) => Err(failure_text(f)),
+        }
+    }
+
+    /// Planning time of a reply (s), 0 on transport errors.
+    pub fn planning_s(reply: &Result<PlanReply, CellError>) -> f64 {
+        reply.as_ref().map_or(0.0, |r| r.planning_ms / 1000.0)
+    }
+
+    /// Executes the action logged at `index` (retrying lost replies with
+    /// the same id), updating the record.
+    /// Limits are not checked here: a pick is always followed by its place.
+    pub fn execute(
+        &mut self,
+        index: u32,
+        kind: ActionKind,
+        object: Option<ObjectId>,
+        trajectory: JointTrajectory,
+    ) -> Result<Exec, Halt> {
+        let description = self
+            .tracker
+            .state()
+            .actions
+            .get(index as usize)
+            .map(|r| r.description.clone())
+            .unwrap_or_default();
+        let request = ExecuteRequest {
+            action_id: action_id(&self.task_id, self.iteration, index, kind, object),
+            description,
+            trajectory,
+        };
+        let mut attempt = 0;
+        let reply = loop {
+            let t0 = Instant::now();
+            let r = self.cell.execute(request.clone());
+            match r {
+                Ok(reply) => {
+                    self.tracker.add_execution(t0.elapsed(), reply.execution_s);
+                    break reply;
+                }
+                Err(CellError::Cancelled) => return Err(Halt("cancelled".into())),
+                Err(e) if attempt < self.cfg.execute_retries => {
+                    self.tracker.add_execution(t0.elapsed(), 0.0);
+                    attempt += 1;
+                    self.tracker.event(&format!(
+                        "execute reply lost, retrying {}: {e}",
+                        request.action_id
+                    ));
+                }
+                Err(e) => {
+                    self.tracker.update(
+                        index,
+                        ActionOutcome::Failed {
+                            reason: e.to_string(),
+                        },
+                        0.0,
+                    );
+                    return Err(e.into());
+                }
+            }
+        };
+        Ok(match reply.outcome.clone() {
+            ExecuteOutcome::Executed => {
+                self.executed += 1;
+                self.tracker
+                    .update(index, ActionOutcome::Executed, reply.execution_s);
+                Exec::Done
+            }
+            ExecuteOutcome::Refused { reason } => {
+                self.tracker
+                    .update(index, ActionOutcome::Refused { reason }, reply.execution_s);
+                Exec::Refused
+            }
+            ExecuteOutcome::Failed { reason } => {
+                self.tracker
+                    .update(index, ActionOutcome::Failed { reason }, reply.execution_s);
+                Exec::Broken
+            }
+        })
+    }
+
+    /// Puts down the held object (new placements, its origin last).
+    /// Failing to put it down stops the task: nothing else is safe to do.
+    pub fn release_held(&mut self, scene: &Scene) -> Result<(), Halt> {
+        let Some(held) = self.held else {
+            return Err(Halt(format!(
+                "the robot holds {} which the planner did not pick",
+                scene
+                    .obs
+                    .joints
+                    .held
+                    .map_or("an object".to_string(), |o| o.to_string())
+            )));
+        };
+        let mut candidates = self.placements(scene, held.object, u64::MAX, false);
+        candidates.truncate(self.cfg.max_place_candidates.saturating_sub(1));
+        candidates.push(held.origin);
+        let seed = self.seed_for(Purpose::Place, held.object, u64::MAX);
+        let req = self.request(
+            &scene.obs,
+            scene.obs.joints.positions.clone(),
+            Some(HeldObject {
+                object: held.object,
+                tool_to_object: held.tool_to_object,
+            }),
+            PlanGoal::Place {
+                object: held.object,
+                candidates: candidates.clone(),
+            },
+            seed,
+        );
+        let reply = self
+            .plan_batch(vec![req])
+            .pop()
+            .unwrap_or(Err(CellError::Plan("no reply".into())));
+        match Self::motion_plan(&reply) {
+            Ok((traj, idx, planning_s)) => {
+                let i = idx.map_or(0, |i| i as usize).min(candidates.len() - 1);
+                let kind = if i + 1 == candidates.len() {
+                    ActionKind::PlaceBack
+                } else {
+                    ActionKind::Place
+                };
+                let rec = self.tracker.record(
+                    kind,
+                    Some(held.object),
+                    ActionOutcome::Planned,
+                    planning_s,
+                    format!(
+                        "put down held {} at {}",
+                        held.object,
+                        pose_text(&candidates[i])
+                    ),
+                );
+                match self.execute(rec, kind, Some(held.object), traj)? {
+                    Exec::Done => {
+                        self.held = None;
+                        Ok(())
+                    }
+                    _ => Err(Halt(format!(
+                        "cannot put down the held object {}",
+                        held.object
+                    ))),
+                }
+            }
+            Err(reason) => {
+                self.tracker.record(
+                    ActionKind::Place,
+                    Some(held.object),
+                    ActionOutcome::Failed {
+                        reason: reason.clone(),
+                    },
+                    Self::planning_s(&reply),
+                    format!("put down held {}", held.object),
+                );
+                Err(Halt(format!(
+                    "cannot put down the held object {}: {reason}",
+                    held.object
+                )))
+            }
+        }
+    }
+
+    /// Tries to retrieve the discovered target `t`.
+    pub fn retrieve(&mut self, scene: &Scene, t: ObjectId) -> Result<RetrieveResult, Halt> {
+        self.tracker
+            .phase(Phase::Retrieving, &format!("retrieving the target {t}"));
+        let seed = self.seed_for(Purpose::Retrieve, t, self.level as u64);
+        let req = self.request(
+            &scene.obs,
+            scene.obs.joints.positions.clone(),
+            None,
+            PlanGoal::Retrieve { object: t },
+            seed,
+        );
+        let reply = self
+            .plan_batch(vec![req])
+            .pop()
+            .unwrap_or(Err(CellError::Plan("no reply".into())));
+        match Self::motion_plan(&reply) {
+            Ok((traj, _, planning_s)) => {
+                let rec = self.tracker.record(
+                    ActionKind::Retrieve,
+                    Some(t),
+                    ActionOutcome::Planned,
+                    planning_s,
+                    format!("retrieve the target {t}"),
+                );
+                Ok(
+                    match self.execute(rec, ActionKind::Retrieve, Some(t), traj)? {
+                        Exec::Done => {
+                            self.tracker.set_target(TargetStatus::Retrieved);
+                            RetrieveResult::Retrieved
+                        }
+                        Exec::Refused => RetrieveResult::NotPossible,
+                        Exec::Broken => RetrieveResult::Disturbed,
+                    },
+                )
+            }
+            Err(reason) => {
+                self.tracker.record(
+                    ActionKind::Retrieve,
+                    Some(t),
+                    ActionOutcome::Failed { reason },
+                    Self::planning_s(&reply),
+                    format!("retrieve the target {t}"),
+                );
+                Ok(RetrieveResult::NotPossible)
+            }
+        }
+    }
+}

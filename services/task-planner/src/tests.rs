@@ -1,0 +1,537 @@
+//! End-to-end tests of the pipelines against the scripted [`MockCell`].
+
+use crate::cell::{Cell, CellError, Observation};
+use crate::config::PlannerConfig;
+use crate::mock::{MockCell, Region, TABLE_Z};
+use crate::runner::{run, TaskOutcome};
+use rummage_msgs::graph::Relation;
+use rummage_msgs::motion::{PlanReply, PlanRequest};
+use rummage_msgs::robot::{ExecuteReply, ExecuteRequest};
+use rummage_msgs::task::{
+    ActionOutcome, Algorithm, Phase, PlannerState, TargetSpec, TargetStatus, TaskRequest,
+};
+use rummage_msgs::ObjectId;
+
+fn request(algorithm: Algorithm, seed: u64) -> TaskRequest {
+    TaskRequest {
+        target: TargetSpec::Name("target".into()),
+        algorithm: Some(algorithm),
+        seed: Some(seed),
+        time_limit_s: None,
+    }
+}
+
+/// A wall (1) hides the target (9); a free cube (2); a slab (4) on a cube (3).
+fn hidden_scene() -> MockCell {
+    let mut m = MockCell::new();
+    m.add(1, 2, 0.82, 0.0, TABLE_Z)
+        .add(9, 0, 0.92, 0.0, TABLE_Z)
+        .add(2, 1, 0.75, 0.25, TABLE_Z)
+        .add(3, 1, 0.95, -0.25, TABLE_Z);
+    let top = m.top(3);
+    m.add(4, 3, 0.95, -0.25, top);
+    m.regions.push(Region {
+        by: Some(ObjectId(1)),
+        min: [0.84, -0.09, 0.90],
+        max: [1.07, 0.09, 1.06],
+    });
+    m
+}
+
+/// The target is hidden forever in a corner region nothing uncovers.
+fn hide_forever(m: &mut MockCell) {
+    m.add(9, 0, 1.02, 0.3, TABLE_Z);
+    m.regions.push(Region {
+        by: None,
+        min: [0.98, 0.26, 0.90],
+        max: [1.07, 0.35, 1.0],
+    });
+}
+
+fn go(cell: &mut MockCell, req: &TaskRequest, cfg: &PlannerConfig) -> TaskOutcome {
+    let mut noop = |_: &PlannerState, _: &str| {};
+    let out = run(cell, req, cfg, &mut noop);
+    assert!(
+        cell.violations.is_empty(),
+        "safety violations: {:?}",
+        cell.violations
+    );
+    out
+}
+
+#[test]
+fn rc_variants_retrieve_the_hidden_target() {
+    for alg in [Algorithm::RcHeuristic, Algorithm::RcUniform] {
+        for seed in 0..4 {
+            let mut cell = hidden_scene();
+            let out = go(&mut cell, &request(alg, seed), &PlannerConfig::default());
+            assert!(out.success, "{alg} seed {seed}: {:?}", out.failure);
+            assert_eq!(cell.retrieved, Some(ObjectId(9)));
+            assert_eq!(out.state.phase, Phase::Succeeded);
+            assert_eq!(out.state.target, TargetStatus::Retrieved);
+            let last = out.state.actions.last().unwrap();
+            assert_eq!(last.kind, "retrieve");
+            assert_eq!(last.outcome, ActionOutcome::Executed);
+            // Every executed pick is followed by a place of the same object.
+            let exec: Vec<_> = out
+                .state
+                .actions
+                .iter()
+                .filter(|a| a.outcome == ActionOutcome::Executed)
+                .collect();
+            for w in exec.windows(2) {
+                if w[0].kind == "pick" {
+                    assert!(w[1].kind.starts_with("place") || w[1].kind == "move_out_of_view");
+                    assert_eq!(w[0].object, w[1].object);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn heuristic_moves_the_big_occluder_first() {
+    let mut cell = hidden_scene();
+    let out = go(
+        &mut cell,
+        &request(Algorithm::RcHeuristic, 1),
+        &PlannerConfig::default(),
+    );
+    assert!(out.success);
+    // The wall's stack hides almost everything: it is moved first, then the target comes out.
+    assert!(
+        cell.executed[0].0.ends_with("pick-o1"),
+        "{:?}",
+        cell.executed
+    );
+    assert_eq!(out.actions_executed, 3);
+}
+
+#[test]
+fn first_graph_has_hidden_by_edges_and_below() {
+    let mut cell = hidden_scene();
+    let mut graphs = vec![];
+    let mut obs = |s: &PlannerState, _: &str| {
+        if let Some(g) = &s.graph {
+            if graphs.last() != Some(g) {
+                graphs.push(g.clone());
+            }
+        }
+    };
+    let out = run(
+        &mut cell,
+        &request(Algorithm::RcHeuristic, 0),
+        &PlannerConfig::default(),
+        &mut obs,
+    );
+    assert!(out.success);
+    let g = &graphs[0];
+    assert!(g.nodes.iter().any(|n| n.virtual_node && n.target));
+    assert!(g
+        .edges
+        .iter()
+        .any(|e| e.relation == Relation::Below && e.from == ObjectId(3) && e.to == ObjectId(4)));
+    let hidden: f64 = g
+        .edges
+        .iter()
+        .filter(|e| e.relation == Relation::HiddenBy)
+        .map(|e| e.weight)
+        .sum();
+    assert!((hidden - 1.0).abs() < 1e-9);
+    let sinks: Vec<_> = g.nodes.iter().filter(|n| n.sink).map(|n| n.id).collect();
+    assert_eq!(sinks, vec![ObjectId(1), ObjectId(2), ObjectId(4)]);
+    let wall = g.nodes.iter().find(|n| n.id == ObjectId(1)).unwrap();
+    assert!(wall.rank.unwrap() > 0.9);
+    // After the wall moved, the target is a real node.
+    assert!(graphs[1]
+        .nodes
+        .iter()
+        .any(|n| n.id == ObjectId(9) && n.target && n.sink));
+}
+
+#[test]
+fn mutual_grasp_blocking_fails_with_no_object_can_be_grasped() {
+    let mut cell = MockCell::new();
+    cell.add(1, 1, 0.8, 0.0, TABLE_Z)
+        .add(2, 1, 0.8, 0.1, TABLE_Z);
+    cell.blocks = vec![(ObjectId(1), ObjectId(2)), (ObjectId(2), ObjectId(1))];
+    hide_forever(&mut cell);
+    for alg in [Algorithm::RcHeuristic, Algorithm::RcUniform] {
+        let mut c = MockCell::new();
+        c.add(1, 1, 0.8, 0.0, TABLE_Z).add(2, 1, 0.8, 0.1, TABLE_Z);
+        c.blocks = cell.blocks.clone();
+        hide_forever(&mut c);
+        let out = go(&mut c, &request(alg, 3), &PlannerConfig::default());
+        assert!(!out.success);
+        let f = out.failure.unwrap();
+        assert!(f.starts_with("infeasible up to resolution level 2"), "{f}");
+        assert!(f.ends_with("no object can be grasped"), "{f}");
+        assert_eq!(out.resolution_level, 2);
+        assert_eq!(out.iterations, 3);
+        assert!(c.executed.is_empty());
+        // The graph shows the two blocking edges and no sink.
+        let g = out.state.graph.unwrap();
+        assert_eq!(
+            g.edges
+                .iter()
+                .filter(|e| e.relation == Relation::GraspBlockedBy)
+                .count(),
+            2
+        );
+        assert!(g.nodes.iter().all(|n| !n.sink));
+    }
+    // The random baseline stops too (nothing can ever change).
+    let out = go(
+        &mut cell,
+        &request(Algorithm::Random, 0),
+        &PlannerConfig::default(),
+    );
+    assert_eq!(out.failure.as_deref(), Some("no object can be grasped"));
+}
+
+#[test]
+fn no_free_placement_fails_with_no_object_can_be_placed() {
+    let mut cell = MockCell::new();
+    cell.unknown_space = true;
+    cell.add(1, 1, 0.8, 0.0, TABLE_Z);
+    hide_forever(&mut cell);
+    let out = go(
+        &mut cell,
+        &request(Algorithm::RcHeuristic, 0),
+        &PlannerConfig::default(),
+    );
+    assert!(!out.success);
+    let f = out.failure.unwrap();
+    assert!(f.starts_with("infeasible up to resolution level 2"), "{f}");
+    assert!(f.ends_with("no object can be placed"), "{f}");
+    // Each level tried MoveOrPlaceback: pick, lift out of view, put back.
+    let kinds: Vec<&str> = out
+        .state
+        .actions
+        .iter()
+        .filter(|a| a.outcome == ActionOutcome::Executed)
+        .map(|a| a.kind.as_str())
+        .collect();
+    assert_eq!(kinds, ["pick", "move_out_of_view", "place_back"].repeat(3));
+    // The object ends where it started.
+    assert_eq!(cell.objects[0].pose, cell.objects[0].initial);
+}
+
+#[test]
+fn move_or_placeback_discovers_the_target_then_retrieves_it() {
+    let mut cell = MockCell::new();
+    cell.unknown_space = true;
+    cell.add(1, 2, 0.82, 0.0, TABLE_Z)
+        .add(9, 0, 0.92, 0.0, TABLE_Z);
+    cell.regions.push(Region {
+        by: Some(ObjectId(1)),
+        min: [0.84, -0.09, 0.90],
+        max: [1.07, 0.09, 1.06],
+    });
+    let out = go(
+        &mut cell,
+        &request(Algorithm::RcHeuristic, 0),
+        &PlannerConfig::default(),
+    );
+    assert!(out.success, "{:?}", out.failure);
+    let kinds: Vec<&str> = out
+        .state
+        .actions
+        .iter()
+        .filter(|a| a.outcome == ActionOutcome::Executed)
+        .map(|a| a.kind.as_str())
+        .collect();
+    assert_eq!(
+        kinds,
+        ["pick", "move_out_of_view", "place_back", "retrieve"]
+    );
+    assert_eq!(out.resolution_level, 0);
+}
+
+#[test]
+fn stacked_target_is_uncovered_top_first() {
+    let mut cell = MockCell::new();
+    cell.add(9, 0, 0.9, 0.0, TABLE_Z);
+    let top = cell.top(9);
+    cell.add(4, 3, 0.9, 0.0, top);
+    cell.add(2, 1, 0.75, 0.2, TABLE_Z);
+    let out = go(
+        &mut cell,
+        &request(Algorithm::RcUniform, 5),
+        &PlannerConfig::default(),
+    );
+    assert!(out.success);
+    // The target was discovered from the start but only retrieved once the slab moved.
+    let slab_moved = cell
+        .executed
+        .iter()
+        .position(|e| e.0.ends_with("place-o4"))
+        .unwrap();
+    let retrieved = cell
+        .executed
+        .iter()
+        .position(|e| e.0.ends_with("retrieve-o9"))
+        .unwrap();
+    assert!(slab_moved < retrieved);
+}
+
+#[test]
+fn random_baseline_retrieves_the_hidden_target() {
+    for seed in 0..4 {
+        let mut cell = hidden_scene();
+        let out = go(
+            &mut cell,
+            &request(Algorithm::Random, seed),
+            &PlannerConfig::default(),
+        );
+        assert!(out.success, "seed {seed}: {:?}", out.failure);
+        assert_eq!(out.state.algorithm, Algorithm::Random);
+        assert_eq!(cell.retrieved, Some(ObjectId(9)));
+    }
+}
+
+#[test]
+fn time_limit_stops_the_task() {
+    let mut cell = hidden_scene();
+    cell.exec_time_s = 100.0;
+    let mut req = request(Algorithm::RcHeuristic, 1);
+    req.time_limit_s = Some(150.0);
+    let out = go(&mut cell, &req, &PlannerConfig::default());
+    assert_eq!(out.failure.as_deref(), Some("time limit"));
+    assert_eq!(out.state.phase, Phase::Failed);
+    assert!(out.state.timings.execution_s >= 150.0);
+}
+
+/// A scene with many sinks and a flaky planner, so TryMoveOne walks through
+/// several candidates and the k-sized batches differ.
+fn busy_scene() -> MockCell {
+    let mut m = hidden_scene();
+    for (n, (x, y)) in [
+        (0.72, -0.3),
+        (0.72, -0.1),
+        (0.72, 0.1),
+        (1.02, 0.3),
+        (0.95, 0.2),
+        (0.72, 0.32),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        m.add(20 + n as u32, 1, x, y, TABLE_Z);
+    }
+    m.pick_fail_mod = Some(3);
+    m.place_fail_mod = Some(4);
+    m
+}
+
+fn fingerprint(out: &TaskOutcome) -> Vec<(String, Option<ObjectId>, String, String)> {
+    out.state
+        .actions
+        .iter()
+        .map(|a| {
+            (
+                a.kind.clone(),
+                a.object,
+                format!("{:?}", a.outcome),
+                a.description.clone(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn results_do_not_depend_on_worker_count() {
+    let mut walked_past_failures = false;
+    for alg in [Algorithm::RcUniform, Algorithm::RcHeuristic] {
+        for seed in 0..3 {
+            let mut runs = vec![];
+            for workers in [1usize, 2, 8] {
+                let mut cell = busy_scene();
+                cell.workers = workers;
+                let out = go(&mut cell, &request(alg, seed), &PlannerConfig::default());
+                runs.push((
+                    workers,
+                    out.success,
+                    cell.executed.clone(),
+                    fingerprint(&out),
+                ));
+            }
+            for r in &runs[1..] {
+                assert_eq!(r.1, runs[0].1, "{alg} seed {seed} k={}", r.0);
+                assert_eq!(
+                    r.2, runs[0].2,
+                    "{alg} seed {seed}: executed differs at k={}",
+                    r.0
+                );
+                assert_eq!(
+                    r.3, runs[0].3,
+                    "{alg} seed {seed}: log differs at k={}",
+                    r.0
+                );
+            }
+            assert!(runs[0].1, "{alg} seed {seed} should succeed");
+            walked_past_failures |= runs[0].3.iter().any(|a| a.2.contains("Failed"));
+        }
+    }
+    // The flaky planner made TryMoveOne walk past failed candidates.
+    assert!(walked_past_failures);
+    // And the configured top_k overrides the worker count the same way.
+    let mut a = busy_scene();
+    let cfg = PlannerConfig {
+        top_k: 3,
+        ..PlannerConfig::default()
+    };
+    let oa = go(&mut a, &request(Algorithm::RcUniform, 7), &cfg);
+    let mut b = busy_scene();
+    let ob = go(
+        &mut b,
+        &request(Algorithm::RcUniform, 7),
+        &PlannerConfig::default(),
+    );
+    assert_eq!(a.executed, b.executed);
+    assert_eq!(fingerprint(&oa), fingerprint(&ob));
+}
+
+#[test]
+fn seeds_change_choices() {
+    let mut seen = std::collections::BTreeSet::new();
+    for seed in 0..6 {
+        let mut cell = busy_scene();
+        go(
+            &mut cell,
+            &request(Algorithm::RcUniform, seed),
+            &PlannerConfig::default(),
+        );
+        seen.insert(cell.executed.first().cloned().unwrap().1);
+    }
+    assert!(seen.len() > 1, "{seen:?}");
+}
+
+#[test]
+fn observer_sees_phases_and_actions() {
+    let mut cell = hidden_scene();
+    let mut phases = vec![];
+    let mut messages = 0;
+    let mut obs = |s: &PlannerState, m: &str| {
+        messages += 1;
+        assert!(!m.is_empty());
+        if phases.last() != Some(&s.phase) {
+            phases.push(s.phase);
+        }
+    };
+    let out = run(
+        &mut cell,
+        &request(Algorithm::RcHeuristic, 0),
+        &PlannerConfig::default(),
+        &mut obs,
+    );
+    assert!(out.success);
+    for p in [
+        Phase::Sensing,
+        Phase::Ranking,
+        Phase::TryMoveOne,
+        Phase::Retrieving,
+        Phase::Succeeded,
+    ] {
+        assert!(phases.contains(&p), "{p:?} missing from {phases:?}");
+    }
+    assert!(messages > 10);
+    assert!(out.state.task_id.as_deref() == Some("task-0"));
+    assert!(out.state.timings.execution_s > 0.0 && out.state.timings.planning_s >= 0.0);
+    // Executed actions carry execution times and planning times.
+    for a in out
+        .state
+        .actions
+        .iter()
+        .filter(|a| a.outcome == ActionOutcome::Executed)
+    {
+        assert!(a.execution_s > 0.0 && a.planning_s > 0.0, "{a:?}");
+    }
+}
+
+#[test]
+fn unknown_target_model_fails_cleanly() {
+    let mut cell = hidden_scene();
+    let mut req = request(Algorithm::RcHeuristic, 0);
+    req.target = TargetSpec::Name("unicorn".into());
+    let out = go(&mut cell, &req, &PlannerConfig::default());
+    assert!(out.failure.unwrap().contains("unicorn"));
+}
+
+/// Loses the first reply of every execute request (after executing it).
+struct LossyCell {
+    inner: MockCell,
+    lost: Vec<String>,
+}
+
+impl Cell for LossyCell {
+    fn sense(&mut self) -> Result<Observation, CellError> {
+        self.inner.sense()
+    }
+    fn plan(&mut self, requests: Vec<PlanRequest>) -> Vec<Result<PlanReply, CellError>> {
+        self.inner.plan(requests)
+    }
+    fn execute(&mut self, request: ExecuteRequest) -> Result<ExecuteReply, CellError> {
+        let id = request.action_id.clone();
+        let r = self.inner.execute(request);
+        if !self.lost.contains(&id) {
+            self.lost.push(id);
+            return Err(CellError::Execute("reply lost".into()));
+        }
+        r
+    }
+    fn workers(&self) -> usize {
+        1
+    }
+}
+
+#[test]
+fn lost_execute_replies_are_retried_without_moving_twice() {
+    let mut cell = LossyCell {
+        inner: hidden_scene(),
+        lost: vec![],
+    };
+    let mut noop = |_: &PlannerState, _: &str| {};
+    let out = run(
+        &mut cell,
+        &request(Algorithm::RcHeuristic, 1),
+        &PlannerConfig::default(),
+        &mut noop,
+    );
+    assert!(out.success, "{:?}", out.failure);
+    assert!(
+        cell.inner.violations.is_empty(),
+        "{:?}",
+        cell.inner.violations
+    );
+    // Each action id moved the robot once.
+    let mut ids: Vec<_> = cell.inner.executed.iter().map(|e| e.0.clone()).collect();
+    let n = ids.len();
+    ids.dedup();
+    assert_eq!(ids.len(), n);
+    assert_eq!(cell.lost.len(), n);
+}
+
+#[test]
+fn an_object_that_cannot_be_put_down_stops_the_task() {
+    let mut cell = MockCell::new();
+    cell.add(1, 1, 0.8, 0.0, TABLE_Z)
+        .add(2, 1, 0.8, 0.15, TABLE_Z);
+    hide_forever(&mut cell);
+    cell.place_fails = true;
+    let out = go(
+        &mut cell,
+        &request(Algorithm::RcUniform, 0),
+        &PlannerConfig::default(),
+    );
+    let f = out.failure.unwrap();
+    // TryMoveOne found no place plan, MoveOrPlaceback lifted a sink out of
+    // view and then could not even put it back: nothing else is safe.
+    assert!(f.starts_with("cannot put down the held object"), "{f}");
+    assert!(out
+        .state
+        .actions
+        .iter()
+        .any(|a| a.kind == "place" && matches!(a.outcome, ActionOutcome::Failed { .. })));
+    assert_eq!(out.state.phase, Phase::Failed);
+}
