@@ -5,4 +5,5 @@
 
 pub mod cli;
 pub mod images;
+pub mod inprocess;
 pub mod serve;

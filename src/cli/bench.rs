@@ -12,6 +12,129 @@ use std::time::Instant;
 pub enum BenchCommand {
     /// Ray-cast rendering of generated scenes (depth, colour, segmentation).
     Render(RenderBenchArgs),
+    /// Perception accuracy and map update time on rendered paper-protocol frames.
+    Perception(PerceptionBenchArgs),
+    /// Pick and place planning time and success on sensed 14-object scenes.
+    Motion(super::bench_motion::MotionBenchArgs),
+    /// The same batch of plan requests through the worker pool with 1 and 2 worker processes.
+    Parallel(super::bench_motion::ParallelBenchArgs),
+}
+
+/// Arguments of `bench perception`.
+#[derive(Args, Debug)]
+pub struct PerceptionBenchArgs {
+    /// Object counts of the generated scenes.
+    #[arg(long, value_delimiter = ',', default_value = "6,8,10,12,14")]
+    pub objects: Vec<usize>,
+    /// Scenes per object count.
+    #[arg(long, default_value_t = 4)]
+    pub scenes: u64,
+    /// Map updates timed per scene (after the first).
+    #[arg(long, default_value_t = 10)]
+    pub repeats: usize,
+    /// Print one JSON object as the last line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Figures of the perception benchmark.
+#[derive(Serialize, Debug)]
+pub struct PerceptionBenchFigures {
+    /// With the simulator's instance mask (as the paper assumes).
+    pub with_mask: rummage_perception::bench::PerceptionFigures,
+    /// Depth and colour only (plane fit + clustering, as the paper's real demo).
+    pub depth_only: rummage_perception::bench::PerceptionFigures,
+    /// Mask-based mean position error of objects ≥ 30 % visible (mm).
+    pub position_error_mm_mean: f64,
+    /// Mask-based p95 position error (mm).
+    pub position_error_mm_p95: f64,
+    /// Mask-based mean yaw error (degrees, modulo symmetry).
+    pub yaw_error_deg_mean: f64,
+    /// Mask-based recognition rate.
+    pub recognition_rate: f64,
+    /// Depth-only recognition rate.
+    pub recognition_rate_depth_only: f64,
+    /// Median perception time per frame, mask-based (ms).
+    pub perception_ms_median: f64,
+    /// Map update figures.
+    pub mapping: rummage_mapping::bench::MappingFigures,
+    /// Median map update time per 320×320 frame (ms).
+    pub map_update_ms_median: f64,
+    /// Median encoded map size (bytes).
+    pub map_bytes: u64,
+}
+
+/// Runs the perception benchmark.
+pub fn perception_bench(a: &PerceptionBenchArgs) -> Result<PerceptionBenchFigures> {
+    use rummage_msgs::sensor::LABEL_OBJECT_BASE;
+    use rummage_perception::bench::{aggregate, evaluate_frame, TruthObject};
+    use rummage_perception::{Perception, PerceptionConfig};
+    let (mut with_mask, mut depth_only, mut times, mut labelled) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for &n in &a.objects {
+        for seed in 0..a.scenes {
+            let s = generate(&GenerateOptions {
+                objects: n,
+                seed,
+                ..Default::default()
+            })?;
+            let world = World::new(s.clone());
+            let cam = &s.camera;
+            let view = world.render(cam.intrinsics.width, cam.intrinsics.height, &[]);
+            let truth: Vec<TruthObject> = s
+                .objects
+                .iter()
+                .map(|o| TruthObject {
+                    model: o.model,
+                    pose: o.pose,
+                    visible_pixels: view.count_label(LABEL_OBJECT_BASE + o.id.0),
+                })
+                .collect();
+            for mask in [true, false] {
+                let frame = view.to_frame(cam, 1, 0, true, mask);
+                let mut p = Perception::new(PerceptionConfig::default(), s.library())?;
+                let t = Instant::now();
+                let out = p.process(&frame, None)?;
+                if mask {
+                    times.push(t.elapsed().as_secs_f64() * 1e3);
+                    labelled.push((s.library(), out.labelled.clone()));
+                }
+                let errs = evaluate_frame(
+                    &out.objects,
+                    &truth,
+                    &s.library(),
+                    &frame.intrinsics,
+                    &frame.camera_pose,
+                    0.3,
+                );
+                if mask {
+                    with_mask.extend(errs)
+                } else {
+                    depth_only.extend(errs)
+                }
+            }
+        }
+    }
+    let with_mask = aggregate(&with_mask);
+    let depth_only = aggregate(&depth_only);
+    let mapping = rummage_mapping::bench::measure(
+        &rummage_mapping::MappingConfig::default(),
+        &labelled,
+        a.repeats,
+    )?;
+    Ok(PerceptionBenchFigures {
+        position_error_mm_mean: with_mask.position_error_mm_mean,
+        position_error_mm_p95: with_mask.position_error_mm_p95,
+        yaw_error_deg_mean: with_mask.yaw_error_deg_mean,
+        recognition_rate: with_mask.recognition_rate,
+        recognition_rate_depth_only: depth_only.recognition_rate,
+        perception_ms_median: median_p95(times).0,
+        map_update_ms_median: mapping.map_update_ms_median,
+        map_bytes: mapping.map_bytes,
+        with_mask,
+        depth_only,
+        mapping,
+    })
 }
 
 /// Arguments of `bench render`.
@@ -116,6 +239,90 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
                 f.render_ms_median,
                 f.render_ms_p95,
                 f.rays_per_s / 1e6
+            );
+            if a.json {
+                println!("{}", serde_json::to_string(&f)?);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Motion(a) => {
+            let f = super::bench_motion::motion_bench(&a)?;
+            println!(
+                "motion planning on {} sensed scenes of {} objects",
+                f.problems, a.objects
+            );
+            println!(
+                "  picks: {} tried, {} with a feasible grasp, {} planned: success rate {:.1} %",
+                f.picks,
+                f.picks_feasible,
+                f.picks_planned,
+                f.success_rate * 100.0
+            );
+            println!(
+                "  pick plan {:.2} ms median, p95 {:.2} ms (planned picks: {:.2} ms median, verification {:.2} ms)",
+                f.pick_plan_ms_median, f.pick_plan_ms_p95, f.pick_plan_ms_median_planned, f.pick_verify_ms_median
+            );
+            println!(
+                "  places: {} of {} planned, {:.2} ms median",
+                f.places_planned, f.places, f.place_plan_ms_median
+            );
+            println!(
+                "  {:.0} collision checks/s, IK {:.1} µs per solve",
+                f.checks_per_s, f.ik_us_mean
+            );
+            if a.json {
+                println!("{}", serde_json::to_string(&f)?);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Parallel(a) => {
+            let f = super::bench_motion::parallel_bench(&a)?;
+            println!(
+                "{} plan requests through the worker pool over Zenoh",
+                f.requests
+            );
+            println!(
+                "  1 worker:  {:.2} s (median latency {:.2} ms)",
+                f.one_worker_s, f.latency_ms_median_1
+            );
+            println!(
+                "  2 workers: {:.2} s (median latency {:.2} ms)",
+                f.two_workers_s, f.latency_ms_median_2
+            );
+            println!("  speedup with 2 workers: {:.2}x", f.speedup_2_workers);
+            if a.json {
+                println!("{}", serde_json::to_string(&f)?);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Perception(a) => {
+            let f = perception_bench(&a)?;
+            println!(
+                "perception on {} scenes of {:?} objects (objects ≥ 30 % visible)",
+                a.scenes, a.objects
+            );
+            for (name, p) in [("with mask", &f.with_mask), ("depth only", &f.depth_only)] {
+                println!(
+                    "  {name:<10}  {:>4} objects  recognised {:>5.1} %  position {:.2} mm (p95 {:.2})  yaw {:.2}° (p95 {:.2})",
+                    p.well_seen,
+                    p.recognition_rate * 100.0,
+                    p.position_error_mm_mean,
+                    p.position_error_mm_p95,
+                    p.yaw_error_deg_mean,
+                    p.yaw_error_deg_p95
+                );
+            }
+            println!(
+                "  perception {:.2} ms/frame (median, with mask)",
+                f.perception_ms_median
+            );
+            println!(
+                "  map update {:.2} ms median, p95 {:.2} ms, first {:.2} ms; map message {} bytes; {} voxels",
+                f.mapping.map_update_ms_median,
+                f.mapping.map_update_ms_p95,
+                f.mapping.map_first_update_ms_median,
+                f.mapping.map_bytes,
+                f.mapping.voxels
             );
             if a.json {
                 println!("{}", serde_json::to_string(&f)?);

@@ -60,6 +60,8 @@ pub struct Config {
     pub perception: PerceptionService,
     /// `rummage serve mapping`.
     pub mapping: MappingService,
+    /// `rummage serve motion-planner`.
+    pub motion_planner: super::motion::MotionService,
 }
 
 impl Config {

@@ -7,6 +7,7 @@
 
 pub mod config;
 pub mod mapping;
+pub mod motion;
 pub mod perception;
 
 use anyhow::{Context, Result};
@@ -28,6 +29,8 @@ pub enum Service {
     Perception,
     /// Labelled frames → the occlusion voxel map.
     Mapping,
+    /// One motion-planner worker (start several for a pool).
+    MotionPlanner,
 }
 
 /// Arguments of `rummage serve`.
@@ -44,6 +47,9 @@ pub struct ServeArgs {
     /// Work-cell name (overrides `bus.cell`).
     #[arg(long)]
     pub cell: Option<String>,
+    /// Motion-planner worker id (default: unique per process).
+    #[arg(long)]
+    pub worker_id: Option<String>,
     /// Print the default configuration (TOML) and exit.
     #[arg(long)]
     pub print_default_config: bool,
@@ -117,6 +123,7 @@ pub async fn run_service(
     match service {
         Service::Perception => perception::run(bus, cfg.perception, shutdown).await,
         Service::Mapping => mapping::run(bus, cfg.mapping, shutdown).await,
+        Service::MotionPlanner => motion::run(bus, cfg.motion_planner, shutdown).await,
     }
 }
 
@@ -126,7 +133,11 @@ pub fn serve(a: ServeArgs) -> Result<ExitCode> {
         print!("{}", config::Config::default_toml());
         return Ok(ExitCode::SUCCESS);
     }
-    let cfg = load_config(a.config.as_deref(), &a.connect, a.cell.as_deref())?;
+    let mut cfg = load_config(a.config.as_deref(), &a.connect, a.cell.as_deref())?;
+    if let Some(id) = &a.worker_id {
+        rummage_msgs::keys::segment(id).map_err(|e| anyhow::anyhow!("--worker-id: {e}"))?;
+        cfg.motion_planner.worker_id = id.clone();
+    }
     runtime()?.block_on(async move {
         let bus = Bus::open(&cfg.bus)
             .await

@@ -1,0 +1,220 @@
+//! `rummage bench motion` and `rummage bench parallel`.
+
+use super::bench::median_p95;
+use anyhow::{Context, Result};
+use clap::Args;
+use rummage_bus::{Bus, BusConfig, Router, WorkerPool};
+use rummage_mapping::{MappingConfig, OcclusionMap};
+use rummage_motion_planner::bench::{MotionFigures, MotionProblem};
+use rummage_motion_planner::Planner;
+use rummage_msgs::motion::{PlanGoal, PlanReply, PlanRequest, PlanResolution};
+use rummage_perception::{Perception, PerceptionConfig};
+use rummage_robot::RobotModel;
+use rummage_sim::{generate, GenerateOptions, World};
+use serde::Serialize;
+use std::time::{Duration, Instant};
+
+/// Arguments of `bench motion`.
+#[derive(Args, Debug)]
+pub struct MotionBenchArgs {
+    /// Objects per scene (paper protocol).
+    #[arg(long, default_value_t = 14)]
+    pub objects: usize,
+    /// Scenes.
+    #[arg(long, default_value_t = 6)]
+    pub scenes: u64,
+    /// Print one JSON object as the last line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `bench parallel`.
+#[derive(Args, Debug)]
+pub struct ParallelBenchArgs {
+    /// Objects per scene.
+    #[arg(long, default_value_t = 14)]
+    pub objects: usize,
+    /// Scenes (each contributes one grasp check and one pick per object).
+    #[arg(long, default_value_t = 3)]
+    pub scenes: u64,
+    /// Print one JSON object as the last line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A planning problem as the services would see it: the frame of a
+/// generated scene through perception and mapping.
+pub struct SensedProblem {
+    /// The planner's inputs.
+    pub problem: MotionProblem,
+}
+
+/// Renders each scene, runs perception and mapping on the frame, and
+/// returns the planner inputs (never the ground truth).
+pub fn sensed_problems(objects: usize, scenes: u64) -> Result<Vec<MotionProblem>> {
+    let home = RobotModel::default_sda10f().home().to_vec();
+    let mut out = Vec::new();
+    for seed in 0..scenes {
+        let s = generate(&GenerateOptions {
+            objects,
+            seed,
+            ..Default::default()
+        })?;
+        let world = World::new(s.clone());
+        let cam = &s.camera;
+        let frame = world
+            .render(cam.intrinsics.width, cam.intrinsics.height, &[])
+            .to_frame(cam, 1, 0, true, true);
+        let mut p = Perception::new(PerceptionConfig::default(), s.library())?;
+        let sensed = p.process(&frame, None)?;
+        let mut m = OcclusionMap::new(MappingConfig::default(), s.library())?;
+        m.update(&sensed.labelled)?;
+        out.push(MotionProblem {
+            library: s.library(),
+            objects: sensed.objects,
+            map: m.to_message(),
+            start: home.clone(),
+        });
+    }
+    Ok(out)
+}
+
+/// Runs `bench motion`.
+pub fn motion_bench(a: &MotionBenchArgs) -> Result<MotionFigures> {
+    let problems = sensed_problems(a.objects, a.scenes)?;
+    let planner = Planner::new(crate::inprocess::default_motion_config());
+    Ok(rummage_motion_planner::bench_motion(
+        &planner,
+        &problems,
+        PlanResolution::default(),
+        1,
+    ))
+}
+
+/// Figures of `bench parallel`.
+#[derive(Serialize, Debug)]
+pub struct ParallelFigures {
+    /// Requests in the batch.
+    pub requests: usize,
+    /// Batch wall time with one worker process (s).
+    pub one_worker_s: f64,
+    /// Batch wall time with two worker processes (s).
+    pub two_workers_s: f64,
+    /// Throughput ratio (one-worker time ÷ two-worker time).
+    pub speedup_2_workers: f64,
+    /// Median request latency with one worker (ms).
+    pub latency_ms_median_1: f64,
+    /// Median request latency with two workers (ms).
+    pub latency_ms_median_2: f64,
+}
+
+/// Runs `bench parallel`: the same batch through the pool with 1 and 2
+/// worker processes (`rummage serve motion-planner`) over Zenoh.
+pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
+    let problems = sensed_problems(a.objects, a.scenes)?;
+    let exe = std::env::current_exe().context("locating the rummage binary")?;
+    crate::serve::runtime()?.block_on(async move {
+        let mut times = Vec::new();
+        let mut lat = Vec::new();
+        let mut requests = 0;
+        for workers in [1usize, 2] {
+            let router = Router::start_local().await?;
+            let cfg = BusConfig::client_of(router.endpoint(), &format!("bench{workers}"));
+            let bus = Bus::open(&cfg).await?;
+            let keys = bus.keys().clone();
+            let mut children = Vec::new();
+            for w in 0..workers {
+                children.push(
+                    tokio::process::Command::new(&exe)
+                        .args([
+                            "serve",
+                            "motion-planner",
+                            "--connect",
+                            router.endpoint(),
+                            "--cell",
+                            &cfg.cell,
+                            "--worker-id",
+                            &format!("b{w}"),
+                        ])
+                        .env("RUST_LOG", "warn")
+                        .kill_on_drop(true)
+                        .spawn()
+                        .context("starting a worker process")?,
+                );
+            }
+            let pool = WorkerPool::new(&bus, Duration::from_secs(60)).await?;
+            let mut batch_s = 0.0;
+            for (pi, p) in problems.iter().enumerate() {
+                // Serve the library and publish this problem's inputs.
+                let lib = p.library.clone();
+                let q = bus.queryable(&keys.models()).await?;
+                let serve = tokio::spawn(async move {
+                    while let Some(i) = q.recv().await {
+                        let _ = i.reply(&lib).await;
+                    }
+                });
+                anyhow::ensure!(
+                    pool.wait_for(workers, Duration::from_secs(30)).await >= workers,
+                    "workers did not come up"
+                );
+                bus.put(&keys.objects(), &p.objects).await?;
+                bus.put(&keys.map_voxels(), &p.map).await?;
+                tokio::time::sleep(Duration::from_millis(300)).await;
+                let reqs: Vec<PlanRequest> = p
+                    .objects
+                    .objects
+                    .iter()
+                    .flat_map(|o| {
+                        [
+                            PlanGoal::GraspCheck { object: o.id },
+                            PlanGoal::Pick { object: o.id },
+                        ]
+                    })
+                    .enumerate()
+                    .map(|(i, goal)| PlanRequest {
+                        request_id: (pi * 1000 + i) as u64,
+                        map_version: p.map.version,
+                        objects_version: p.objects.version,
+                        start: p.start.clone(),
+                        held: None,
+                        goal,
+                        resolution: PlanResolution::default(),
+                        seed: i as u64,
+                        budget_ms: 2000,
+                    })
+                    .collect();
+                requests += if workers == 1 { reqs.len() } else { 0 };
+                let t = Instant::now();
+                let replies: Vec<Result<PlanReply, _>> = pool.request_all(reqs).await;
+                batch_s += t.elapsed().as_secs_f64();
+                for r in replies {
+                    lat.push((workers, r.map(|r| r.planning_ms).unwrap_or(f64::NAN)));
+                }
+                serve.abort();
+            }
+            times.push(batch_s);
+            for mut c in children {
+                let _ = c.kill().await;
+            }
+            bus.close().await.ok();
+            router.close().await.ok();
+        }
+        let l = |w: usize| {
+            median_p95(
+                lat.iter()
+                    .filter(|x| x.0 == w && x.1.is_finite())
+                    .map(|x| x.1)
+                    .collect(),
+            )
+            .0
+        };
+        Ok(ParallelFigures {
+            requests,
+            one_worker_s: times[0],
+            two_workers_s: times[1],
+            speedup_2_workers: times[0] / times[1].max(1e-9),
+            latency_ms_median_1: l(1),
+            latency_ms_median_2: l(2),
+        })
+    })
+}

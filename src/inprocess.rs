@@ -1,0 +1,170 @@
+//! The whole system in one process, without Zenoh: the simulator (robot
+//! driver's sim backend), perception, mapping and the motion planner behind
+//! the task planner's [`Cell`] trait.
+//!
+//! Used by tests, benchmarks and the completeness oracle: the same
+//! libraries as the services, wired by direct calls. Ground truth stays in
+//! the driver's backend: perception only sees rendered frames.
+
+use rayon::prelude::*;
+use rummage_mapping::{MappingConfig, OcclusionMap};
+use rummage_motion_planner::{Planner, PlannerConfig as MotionConfig, PlanningScene};
+use rummage_msgs::map::VoxelMap;
+use rummage_msgs::motion::{PlanFailure, PlanOutcome, PlanReply, PlanRequest};
+use rummage_msgs::objects::{ModelLibrary, PerceivedObjects};
+use rummage_msgs::robot::{DriverStats, ExecuteReply, ExecuteRequest};
+use rummage_perception::{Perception, PerceptionConfig};
+use rummage_robot::RobotModel;
+use rummage_robot_driver::{Driver, RobotBackend, SimBackend};
+use rummage_sim::Scene;
+use rummage_task_planner::cell::{CameraModel, Cell, CellError, Observation};
+use std::sync::Arc;
+
+/// Where the motion planner carries a held object to get it out of the
+/// default camera's view: above and behind the camera.
+pub const OUT_OF_VIEW: [f64; 3] = [0.45, -0.15, 1.75];
+
+/// The motion-planner configuration used with the default scene camera.
+pub fn default_motion_config() -> MotionConfig {
+    MotionConfig {
+        out_of_view_position: OUT_OF_VIEW,
+        ..Default::default()
+    }
+}
+
+/// Settings of an in-process cell.
+#[derive(Clone, Debug, Default)]
+pub struct InProcessConfig {
+    /// Perception settings.
+    pub perception: PerceptionConfig,
+    /// Mapping settings.
+    pub mapping: MappingConfig,
+    /// Motion-planner settings.
+    pub motion: Option<MotionConfig>,
+    /// Planning "workers": requests of one batch are planned on this many threads.
+    pub workers: usize,
+}
+
+/// Sense → perceive → map → plan → execute, all in this process.
+pub struct InProcessCell {
+    driver: Driver<SimBackend>,
+    perception: Perception,
+    map: OcclusionMap,
+    planner: Planner,
+    motion: MotionConfig,
+    library: ModelLibrary,
+    latest: Option<(PerceivedObjects, VoxelMap, Arc<PlanningScene>)>,
+    workers: usize,
+    pool: rayon::ThreadPool,
+    /// Planning time spent inside this cell (s).
+    pub planning_s: f64,
+}
+
+impl InProcessCell {
+    /// A cell around `scene` with the default robot.
+    pub fn new(scene: Scene, cfg: InProcessConfig) -> anyhow::Result<Self> {
+        let library = scene.library();
+        let backend = SimBackend::new(scene, RobotModel::default_sda10f());
+        let motion = cfg.motion.clone().unwrap_or_else(default_motion_config);
+        let workers = cfg.workers.max(1);
+        Ok(InProcessCell {
+            driver: Driver::new(backend),
+            perception: Perception::new(cfg.perception.clone(), library.clone())?,
+            map: OcclusionMap::new(cfg.mapping.clone(), library.clone())?,
+            planner: Planner::new(motion.clone()),
+            motion,
+            library,
+            latest: None,
+            workers,
+            pool: rayon::ThreadPoolBuilder::new()
+                .num_threads(workers)
+                .build()?,
+            planning_s: 0.0,
+        })
+    }
+
+    /// The driver (ground-truth counters).
+    pub fn driver(&self) -> &Driver<SimBackend> {
+        &self.driver
+    }
+
+    /// Driver counters.
+    pub fn stats(&self) -> DriverStats {
+        self.driver.stats()
+    }
+}
+
+impl Cell for InProcessCell {
+    fn sense(&mut self) -> Result<Observation, CellError> {
+        let frame = self
+            .driver
+            .backend_mut()
+            .capture(true)
+            .ok_or_else(|| CellError::Sense("no camera".into()))?;
+        let out = self
+            .perception
+            .process(&frame, None)
+            .map_err(|e| CellError::Sense(e.to_string()))?;
+        self.map
+            .update(&out.labelled)
+            .map_err(|e| CellError::Sense(e.to_string()))?;
+        let map = self.map.to_message();
+        let scene = PlanningScene::build(&self.library, &out.objects, Some(&map), &self.motion)
+            .map_err(|e| CellError::Sense(format!("planning scene: {e}")))?;
+        self.latest = Some((out.objects.clone(), map.clone(), Arc::new(scene)));
+        Ok(Observation {
+            library: self.library.clone(),
+            objects: out.objects,
+            map,
+            joints: self.driver.backend().joint_state(),
+            camera: CameraModel {
+                intrinsics: frame.intrinsics,
+                pose: frame.camera_pose,
+            },
+        })
+    }
+
+    fn plan(&mut self, requests: Vec<PlanRequest>) -> Vec<Result<PlanReply, CellError>> {
+        let Some((objects, map, scene)) = &self.latest else {
+            return requests
+                .into_iter()
+                .map(|_| Err(CellError::Plan("nothing sensed yet".into())))
+                .collect();
+        };
+        let t = std::time::Instant::now();
+        let planner = &self.planner;
+        let replies = self.pool.install(|| {
+            requests
+                .par_iter()
+                .map(|r| {
+                    let t0 = std::time::Instant::now();
+                    let outcome =
+                        if r.map_version != map.version || r.objects_version != objects.version {
+                            PlanOutcome::Failed(PlanFailure::StaleMap {
+                                requested: r.map_version,
+                                latest: map.version,
+                            })
+                        } else {
+                            planner.plan(scene, r)
+                        };
+                    Ok(PlanReply {
+                        request_id: r.request_id,
+                        worker: "in-process".into(),
+                        outcome,
+                        planning_ms: t0.elapsed().as_secs_f64() * 1e3,
+                    })
+                })
+                .collect()
+        });
+        self.planning_s += t.elapsed().as_secs_f64();
+        replies
+    }
+
+    fn execute(&mut self, request: ExecuteRequest) -> Result<ExecuteReply, CellError> {
+        Ok(self.driver.execute(&request))
+    }
+
+    fn workers(&self) -> usize {
+        self.workers
+    }
+}
