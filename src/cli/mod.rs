@@ -7,6 +7,7 @@ pub mod bench;
 pub mod bench_motion;
 pub mod robot;
 pub mod scene;
+pub mod up;
 
 /// rummage: find and retrieve a hidden target object from clutter, safely.
 #[derive(Parser, Debug)]
@@ -23,6 +24,8 @@ pub enum Command {
     /// Generate, inspect and render simulated scenes.
     #[command(subcommand)]
     Scene(scene::SceneCommand),
+    /// Start the whole system (router + all services), retrieve the target of a simulated scene, stop.
+    Up(up::UpArgs),
     /// Run one service (connects to a Zenoh router as a client).
     Serve(crate::serve::ServeArgs),
     /// Run a stand-alone Zenoh router.
@@ -54,6 +57,7 @@ pub fn run() -> ExitCode {
         Command::Bench(c) => bench::run(c),
         Command::Robot(c) => robot::run(c),
         Command::Serve(a) => crate::serve::serve(a),
+        Command::Up(a) => up::up(a),
         Command::Router(a) => crate::serve::router(a),
     };
     match result {

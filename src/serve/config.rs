@@ -62,6 +62,10 @@ pub struct Config {
     pub mapping: MappingService,
     /// `rummage serve motion-planner`.
     pub motion_planner: super::motion::MotionService,
+    /// `rummage serve task-planner`.
+    pub task_planner: super::task::TaskService,
+    /// `rummage serve robot-driver`.
+    pub robot_driver: super::driver::DriverService,
 }
 
 impl Config {

@@ -6,9 +6,11 @@
 //! one process and `rummage serve` one per process.
 
 pub mod config;
+pub mod driver;
 pub mod mapping;
 pub mod motion;
 pub mod perception;
+pub mod task;
 
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
@@ -31,6 +33,10 @@ pub enum Service {
     Mapping,
     /// One motion-planner worker (start several for a pool).
     MotionPlanner,
+    /// The task planner (Algorithm 1 and its baselines).
+    TaskPlanner,
+    /// The robot driver (simulator backend: owns the simulated world and camera).
+    RobotDriver,
 }
 
 /// Arguments of `rummage serve`.
@@ -47,6 +53,15 @@ pub struct ServeArgs {
     /// Work-cell name (overrides `bus.cell`).
     #[arg(long)]
     pub cell: Option<String>,
+    /// Robot driver: simulate this scene file.
+    #[arg(long, conflicts_with_all = ["objects", "seed"])]
+    pub scene: Option<PathBuf>,
+    /// Robot driver: generate a scene with this many objects (default 10).
+    #[arg(long)]
+    pub objects: Option<usize>,
+    /// Robot driver: seed of the generated scene.
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Motion-planner worker id (default: unique per process).
     #[arg(long)]
     pub worker_id: Option<String>,
@@ -124,6 +139,11 @@ pub async fn run_service(
         Service::Perception => perception::run(bus, cfg.perception, shutdown).await,
         Service::Mapping => mapping::run(bus, cfg.mapping, shutdown).await,
         Service::MotionPlanner => motion::run(bus, cfg.motion_planner, shutdown).await,
+        Service::TaskPlanner => task::run(bus, cfg.task_planner, shutdown).await,
+        Service::RobotDriver => {
+            let scene = cfg.robot_driver.load_scene()?;
+            driver::run(bus, cfg.robot_driver, scene, shutdown).await
+        }
     }
 }
 
@@ -137,6 +157,17 @@ pub fn serve(a: ServeArgs) -> Result<ExitCode> {
     if let Some(id) = &a.worker_id {
         rummage_msgs::keys::segment(id).map_err(|e| anyhow::anyhow!("--worker-id: {e}"))?;
         cfg.motion_planner.worker_id = id.clone();
+    }
+    if let Some(p) = &a.scene {
+        cfg.robot_driver.scene = Some(p.clone());
+    }
+    if let Some(n) = a.objects {
+        cfg.robot_driver.objects = n;
+        cfg.robot_driver.scene = None;
+    }
+    if let Some(s) = a.seed {
+        cfg.robot_driver.seed = s;
+        cfg.robot_driver.scene = None;
     }
     runtime()?.block_on(async move {
         let bus = Bus::open(&cfg.bus)

@@ -75,14 +75,14 @@ impl WorkerPool {
                 let mut w = p.workers.lock().unwrap_or_else(|e| e.into_inner());
                 match sample.kind() {
                     SampleKind::Put => {
-                        tracing::info!(worker = %id, "motion-planner worker joined");
+                        tracing::debug!(worker = %id, "motion-planner worker joined");
                         w.entry(id).or_insert_with(|| Worker {
                             inflight: 0,
                             alive: watch::channel(true).0,
                         });
                     }
                     SampleKind::Delete => {
-                        tracing::warn!(worker = %id, "motion-planner worker left");
+                        tracing::debug!(worker = %id, "motion-planner worker left");
                         if let Some(gone) = w.remove(&id) {
                             let _ = gone.alive.send(false);
                         }

@@ -1,0 +1,371 @@
+//! The task-planner service shell.
+//!
+//! Answers `task/retrieve` (binary or JSON `TaskRequest`; a second request
+//! while one runs is refused), runs Algorithm 1 on a blocking thread over a
+//! [`ZenohCell`], publishes JSON `TaskEvent`s on `task/events`, and answers
+//! `planner/state` (JSON `PlannerState`) and `planner/graph` (JSON
+//! `DependencyGraph`, or Graphviz DOT with selector `format=dot`).
+
+use super::Shutdown;
+use anyhow::Result;
+use rummage_bus::{Bus, WorkerPool};
+use rummage_msgs::map::VoxelMap;
+use rummage_msgs::motion::{PlanReply, PlanRequest};
+use rummage_msgs::objects::{ModelLibrary, PerceivedObjects};
+use rummage_msgs::robot::{ExecuteReply, ExecuteRequest, JointState};
+use rummage_msgs::sensor::{CaptureRequest, RgbdFrame};
+use rummage_msgs::task::{
+    Phase, PlannerState, TargetStatus, TaskEvent, TaskReply, TaskRequest, Timings,
+};
+use rummage_task_planner::cell::{CameraModel, Cell, CellError, Observation};
+use rummage_task_planner::config::PlannerConfig;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Task-planner service settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TaskService {
+    /// Camera whose frames the planner waits for.
+    pub camera: String,
+    /// Timeout of one plan request (s).
+    pub plan_timeout_s: f64,
+    /// Timeout of sensing: capture → map (s).
+    pub sense_timeout_s: f64,
+    /// Extra timeout of an execute request beyond the trajectory's duration (s).
+    pub execute_timeout_s: f64,
+    /// Algorithm 1 settings.
+    pub planner: PlannerConfig,
+}
+
+impl Default for TaskService {
+    fn default() -> Self {
+        TaskService {
+            camera: rummage_msgs::keys::DEFAULT_CAMERA.into(),
+            plan_timeout_s: 30.0,
+            sense_timeout_s: 30.0,
+            execute_timeout_s: 60.0,
+            planner: PlannerConfig::default(),
+        }
+    }
+}
+
+#[derive(Default)]
+struct Latest {
+    objects: BTreeMap<u64, PerceivedObjects>,
+    map: Option<VoxelMap>,
+    joints: Option<JointState>,
+}
+
+/// The task planner's view of the cell over Zenoh.
+pub struct ZenohCell {
+    bus: Bus,
+    rt: tokio::runtime::Handle,
+    pool: WorkerPool,
+    library: ModelLibrary,
+    latest: Arc<Mutex<Latest>>,
+    camera: String,
+    last_frame: Option<(u64, CameraModel)>,
+    pending_seq: Option<u64>,
+    cfg: TaskService,
+    cancel: Arc<AtomicBool>,
+}
+
+impl ZenohCell {
+    /// Connects the cell's inputs (objects, maps, joint state) and the worker pool.
+    pub async fn connect(
+        bus: &Bus,
+        library: ModelLibrary,
+        cfg: &TaskService,
+        cancel: Arc<AtomicBool>,
+    ) -> Result<ZenohCell> {
+        let keys = bus.keys().clone();
+        let latest: Arc<Mutex<Latest>> = Arc::default();
+        let objs = bus.subscribe::<PerceivedObjects>(&keys.objects()).await?;
+        let maps = bus.subscribe::<VoxelMap>(&keys.map_voxels()).await?;
+        let joints = bus.subscribe::<JointState>(&keys.joint_state()).await?;
+        let l = latest.clone();
+        tokio::spawn(async move {
+            while let Some((o, _)) = objs.recv().await {
+                let mut g = l.lock().unwrap_or_else(|e| e.into_inner());
+                g.objects.insert(o.version, o);
+                while g.objects.len() > 16 {
+                    let k = *g.objects.keys().next().unwrap_or(&0);
+                    g.objects.remove(&k);
+                }
+            }
+        });
+        let l = latest.clone();
+        tokio::spawn(async move {
+            while let Some((m, _)) = maps.recv().await {
+                l.lock().unwrap_or_else(|e| e.into_inner()).map = Some(m);
+            }
+        });
+        let l = latest.clone();
+        tokio::spawn(async move {
+            while let Some((j, _)) = joints.recv().await {
+                l.lock().unwrap_or_else(|e| e.into_inner()).joints = Some(j);
+            }
+        });
+        let pool = WorkerPool::new(bus, Duration::from_secs_f64(cfg.plan_timeout_s)).await?;
+        Ok(ZenohCell {
+            bus: bus.clone(),
+            rt: tokio::runtime::Handle::current(),
+            pool,
+            library,
+            latest,
+            camera: cfg.camera.clone(),
+            last_frame: None,
+            pending_seq: None,
+            cfg: cfg.clone(),
+            cancel,
+        })
+    }
+
+    /// The worker pool.
+    pub fn pool(&self) -> &WorkerPool {
+        &self.pool
+    }
+}
+
+impl Cell for ZenohCell {
+    fn sense(&mut self) -> Result<Observation, CellError> {
+        let keys = self.bus.keys().clone();
+        // A fresh frame: the one the driver published after the last action, or a capture.
+        let seq = match self.pending_seq.take() {
+            Some(s) => s,
+            None => {
+                let key = keys
+                    .capture(&self.camera)
+                    .map_err(|e| CellError::Sense(e.to_string()))?;
+                let req = CaptureRequest {
+                    camera: self.camera.clone(),
+                    with_segmentation: true,
+                };
+                let frame: RgbdFrame = self
+                    .rt
+                    .block_on(self.bus.query(&key, &req, Duration::from_secs(10)))
+                    .map_err(|e| CellError::Sense(format!("capture: {e}")))?;
+                self.last_frame = Some((
+                    frame.seq,
+                    CameraModel {
+                        intrinsics: frame.intrinsics,
+                        pose: frame.camera_pose,
+                    },
+                ));
+                frame.seq
+            }
+        };
+        let deadline = Instant::now() + Duration::from_secs_f64(self.cfg.sense_timeout_s);
+        loop {
+            {
+                let g = self.latest.lock().unwrap_or_else(|e| e.into_inner());
+                if let Some(map) = g.map.as_ref().filter(|m| m.frame_seq >= seq) {
+                    if let Some(objects) = g.objects.get(&map.objects_version) {
+                        let camera = match self.last_frame {
+                            Some((_, c)) => c,
+                            None => return Err(CellError::Sense("no camera model yet".into())),
+                        };
+                        return Ok(Observation {
+                            library: self.library.clone(),
+                            objects: objects.clone(),
+                            map: map.clone(),
+                            joints: g.joints.clone().unwrap_or_default(),
+                            camera,
+                        });
+                    }
+                }
+            }
+            if Instant::now() > deadline {
+                return Err(CellError::Sense(format!(
+                    "no map for frame {seq} within {} s",
+                    self.cfg.sense_timeout_s
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    fn plan(&mut self, requests: Vec<PlanRequest>) -> Vec<Result<PlanReply, CellError>> {
+        self.rt
+            .block_on(self.pool.request_all::<PlanRequest, PlanReply>(requests))
+            .into_iter()
+            .map(|r| r.map_err(|e| CellError::Plan(e.to_string())))
+            .collect()
+    }
+
+    fn execute(&mut self, request: ExecuteRequest) -> Result<ExecuteReply, CellError> {
+        let timeout = Duration::from_secs_f64(
+            request.trajectory.duration_s() * 2.0 + self.cfg.execute_timeout_s,
+        );
+        let key = self.bus.keys().robot_execute();
+        let reply: ExecuteReply = self
+            .rt
+            .block_on(self.bus.query(&key, &request, timeout))
+            .map_err(|e| CellError::Execute(e.to_string()))?;
+        if let Some(s) = reply.frame_seq {
+            self.pending_seq = Some(s);
+        }
+        Ok(reply)
+    }
+
+    fn workers(&self) -> usize {
+        self.pool.live().len().max(1)
+    }
+
+    fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+}
+
+fn idle_state(cfg: &PlannerConfig) -> PlannerState {
+    PlannerState {
+        task_id: None,
+        phase: Phase::Idle,
+        iteration: 0,
+        algorithm: cfg.algorithm,
+        target: TargetStatus::Undiscovered,
+        actions: vec![],
+        graph: None,
+        timings: Timings::default(),
+        failure: None,
+    }
+}
+
+/// Runs the task-planner service.
+pub async fn run(bus: Bus, cfg: TaskService, mut shutdown: Shutdown) -> Result<()> {
+    let keys = bus.keys().clone();
+    let Some(library) = super::fetch_library(&bus, None, &mut shutdown).await? else {
+        return Ok(());
+    };
+    let state = Arc::new(Mutex::new(idle_state(&cfg.planner)));
+    let running = Arc::new(AtomicBool::new(false));
+    let cancel = Arc::new(AtomicBool::new(false));
+
+    let (q_state, q_graph) = (
+        bus.queryable(&keys.planner_state()).await?,
+        bus.queryable(&keys.planner_graph()).await?,
+    );
+    let s1 = state.clone();
+    tokio::spawn(async move {
+        while let Some(i) = q_state.recv().await {
+            let s = s1.lock().unwrap_or_else(|e| e.into_inner()).clone();
+            let _ = i.reply_json(&s).await;
+        }
+    });
+    let s2 = state.clone();
+    tokio::spawn(async move {
+        while let Some(i) = q_graph.recv().await {
+            let g = s2
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .graph
+                .clone()
+                .unwrap_or_default();
+            let _ = if i.param("format").as_deref() == Some("dot") {
+                i.reply_text("text/vnd.graphviz", g.to_dot()).await
+            } else {
+                i.reply_json(&g).await
+            };
+        }
+    });
+
+    let q_task = bus.queryable(&keys.task_retrieve()).await?;
+    let mut task_no = 0u64;
+    tracing::info!("task planner ready");
+    loop {
+        let incoming = tokio::select! {
+            q = q_task.recv() => match q { Some(q) => q, None => break },
+            _ = shutdown.changed() => { cancel.store(true, Ordering::Relaxed); break },
+        };
+        let json = incoming.is_json();
+        let req: Result<TaskRequest, String> = if json {
+            incoming.decode_json().map_err(|e| e.to_string())
+        } else {
+            incoming.decode().map_err(|e| e.to_string())
+        };
+        let reply = match req {
+            Err(e) => TaskReply::Refused {
+                reason: format!("malformed task request: {e}"),
+            },
+            Ok(_) if running.load(Ordering::SeqCst) => TaskReply::Refused {
+                reason: "a retrieval is already running".into(),
+            },
+            Ok(req) => {
+                task_no += 1;
+                let task_id = format!("task-{}-{task_no}", std::process::id());
+                running.store(true, Ordering::SeqCst);
+                cancel.store(false, Ordering::Relaxed);
+                let mut pcfg = cfg.planner.clone();
+                pcfg.task_id = Some(task_id.clone());
+                let cell = ZenohCell::connect(&bus, library.clone(), &cfg, cancel.clone()).await?;
+                spawn_task(
+                    bus.clone(),
+                    cell,
+                    req,
+                    pcfg,
+                    task_id.clone(),
+                    state.clone(),
+                    running.clone(),
+                );
+                TaskReply::Accepted { task_id }
+            }
+        };
+        let _ = if json {
+            incoming.reply_json(&reply).await
+        } else {
+            incoming.reply(&reply).await
+        };
+    }
+    Ok(())
+}
+
+fn spawn_task(
+    bus: Bus,
+    mut cell: ZenohCell,
+    req: TaskRequest,
+    cfg: PlannerConfig,
+    task_id: String,
+    state: Arc<Mutex<PlannerState>>,
+    running: Arc<AtomicBool>,
+) {
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<TaskEvent>();
+    let key = bus.keys().task_events();
+    tokio::spawn(async move {
+        while let Some(ev) = rx.recv().await {
+            let _ = bus.put_json(&key, &ev).await;
+        }
+    });
+    tokio::task::spawn_blocking(move || {
+        let mut seq = 0u64;
+        let out =
+            rummage_task_planner::run(&mut cell, &req, &cfg, &mut |s: &PlannerState, msg: &str| {
+                *state.lock().unwrap_or_else(|e| e.into_inner()) = s.clone();
+                seq += 1;
+                let _ = tx.send(TaskEvent {
+                    task_id: task_id.clone(),
+                    seq,
+                    phase: s.phase,
+                    iteration: s.iteration,
+                    message: msg.to_string(),
+                });
+            });
+        *state.lock().unwrap_or_else(|e| e.into_inner()) = out.state.clone();
+        let msg = if out.success {
+            "target retrieved".to_string()
+        } else {
+            format!("failed: {}", out.failure.clone().unwrap_or_default())
+        };
+        let _ = tx.send(TaskEvent {
+            task_id: task_id.clone(),
+            seq: seq + 1,
+            phase: out.state.phase,
+            iteration: out.state.iteration,
+            message: msg,
+        });
+        running.store(false, Ordering::SeqCst);
+    });
+}
