@@ -29,15 +29,29 @@ pub struct Ros2Input {
 }
 
 /// Perception service settings.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PerceptionService {
+    /// Ignore pixels where the robot (default model at the latest joint
+    /// state) is the visible surface, for frames without an instance mask.
+    pub self_filter: bool,
     /// Read the model library from this JSON file instead of querying `models`.
     pub library_file: Option<PathBuf>,
     /// ROS 2 camera input (in addition to native frames on `sensor/*/rgbd`).
     pub ros2: Option<Ros2Input>,
     /// Algorithm settings.
     pub pipeline: rummage_perception::PerceptionConfig,
+}
+
+impl Default for PerceptionService {
+    fn default() -> Self {
+        PerceptionService {
+            self_filter: true,
+            library_file: None,
+            ros2: None,
+            pipeline: Default::default(),
+        }
+    }
 }
 
 /// Mapping service settings.

@@ -11,9 +11,11 @@ use super::{fetch_library, Shutdown};
 use anyhow::Result;
 use rummage_bus::Bus;
 use rummage_msgs::objects::PerceivedObjects;
-use rummage_msgs::sensor::RgbdFrame;
+use rummage_msgs::robot::JointState;
+use rummage_msgs::sensor::{RgbdFrame, LABEL_ROBOT};
 use rummage_perception::ros2::{self, CameraInfo, Image};
 use rummage_perception::Perception;
+use rummage_robot::RobotModel;
 use std::sync::{Arc, Mutex};
 
 /// Runs the perception service.
@@ -58,6 +60,17 @@ pub async fn run(bus: Bus, cfg: PerceptionService, mut shutdown: Shutdown) -> Re
     }
     drop(tx);
 
+    // Robot self-filtering for frames without an instance mask.
+    let robot = RobotModel::default_sda10f();
+    let joints: Arc<Mutex<Option<JointState>>> = Arc::default();
+    let js = bus.subscribe::<JointState>(&keys.joint_state()).await?;
+    let j2 = joints.clone();
+    tokio::spawn(async move {
+        while let Some((j, _)) = js.recv().await {
+            *j2.lock().unwrap_or_else(|e| e.into_inner()) = Some(j);
+        }
+    });
+
     tracing::info!("perception ready");
     loop {
         let frame = tokio::select! {
@@ -70,7 +83,20 @@ pub async fn run(bus: Bus, cfg: PerceptionService, mut shutdown: Shutdown) -> Re
             frame = newer;
         }
         let t = std::time::Instant::now();
-        let out = tokio::task::block_in_place(|| perception.process(&frame, None));
+        let q = joints
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .as_ref()
+            .map(|j| j.positions.clone());
+        let out = tokio::task::block_in_place(|| {
+            let mask = match (&frame.segmentation, &q, cfg.self_filter) {
+                (None, Some(q), true) if q.len() == robot.dof() => {
+                    Some(robot_mask(&robot, q, &frame))
+                }
+                _ => None,
+            };
+            perception.process(&frame, mask.as_deref())
+        });
         match out {
             Ok(out) => {
                 tracing::debug!(
@@ -163,4 +189,45 @@ async fn spawn_ros2_input(
         }
     });
     Ok(())
+}
+
+/// Pixels where the robot itself is the visible surface: the robot model
+/// at joint positions `q`, ray-cast from the frame's camera, where its
+/// depth matches the measured depth (within 2 cm) or the measurement is
+/// invalid.
+pub fn robot_mask(robot: &RobotModel, q: &[f64], frame: &RgbdFrame) -> Vec<bool> {
+    let poses = robot.link_poses(q);
+    let mut items = Vec::new();
+    for (i, link) in robot.tree().links.iter().enumerate() {
+        for c in &link.collisions {
+            let (shape, local) = c.shape.to_parry();
+            items.push(rummage_sim::Renderable {
+                shape,
+                iso: poses[i] * c.origin * local,
+                label: LABEL_ROBOT,
+                color: [0; 3],
+            });
+        }
+    }
+    let cam = rummage_sim::CameraSpec {
+        name: frame.camera.clone(),
+        intrinsics: frame.intrinsics,
+        pose: frame.camera_pose,
+        near: 0.01,
+        far: 20.0,
+    };
+    let view = rummage_sim::Renderer::new(items).render(
+        &cam,
+        frame.intrinsics.width,
+        frame.intrinsics.height,
+    );
+    (0..view.labels.len())
+        .map(|i| {
+            view.labels[i] == LABEL_ROBOT
+                && match frame.depth.metres(i) {
+                    Some(d) => (d - view.depth[i]).abs() < 0.02 || d > view.depth[i],
+                    None => true,
+                }
+        })
+        .collect()
 }
