@@ -35,8 +35,9 @@ use rummage_msgs::motion::{
 };
 use rummage_msgs::robot::{GripperAction, GripperEvent, JointTrajectory};
 use rummage_msgs::ObjectId;
-use rummage_robot::collision::{CheckOptions, ExemptScope, Exemption};
+use rummage_robot::collision::{CheckOptions, ExemptScope, Exemption, GripperView};
 use rummage_robot::environment::{EnvObject, Environment, HeldObject};
+use rummage_robot::sda10f::{finger_opening_for, finger_opening_for_width};
 use rummage_robot::{CollisionConfig, CollisionModel, IkConfig, IkTarget, RobotModel};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -89,6 +90,8 @@ pub struct Planner {
 /// Evaluation of one grasp (lazily extended).
 #[derive(Clone, Debug, Default)]
 struct GraspEval {
+    /// Finger opening of the grasp.
+    open: Option<f64>,
     q_grasp: Option<Vec<f64>>,
     /// Pre-grasp → grasp joint waypoints.
     approach: Option<Vec<Vec<f64>>>,
@@ -168,6 +171,7 @@ impl Planner {
                 ..IkConfig::default()
             },
             geo: GraspGeometry::from_config(&self.cfg),
+            open: None,
         };
         let out = match ctx.validate() {
             Err(f) => Err(f),
@@ -191,6 +195,8 @@ struct Ctx<'a> {
     deadline: Instant,
     ik: IkConfig,
     geo: GraspGeometry,
+    /// Finger opening of the current plan (`None`: the widest).
+    open: Option<f64>,
 }
 
 fn bad(reason: impl Into<String>) -> PlanFailure {
@@ -205,10 +211,13 @@ fn no_path(detail: impl Into<String>) -> PlanFailure {
     }
 }
 
+/// The fast motion check's own joint step (the robot crate's default).
+const MODEL_JOINT_STEP: f64 = 0.02;
+
 /// Fast conservative motion check, split so that no joint moves more than
 /// `max_step` between checked pieces when that is finer than the model's.
 fn motion_free(
-    cm: &CollisionModel,
+    cm: GripperView<'_>,
     env: &Environment,
     a: &[f64],
     b: &[f64],
@@ -221,7 +230,7 @@ fn motion_free(
         .zip(b)
         .map(|(x, y)| (y - x).abs())
         .fold(0.0, f64::max);
-    let model_step = cm.config().motion.max_joint_step;
+    let model_step = MODEL_JOINT_STEP;
     let pieces = if max_step < model_step {
         ((dmax / max_step).ceil() as usize).max(1)
     } else {
@@ -250,6 +259,16 @@ fn motion_free(
 impl<'a> Ctx<'a> {
     fn cm(&self) -> &'a CollisionModel {
         &self.p.cm
+    }
+
+    /// The collision model with the fingers at the current opening.
+    fn view(&self) -> GripperView<'a> {
+        self.p.cm.with_opening(self.open)
+    }
+
+    /// Sets the finger opening for holding `h`.
+    fn open_for(&mut self, h: &HeldSpec) {
+        self.open = Some(finger_opening_for(&h.shape, &h.tool_to_object));
     }
 
     fn model(&self) -> &'a RobotModel {
@@ -338,6 +357,7 @@ impl<'a> Ctx<'a> {
             }
             PlanGoal::Place { object, candidates } => {
                 let h = require_held(object)?;
+                self.open_for(&h);
                 if candidates.is_empty() {
                     return Err(bad("place without candidates"));
                 }
@@ -346,11 +366,15 @@ impl<'a> Ctx<'a> {
             }
             PlanGoal::MoveOutOfView { object } => {
                 let h = require_held(object)?;
+                self.open_for(&h);
                 let pos = self.p.cfg.out_of_view_position;
                 let motion = self.carry(&self.req.start.clone(), &h, pos)?;
                 self.finish(Some(h), motion, None, None, None)
             }
             PlanGoal::Home => {
+                if let Some(h) = &held {
+                    self.open_for(h);
+                }
                 let start = self.req.start.clone();
                 let home = self.model().home().to_vec();
                 let opts = CheckOptions {
@@ -366,6 +390,7 @@ impl<'a> Ctx<'a> {
                 let pos = self.p.cfg.retrieve_position;
                 match held {
                     Some(h) if h.id == object => {
+                        self.open_for(&h);
                         let motion = self.carry(&self.req.start.clone(), &h, pos)?;
                         self.finish(Some(h), motion, None, None, None)
                     }
@@ -429,12 +454,12 @@ impl<'a> Ctx<'a> {
 
     fn config_free(&mut self, env: &Environment, q: &[f64], o: &CheckOptions) -> bool {
         self.stats.config_checks += 1;
-        self.cm().check_config(env, q, o).is_free()
+        self.view().check_config(env, q, o).is_free()
     }
 
     fn motion_free(&mut self, env: &Environment, a: &[f64], b: &[f64], o: &CheckOptions) -> bool {
         motion_free(
-            self.cm(),
+            self.view(),
             env,
             a,
             b,
@@ -459,7 +484,11 @@ impl<'a> Ctx<'a> {
     /// IK and quick checks of one grasp.
     fn eval_grasp(&mut self, obj: &SceneObject, g: &Grasp) -> GraspEval {
         self.stats.grasps_evaluated += 1;
-        let mut ev = GraspEval::default();
+        self.open = Some(finger_opening_for_width(g.width));
+        let mut ev = GraspEval {
+            open: self.open,
+            ..Default::default()
+        };
         let start = self.req.start.clone();
         let Some(qg) = self.solve(IkTarget::pose(g.grasp), &start) else {
             return ev;
@@ -665,6 +694,7 @@ impl<'a> Ctx<'a> {
         for g in &grasps {
             let ev = self.eval_grasp(&obj, g);
             if ev.feasible() {
+                self.open = ev.open;
                 match self.complete_pick(&obj, g, &ev) {
                     Ok((m, t2o)) => {
                         evals.push(ev);
@@ -708,6 +738,18 @@ impl<'a> Ctx<'a> {
         grasps: &[Grasp],
         evals: &mut Vec<GraspEval>,
     ) -> GraspReport {
+        let open = self.open;
+        let rep = self.report_inner(obj, grasps, evals);
+        self.open = open;
+        rep
+    }
+
+    fn report_inner(
+        &mut self,
+        obj: &SceneObject,
+        grasps: &[Grasp],
+        evals: &mut Vec<GraspEval>,
+    ) -> GraspReport {
         while evals.len() < grasps.len() {
             let g = grasps[evals.len()].clone();
             let ev = self.eval_grasp(obj, &g);
@@ -742,15 +784,16 @@ impl<'a> Ctx<'a> {
                 ..all.clone()
             };
             self.stats.config_checks += 2;
-            let r1 = self.cm().check_config(env, qg, &grasp_all);
-            let r2 = self.cm().check_config(env, &app[0], &all);
+            self.open = ev.open;
+            let r1 = self.view().check_config(env, qg, &grasp_all);
+            let r2 = self.view().check_config(env, &app[0], &all);
             let mut rest = Vec::new();
             if r1.is_free() && r2.is_free() {
                 // Blocked along the approach only.
                 for (k, q) in app.iter().enumerate().skip(1) {
                     let o = if k + 1 == app.len() { &grasp_all } else { &all };
                     self.stats.config_checks += 1;
-                    rest.extend(self.cm().check_config(env, q, o).contacts);
+                    rest.extend(self.view().check_config(env, q, o).contacts);
                 }
             }
             for c in r1.contacts.iter().chain(&r2.contacts).chain(&rest) {
@@ -783,7 +826,7 @@ impl<'a> Ctx<'a> {
     ) -> Result<Vec<Vec<f64>>, PlanFailure> {
         let env = self.scene.environment();
         if !self.config_free(env, start, opts) {
-            let r = self.cm().check_config(env, start, opts);
+            let r = self.view().check_config(env, start, opts);
             return Err(no_path(format!(
                 "start configuration in collision: {}",
                 r.describe(self.model()).join("; ")
@@ -794,6 +837,32 @@ impl<'a> Ctx<'a> {
         }
         if self.motion_free(env, start, goal, opts) {
             return Ok(vec![start.to_vec(), goal.to_vec()]);
+        }
+        // Straight vertical tool lines up from the goal and the start (free
+        // space above the clutter), joined by a joint motion.
+        let lines: Vec<Option<Vec<Vec<f64>>>> = [goal, start]
+            .iter()
+            .map(|q| {
+                let t = self.model().tool_pose(q);
+                let up = Isometry3::translation(0.0, 0.0, self.p.cfg.hover_height) * t;
+                self.line(q, &up)
+            })
+            .collect();
+        if let Some(g) = &lines[0] {
+            let mut down = g.clone();
+            down.reverse();
+            let mut c = vec![start.to_vec()];
+            c.extend(down.iter().cloned());
+            if self.path_free(env, &c, opts) {
+                return Ok(c);
+            }
+            if let Some(up) = &lines[1] {
+                let mut c = up.clone();
+                c.extend(down.iter().cloned());
+                if self.path_free(env, &c, opts) {
+                    return Ok(c);
+                }
+            }
         }
         // Hover waypoints: the tool raised above the goal and above the start.
         let mut hovers = Vec::new();
@@ -834,7 +903,7 @@ impl<'a> Ctx<'a> {
                 return Ok(c);
             }
         }
-        let cm = self.cm();
+        let cm = self.view();
         let model = self.model();
         let step = self.req.resolution.max_joint_step_rad;
         let rrt = self.p.cfg.rrt.clone();
@@ -1020,6 +1089,8 @@ impl<'a> Ctx<'a> {
         placement_index: Option<u32>,
         grasp_report: Option<GraspReport>,
     ) -> Result<PlanSuccess, PlanFailure> {
+        let mut motion = motion;
+        motion.finger_opening = self.open;
         if self.p.cfg.verify {
             let t = Instant::now();
             let r = verify_motion(

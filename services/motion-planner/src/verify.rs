@@ -15,6 +15,7 @@
 //!   sweeps the object's own space, or the placement volume the planner
 //!   checked exactly).
 //! - [`SegmentMode::Retreat`]: the fingers may touch the just-released object.
+//! - The fingers are at [`PlannedMotion::finger_opening`] throughout.
 //! - A broad phase keeps only obstacles whose bounding box meets a bound
 //!   of the segment's swept volume (link bounding spheres at the segment's
 //!   start grown by the robot crate's displacement bound); blocked voxels
@@ -60,6 +61,8 @@ pub struct PlannedMotion {
     pub modes: Vec<SegmentMode>,
     /// Gripper events (waypoint indices into `points`).
     pub events: Vec<GripperEvent>,
+    /// Finger opening throughout the motion (m; `None`: the widest).
+    pub finger_opening: Option<f64>,
 }
 
 impl PlannedMotion {
@@ -69,6 +72,7 @@ impl PlannedMotion {
             points: vec![q.to_vec()],
             modes: Vec::new(),
             events: Vec::new(),
+            finger_opening: None,
         }
     }
 
@@ -157,6 +161,7 @@ pub fn verify_motion(
     support_clearance: f64,
 ) -> Result<VerifyStats, String> {
     let model = cm.model();
+    let view = cm.with_opening(motion.finger_opening);
     let mut stats = VerifyStats::default();
     if motion.modes.len() + 1 != motion.points.len() {
         return Err("motion has a mode count that does not match its waypoints".into());
@@ -225,7 +230,7 @@ pub fn verify_motion(
         };
         // Broad phase: a bound of the swept volume.
         let d = cm.displacement_bound(q0, q1, robot_held.as_ref());
-        model.link_poses_into(q0, &mut poses);
+        view.link_poses_into(q0, &mut poses);
         let mut lo = Vector3::repeat(f64::INFINITY);
         let mut hi = Vector3::repeat(f64::NEG_INFINITY);
         let mut grow = |c: Point3<f64>, r: f64| {
@@ -273,7 +278,7 @@ pub fn verify_motion(
             _ => None,
         };
         let check = |env: &Environment, opts: &CheckOptions| -> Result<(), String> {
-            match cm.exact_check_motion(env, q0, q1, opts) {
+            match view.exact_check_motion(env, q0, q1, opts) {
                 MotionCheck::Free => Ok(()),
                 MotionCheck::Collision { t, report, .. } => {
                     if let (Some(obj), true) = (grasp_end, t >= 1.0 - 1e-12) {
@@ -282,7 +287,7 @@ pub fn verify_motion(
                             object: obj.0,
                             scope: ExemptScope::Fingers,
                         });
-                        let r = cm.exact_check_config(env, q1, &o2);
+                        let r = view.exact_check_config(env, q1, &o2);
                         if r.is_free() {
                             return Ok(());
                         }

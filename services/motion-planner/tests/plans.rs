@@ -365,10 +365,13 @@ fn unreachable_or_blocked_placements_are_infeasible() {
 
 #[test]
 fn same_seed_same_trajectory() {
-    let p = problem(21, 14);
     let pl = planner();
     let mut compared = 0;
-    for o in p.scene.objects() {
+    let problems: Vec<_> = [21u64, 11, 5].iter().map(|s| problem(*s, 14)).collect();
+    for (p, o) in problems
+        .iter()
+        .flat_map(|p| p.scene.objects().iter().map(move |o| (p, o)))
+    {
         let r = request(PlanGoal::Retrieve { object: o.id }, 42);
         let a = pl.plan(&p.scene, &r);
         let b = pl.plan(&p.scene, &r);
@@ -462,9 +465,9 @@ fn many_plans_are_all_collision_free() {
         pick_ms[pick_ms.len() / 2]
     );
     // The 95 % target is not met yet (see the crate report); keep a
-    // floor so regressions show.
+    // floor so regressions show (measured 14/17 at 300 plans).
     assert!(
-        picked as f64 >= 0.4 * feasible as f64,
+        picked as f64 >= 0.7 * feasible as f64,
         "{picked}/{feasible}"
     );
 }

@@ -178,6 +178,9 @@ impl SimBackend {
         let mut exempt: Option<ObjectId> = None;
         let mut events = t.events.iter().peekable();
         let mut env = self.environment(held.map(|h| h.0));
+        // The gripper opens only as wide as the object it holds or is about
+        // to grasp needs, for the whole trajectory (as the planner assumes).
+        let opening = self.opening_for(t, held);
         for i in 0..t.points.len() {
             // Events at waypoint i change what is held after it.
             let mut attach_here = None;
@@ -204,7 +207,7 @@ impl SimBackend {
             if let Some(a) = attach_here {
                 // The approach to this waypoint may touch the grasped object with the fingers.
                 if i > 0 {
-                    self.segment(&env, t, i - 1, held, Some(a.0))?;
+                    self.segment(&env, t, i - 1, held, Some(a.0), opening)?;
                 }
                 held = Some(a);
                 env = self.environment(Some(a.0));
@@ -213,7 +216,7 @@ impl SimBackend {
             }
             if let Some(d) = detached.take() {
                 if i > 0 {
-                    self.segment(&env, t, i - 1, held, exempt)?;
+                    self.segment(&env, t, i - 1, held, exempt, opening)?;
                 }
                 // Released: the object joins the environment where it settles.
                 let tool = model.tool_pose(&t.points[i].positions);
@@ -236,7 +239,7 @@ impl SimBackend {
                 continue;
             }
             if i > 0 {
-                self.segment(&env, t, i - 1, held, exempt)?;
+                self.segment(&env, t, i - 1, held, exempt, opening)?;
                 // The exemption lasts one segment beyond the grasp or release point.
                 exempt = None;
             }
@@ -244,6 +247,28 @@ impl SimBackend {
         Ok(())
     }
 
+    /// Finger opening for a trajectory: from the object held at its start or
+    /// grasped by its first attach event; `None` (widest) otherwise.
+    fn opening_for(
+        &self,
+        t: &JointTrajectory,
+        held: Option<(ObjectId, Isometry3<f64>)>,
+    ) -> Option<f64> {
+        let shape_of = |id: ObjectId| self.world.shape(id);
+        if let Some((id, tf)) = held {
+            return shape_of(id).map(|s| rummage_robot::sda10f::finger_opening_for(&s, &tf));
+        }
+        t.events.iter().find_map(|e| match &e.action {
+            GripperAction::Attach { tool_to_object, .. } => {
+                let q = &t.points.get(e.at_point as usize)?.positions;
+                let (id, tf) = self.match_object(q, &tool_to_object.to_isometry())?;
+                shape_of(id).map(|s| rummage_robot::sda10f::finger_opening_for(&s, &tf))
+            }
+            GripperAction::Detach { .. } => None,
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
     fn segment(
         &self,
         env: &Environment,
@@ -251,6 +276,7 @@ impl SimBackend {
         i: usize,
         held: Option<(ObjectId, Isometry3<f64>)>,
         exempt: Option<ObjectId>,
+        opening: Option<f64>,
     ) -> Result<(), BackendError> {
         let opts = CheckOptions {
             held: held.map(|(id, tf)| HeldObject {
@@ -272,7 +298,7 @@ impl SimBackend {
             all_contacts: false,
             skip_self: false,
         };
-        let r = self.collision.exact_check_motion(
+        let r = self.collision.with_opening(opening).exact_check_motion(
             env,
             &t.points[i].positions,
             &t.points[i + 1].positions,

@@ -20,7 +20,8 @@ use crate::environment::{
 use crate::model::{Motion, RobotModel, Source};
 use crate::self_collision::AllowedPairs;
 use crate::spheres::{cover_shape, SphereConfig, SphereModel};
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::query::intersection_test;
 use parry3d_f64::shape::{Cuboid, Shape as ParryShape, SharedShape};
 use serde::Serialize;
@@ -50,6 +51,9 @@ pub struct CollisionConfig {
     pub motion: MotionResolution,
     /// Resolution of the exact dense motion check.
     pub exact_motion: MotionResolution,
+    /// Finger opening (m) of the model's finger geometry as loaded (the
+    /// widest opening; [`CollisionModel::with_opening`] narrows it).
+    pub nominal_finger_opening: f64,
 }
 
 impl Default for CollisionConfig {
@@ -67,6 +71,7 @@ impl Default for CollisionConfig {
                 max_joint_step: 0.005,
                 max_cartesian_step: 0.003,
             },
+            nominal_finger_opening: crate::sda10f::GRIPPER_MAX_OPENING,
         }
     }
 }
@@ -234,7 +239,98 @@ pub struct CollisionModel {
     /// Per active joint: distance bound from the joint to the tool frame
     /// (for a held object), and whether the joint is upstream of the tool.
     tool_reach: Vec<f64>,
+    /// Per link, per active joint: bound on the displacement of the link's
+    /// points per unit joint motion.
+    link_reach: Vec<Vec<f64>>,
+    /// Links with spheres whose pose depends on some active joint.
+    moving: Vec<usize>,
+    /// Links with spheres that never move (base, pedestal, fixed torso).
+    fixed: Vec<usize>,
+    /// Per link: the unit direction (link frame) a finger moves in when the
+    /// gripper opens; `None` for other links.
+    finger_dir: Vec<Option<Vector3<f64>>>,
     cfg: CollisionConfig,
+}
+
+/// Obstacle data prepared once per query (bounding spheres of objects).
+struct Prepared {
+    /// Per environment object: world bounding sphere (centre, radius);
+    /// radius < 0 for objects the query ignores entirely (the held one).
+    objects: Vec<(Point3<f64>, f64)>,
+    /// The held object's cover in its own frame and its bounding sphere.
+    cover: Vec<(Point3<f64>, f64)>,
+    cover_bound: (Point3<f64>, f64),
+}
+
+/// Exact obstacle shapes prepared once per query.
+struct ExactPrepared {
+    boxes: Vec<(Isometry3<f64>, Cuboid, Aabb)>,
+    objects: Vec<(u32, SharedShape, Isometry3<f64>, Aabb)>,
+}
+
+/// Checks with the fingers at a given opening (see
+/// [`CollisionModel::with_opening`]); the same checks as the model's own
+/// methods, which use the nominal (widest) opening.
+#[derive(Clone, Copy, Debug)]
+pub struct GripperView<'a> {
+    cm: &'a CollisionModel,
+    /// Displacement of each finger along its opening direction (≤ 0).
+    shift: f64,
+}
+
+impl<'a> GripperView<'a> {
+    /// The finger opening of this view (m).
+    pub fn opening(&self) -> f64 {
+        self.cm.cfg.nominal_finger_opening + 2.0 * self.shift
+    }
+
+    /// Link poses with the fingers at this view's opening.
+    pub fn link_poses_into(&self, q: &[f64], out: &mut [Isometry3<f64>]) {
+        self.cm.poses_into(q, self.shift, out)
+    }
+
+    /// Fast conservative check of configuration `q`.
+    pub fn check_config(
+        &self,
+        env: &Environment,
+        q: &[f64],
+        opts: &CheckOptions,
+    ) -> CollisionReport {
+        self.cm.check_config_shift(env, q, opts, self.shift)
+    }
+
+    /// Fast conservative check of the straight joint-space motion `q0 → q1`.
+    pub fn check_motion(
+        &self,
+        env: &Environment,
+        q0: &[f64],
+        q1: &[f64],
+        opts: &CheckOptions,
+    ) -> MotionCheck {
+        self.cm.check_motion_shift(env, q0, q1, opts, self.shift)
+    }
+
+    /// Exact check of configuration `q`.
+    pub fn exact_check_config(
+        &self,
+        env: &Environment,
+        q: &[f64],
+        opts: &CheckOptions,
+    ) -> CollisionReport {
+        self.cm.exact_check_config_shift(env, q, opts, self.shift)
+    }
+
+    /// Exact dense check of the straight joint-space motion `q0 → q1`.
+    pub fn exact_check_motion(
+        &self,
+        env: &Environment,
+        q0: &[f64],
+        q1: &[f64],
+        opts: &CheckOptions,
+    ) -> MotionCheck {
+        self.cm
+            .exact_check_motion_shift(env, q0, q1, opts, self.shift)
+    }
 }
 
 impl CollisionModel {
@@ -263,7 +359,43 @@ impl CollisionModel {
                     .collect()
             })
             .collect();
-        let (reach, tool_reach) = motion_bounds(&model, &spheres);
+        let n = model.link_count();
+        // Static links: not downstream of any active joint.
+        let mut is_static = vec![false; n];
+        is_static[model.tree.root] = true;
+        for s in &model.steps {
+            let moves =
+                matches!(s.source, Source::Active { .. }) && !matches!(s.motion, Motion::Fixed);
+            is_static[s.link] = is_static[s.parent] && !moves;
+        }
+        let with_spheres = |l: &usize| !spheres.link_spheres(*l).is_empty();
+        let moving = (0..n)
+            .filter(|l| !is_static[*l])
+            .filter(with_spheres)
+            .collect();
+        let fixed = (0..n)
+            .filter(|l| is_static[*l])
+            .filter(with_spheres)
+            .collect();
+        // Finger opening directions, from the home configuration: away from
+        // the tool's z axis along the tool's y (closing) axis.
+        let poses = model.link_poses(model.home());
+        let tool = poses[model.tip_link] * model.tool_offset;
+        let finger_dir = (0..n)
+            .map(|l| {
+                if !model.is_finger_link(l) {
+                    return None;
+                }
+                let rel = tool.inverse_transform_point(&Point3::from(poses[l].translation.vector));
+                if rel.y.abs() < 1e-9 {
+                    return None;
+                }
+                let w = tool.rotation * Vector3::new(0.0, rel.y.signum(), 0.0);
+                Some(poses[l].rotation.inverse_transform_vector(&w))
+            })
+            .collect();
+        let (reach, tool_reach, link_reach) =
+            motion_bounds(&model, &spheres, cfg.nominal_finger_opening);
         CollisionModel {
             model,
             spheres,
@@ -272,6 +404,10 @@ impl CollisionModel {
             exact,
             reach,
             tool_reach,
+            link_reach,
+            moving,
+            fixed,
+            finger_dir,
             cfg,
         }
     }
@@ -294,6 +430,32 @@ impl CollisionModel {
     /// The settings.
     pub fn config(&self) -> &CollisionConfig {
         &self.cfg
+    }
+
+    /// The finger opening of the model's geometry (the widest, m).
+    pub fn nominal_finger_opening(&self) -> f64 {
+        self.cfg.nominal_finger_opening
+    }
+
+    /// Checks with the fingers at `opening` (m, clamped to
+    /// `[0, nominal]`; `None` = nominal). The fingers move along the
+    /// closing axis; every other link is unchanged.
+    pub fn with_opening(&self, opening: Option<f64>) -> GripperView<'_> {
+        let nom = self.cfg.nominal_finger_opening;
+        let shift = opening.map_or(0.0, |o| (o.clamp(0.0, nom) - nom) * 0.5);
+        GripperView { cm: self, shift }
+    }
+
+    /// Link poses for `q` with the fingers moved by `shift`.
+    fn poses_into(&self, q: &[f64], shift: f64, out: &mut [Isometry3<f64>]) {
+        self.model.link_poses_into(q, out);
+        if shift != 0.0 {
+            for (l, d) in self.finger_dir.iter().enumerate() {
+                if let Some(d) = d {
+                    out[l] *= Translation3::from(d * shift);
+                }
+            }
+        }
     }
 
     fn exempt(&self, opts: &CheckOptions, object: u32, body: Body) -> bool {
@@ -362,6 +524,226 @@ impl CollisionModel {
         false
     }
 
+    fn prepare(&self, env: &Environment, opts: &CheckOptions) -> Prepared {
+        let held_id = opts.held.as_ref().map(|h| h.id);
+        let objects = env
+            .objects
+            .iter()
+            .map(|o| {
+                let r = if Some(o.id) == held_id {
+                    -1.0
+                } else {
+                    o.shape.half_extents().norm()
+                };
+                (Point3::from(o.pose.translation.vector), r)
+            })
+            .collect();
+        let (cover, cover_bound) = match &opts.held {
+            Some(h) => {
+                let cover = cover_shape(&shape_as_link_shape(&h.shape), &Isometry3::identity());
+                let r = cover
+                    .iter()
+                    .map(|(c, r)| c.coords.norm() + r)
+                    .fold(0.0, f64::max);
+                (cover, (Point3::origin(), r))
+            }
+            None => (Vec::new(), (Point3::origin(), 0.0)),
+        };
+        Prepared {
+            objects,
+            cover,
+            cover_bound,
+        }
+    }
+
+    /// Lower bound of the clearance of spheres `sph` (world centres through
+    /// `pose`, bounding sphere `bound` in world) to the environment, or
+    /// `None` when one of them inflated by `margin` touches an obstacle.
+    #[allow(clippy::too_many_arguments)]
+    fn spheres_env_clearance<'s>(
+        &self,
+        env: &Environment,
+        prep: &Prepared,
+        opts: &CheckOptions,
+        body: Body,
+        bound: (Point3<f64>, f64),
+        sph: impl Iterator<Item = (Point3<f64>, f64)> + Clone + 's,
+        margin: f64,
+    ) -> Option<f64> {
+        let (bc, br) = bound;
+        let mut min = f64::INFINITY;
+        for b in &env.boxes {
+            let g = box_distance(&b.pose.inverse_transform_point(&bc), &b.half_extents) - br;
+            if g > margin {
+                min = min.min(g);
+                continue;
+            }
+            for (c, r) in sph.clone() {
+                let d = box_distance(&b.pose.inverse_transform_point(&c), &b.half_extents) - r;
+                if d <= margin {
+                    return None;
+                }
+                min = min.min(d);
+            }
+        }
+        for (o, &(oc, or)) in env.objects.iter().zip(&prep.objects) {
+            if or < 0.0 || matches!(body, Body::Held(id) if id == o.id) {
+                continue;
+            }
+            let g = (bc - oc).norm() - br - or;
+            if g > margin {
+                min = min.min(g);
+                continue;
+            }
+            if self.exempt(opts, o.id, body) {
+                continue;
+            }
+            for (c, r) in sph.clone() {
+                let d = shape_distance(&o.shape, &o.pose.inverse_transform_point(&c)) - r;
+                if d <= margin {
+                    return None;
+                }
+                min = min.min(d);
+            }
+        }
+        if let Some(v) = &env.voxels {
+            let half_diag = v.grid().resolution * 0.5 * 3f64.sqrt();
+            let g = v.field().lower_bound(&bc) - half_diag - br;
+            if g > margin {
+                min = min.min(g);
+            } else {
+                for (c, r) in sph {
+                    let d = v.field().lower_bound(&c) - half_diag - r;
+                    if d > margin {
+                        min = min.min(d);
+                    } else if v.sphere_hit(&c, r + margin).is_some() {
+                        return None;
+                    } else {
+                        min = min.min(margin);
+                    }
+                }
+            }
+        }
+        Some(min)
+    }
+
+    /// Lower bound of the sphere model's clearance at `poses` (self pairs and
+    /// the held object against the links count half: both sides move), or
+    /// `None` when something is within `margin`.
+    #[allow(clippy::too_many_arguments)]
+    fn clearance(
+        &self,
+        env: &Environment,
+        prep: &Prepared,
+        opts: &CheckOptions,
+        poses: &[Isometry3<f64>],
+        margin: f64,
+        links: &[usize],
+        rates: Option<(&[f64], f64)>,
+    ) -> Option<f64> {
+        // Displacement bounds of each link and of the held object over the
+        // motion: the result is a time (motion parameter) to contact.
+        let rate = |l: usize| rates.map_or(1.0, |(r, _)| r[l]).max(1e-12);
+        let held_rate = rates.map_or(1.0, |(_, h)| h).max(1e-12);
+        let mut min = f64::INFINITY;
+        for &l in links {
+            let p = &poses[l];
+            let (c, r) = self.spheres.link_bound(l);
+            let sph = self
+                .spheres
+                .link_spheres(l)
+                .iter()
+                .map(move |s| (p * s.center, s.radius));
+            let d = self.spheres_env_clearance(
+                env,
+                prep,
+                opts,
+                Body::Link(l),
+                (p * c, r),
+                sph,
+                margin,
+            )?;
+            min = min.min(d / rate(l));
+        }
+        if !opts.skip_self {
+            for &(a, b) in &self.pairs {
+                let (ca, ra) = self.spheres.link_bound(a);
+                let (cb, rb) = self.spheres.link_bound(b);
+                let g = (poses[a] * ca - poses[b] * cb).norm() - ra - rb;
+                let pr = rate(a) + rate(b);
+                if g > 2.0 * margin {
+                    min = min.min(g / pr);
+                    continue;
+                }
+                let ab = poses[b].inv_mul(&poses[a]);
+                for s in self.spheres.link_spheres(a) {
+                    let c: Point3<f64> = ab * s.center;
+                    for t in self.spheres.link_spheres(b) {
+                        let g = (c - t.center).norm() - s.radius - t.radius;
+                        if g <= 2.0 * margin {
+                            return None;
+                        }
+                        min = min.min(g / pr);
+                    }
+                }
+            }
+        }
+        if let Some(h) = &opts.held {
+            let pose = poses[self.model.tip_link] * self.model.tool_offset * h.tool_from_object;
+            let body = Body::Held(h.id);
+            let (cc, cr) = prep.cover_bound;
+            let hb = (pose * cc, cr);
+            let sph = prep.cover.iter().map(|(c, r)| (pose * c, *r));
+            let d = self.spheres_env_clearance(env, prep, opts, body, hb, sph.clone(), margin)?;
+            min = min.min(d / held_rate);
+            for &l in &self.moving {
+                if self.model.is_gripper_link(l) || self.exempt(opts, h.id, Body::Link(l)) {
+                    continue;
+                }
+                let (c, r) = self.spheres.link_bound(l);
+                let g = (poses[l] * c - hb.0).norm() - r - hb.1;
+                let pr = rate(l) + held_rate;
+                if g > 2.0 * margin {
+                    min = min.min(g / pr);
+                    continue;
+                }
+                for s in self.spheres.link_spheres(l) {
+                    let c = poses[l] * s.center;
+                    for (d, r) in sph.clone() {
+                        let g = (c - d).norm() - s.radius - r;
+                        if g <= 2.0 * margin {
+                            return None;
+                        }
+                        min = min.min(g / pr);
+                    }
+                }
+            }
+            // Fixed links against the held object.
+            for &l in &self.fixed {
+                if self.model.is_gripper_link(l) || self.exempt(opts, h.id, Body::Link(l)) {
+                    continue;
+                }
+                let (c, r) = self.spheres.link_bound(l);
+                let g = (poses[l] * c - hb.0).norm() - r - hb.1;
+                if g > margin {
+                    min = min.min(g / held_rate);
+                    continue;
+                }
+                for s in self.spheres.link_spheres(l) {
+                    let c = poses[l] * s.center;
+                    for (d, r) in sph.clone() {
+                        let g = (c - d).norm() - s.radius - r;
+                        if g <= margin {
+                            return None;
+                        }
+                        min = min.min(g / held_rate);
+                    }
+                }
+            }
+        }
+        Some(min)
+    }
+
     /// Fast conservative check of configuration `q`.
     pub fn check_config(
         &self,
@@ -369,22 +751,67 @@ impl CollisionModel {
         q: &[f64],
         opts: &CheckOptions,
     ) -> CollisionReport {
-        let mut poses = vec![Isometry3::identity(); self.model.link_count()];
-        let mut rep = CollisionReport::default();
-        self.check_config_inflated(env, q, opts, 0.0, &mut poses, &mut rep);
-        rep
+        self.check_config_shift(env, q, opts, 0.0)
     }
 
-    fn check_config_inflated(
+    fn check_config_shift(
         &self,
         env: &Environment,
         q: &[f64],
         opts: &CheckOptions,
+        shift: f64,
+    ) -> CollisionReport {
+        let mut poses = vec![Isometry3::identity(); self.model.link_count()];
+        self.poses_into(q, shift, &mut poses);
+        let mut rep = CollisionReport::default();
+        if !opts.all_contacts {
+            let prep = self.prepare(env, opts);
+            if self
+                .clearance(env, &prep, opts, &poses, 0.0, &self.moving, None)
+                .is_some()
+                && self.clearance_fixed(env, &prep, opts, &poses).is_some()
+            {
+                return rep;
+            }
+        }
+        self.report_at(env, opts, 0.0, &poses, &mut rep);
+        rep
+    }
+
+    /// Clearance of the fixed links against the environment (they do not move).
+    fn clearance_fixed(
+        &self,
+        env: &Environment,
+        prep: &Prepared,
+        opts: &CheckOptions,
+        poses: &[Isometry3<f64>],
+    ) -> Option<f64> {
+        let mut min = f64::INFINITY;
+        for &l in &self.fixed {
+            let p = &poses[l];
+            let (c, r) = self.spheres.link_bound(l);
+            let sph = self
+                .spheres
+                .link_spheres(l)
+                .iter()
+                .map(move |s| (p * s.center, s.radius));
+            let d =
+                self.spheres_env_clearance(env, prep, opts, Body::Link(l), (p * c, r), sph, 0.0)?;
+            min = min.min(d);
+        }
+        Some(min)
+    }
+
+    /// The contacts of the sphere model at `poses` with spheres inflated by
+    /// `inflate` (first contact only unless all are asked for).
+    fn report_at(
+        &self,
+        env: &Environment,
+        opts: &CheckOptions,
         inflate: f64,
-        poses: &mut [Isometry3<f64>],
+        poses: &[Isometry3<f64>],
         rep: &mut CollisionReport,
     ) {
-        self.model.link_poses_into(q, poses);
         // Links against the environment.
         for l in 0..self.model.link_count() {
             let sph = self.spheres.link_spheres(l);
@@ -446,7 +873,8 @@ impl CollisionModel {
     }
 
     /// Bound on the Cartesian displacement of any robot point (and of the
-    /// held object) for the straight joint-space motion `q0 → q1`.
+    /// held object) for the straight joint-space motion `q0 → q1` (at any
+    /// finger opening).
     pub fn displacement_bound(&self, q0: &[f64], q1: &[f64], held: Option<&HeldObject>) -> f64 {
         let extra = held.map(|h| held_extent(&self.model, h)).unwrap_or(0.0);
         q0.iter()
@@ -477,8 +905,11 @@ impl CollisionModel {
     }
 
     /// Fast conservative check of the straight joint-space motion `q0 → q1`
-    /// (both ends included). Spheres are inflated by half the Cartesian step
-    /// bound, so a free answer covers the continuous motion.
+    /// (both ends included). Conservative advancement: each checked
+    /// configuration is free with a margin of half the Cartesian step bound
+    /// and covers the motion for as long as its clearance lower bound
+    /// allows, so a free answer covers the continuous motion. With
+    /// `all_contacts`, uniform steps with spheres inflated by half the step.
     pub fn check_motion(
         &self,
         env: &Environment,
@@ -486,11 +917,92 @@ impl CollisionModel {
         q1: &[f64],
         opts: &CheckOptions,
     ) -> MotionCheck {
-        let (n, step) = self.steps(q0, q1, &self.cfg.motion, opts.held.as_ref());
+        self.check_motion_shift(env, q0, q1, opts, 0.0)
+    }
+
+    fn check_motion_shift(
+        &self,
+        env: &Environment,
+        q0: &[f64],
+        q1: &[f64],
+        opts: &CheckOptions,
+        shift: f64,
+    ) -> MotionCheck {
         let mut poses = vec![Isometry3::identity(); self.model.link_count()];
-        self.walk(q0, q1, n, opts, |q, rep| {
-            self.check_config_inflated(env, q, opts, step * 0.5, &mut poses, rep)
-        })
+        if opts.all_contacts {
+            let (n, step) = self.steps(q0, q1, &self.cfg.motion, opts.held.as_ref());
+            return self.walk(q0, q1, n, opts, |q, rep| {
+                self.poses_into(q, shift, &mut poses);
+                self.report_at(env, opts, step * 0.5, &poses, rep)
+            });
+        }
+        let prep = self.prepare(env, opts);
+        let bound = self.displacement_bound(q0, q1, opts.held.as_ref());
+        let margin = (self.cfg.motion.max_cartesian_step * 0.5).min(bound * 0.5);
+        let mut q = q0.to_vec();
+        let collision = |t: f64, q: &[f64], poses: &[Isometry3<f64>], inflate: f64| {
+            let mut rep = CollisionReport::default();
+            self.report_at(env, opts, inflate, poses, &mut rep);
+            MotionCheck::Collision {
+                t,
+                q: q.to_vec(),
+                report: rep,
+            }
+        };
+        self.poses_into(q0, shift, &mut poses);
+        if self.clearance_fixed(env, &prep, opts, &poses).is_none() {
+            return collision(0.0, q0, &poses, 0.0);
+        }
+        // Per-link displacement bounds over the whole motion.
+        let rates: Vec<f64> = self
+            .link_reach
+            .iter()
+            .map(|r| {
+                r.iter()
+                    .zip(q0.iter().zip(q1))
+                    .map(|(k, (a, b))| k * (b - a).abs())
+                    .sum()
+            })
+            .collect();
+        let held_rate = match &opts.held {
+            Some(h) => {
+                // The cover's spheres may reach slightly past the shape.
+                let extra = held_extent(&self.model, h)
+                    .max(h.tool_from_object.translation.vector.norm() + prep.cover_bound.1);
+                q0.iter()
+                    .zip(q1)
+                    .enumerate()
+                    .map(|(i, (a, b))| (b - a).abs() * (self.tool_reach[i] + extra))
+                    .sum()
+            }
+            None => 0.0,
+        };
+        let bound = rates.iter().fold(bound.max(held_rate), |a, b| a.max(*b));
+        let mut t = 0.0f64;
+        loop {
+            // `tau`: motion time before anything can reach contact; each
+            // sample is free by `margin`, which also covers the time
+            // `margin / bound` before it.
+            let Some(tau) = self.clearance(
+                env,
+                &prep,
+                opts,
+                &poses,
+                margin,
+                &self.moving,
+                Some((&rates, held_rate)),
+            ) else {
+                return collision(t, &q, &poses, margin);
+            };
+            if t >= 1.0 || bound <= 1e-12 {
+                return MotionCheck::Free;
+            }
+            t = (t + (tau + margin / bound) * (1.0 - 1e-9)).min(1.0);
+            for i in 0..q.len() {
+                q[i] = q0[i] + (q1[i] - q0[i]) * t;
+            }
+            self.poses_into(&q, shift, &mut poses);
+        }
     }
 
     fn walk(
@@ -504,18 +1016,19 @@ impl CollisionModel {
         let mut q = q0.to_vec();
         let mut first: Option<(f64, Vec<f64>)> = None;
         let mut all = CollisionReport::default();
+        let mut rep = CollisionReport::default();
         for k in 0..=n {
             let t = k as f64 / n as f64;
             for i in 0..q.len() {
                 q[i] = q0[i] + (q1[i] - q0[i]) * t;
             }
-            let mut rep = CollisionReport::default();
+            rep.contacts.clear();
             check(&q, &mut rep);
             if !rep.is_free() {
                 if first.is_none() {
                     first = Some((t, q.clone()));
                 }
-                for c in rep.contacts {
+                for c in rep.contacts.drain(..) {
                     all.push(c);
                 }
                 if !opts.all_contacts {
@@ -536,9 +1049,22 @@ impl CollisionModel {
         q: &[f64],
         opts: &CheckOptions,
     ) -> CollisionReport {
-        let poses = self.model.link_poses(q);
+        self.exact_check_config_shift(env, q, opts, 0.0)
+    }
+
+    fn exact_check_config_shift(
+        &self,
+        env: &Environment,
+        q: &[f64],
+        opts: &CheckOptions,
+        shift: f64,
+    ) -> CollisionReport {
+        let mut poses = vec![Isometry3::identity(); self.model.link_count()];
+        self.poses_into(q, shift, &mut poses);
+        let prep = Self::exact_prepare(env);
+        let mut aabbs = Vec::new();
         let mut rep = CollisionReport::default();
-        self.exact_at(env, &poses, opts, &mut rep);
+        self.exact_at(env, &prep, &poses, opts, &mut aabbs, &mut rep);
         rep
     }
 
@@ -552,41 +1078,90 @@ impl CollisionModel {
         q1: &[f64],
         opts: &CheckOptions,
     ) -> MotionCheck {
+        self.exact_check_motion_shift(env, q0, q1, opts, 0.0)
+    }
+
+    fn exact_check_motion_shift(
+        &self,
+        env: &Environment,
+        q0: &[f64],
+        q1: &[f64],
+        opts: &CheckOptions,
+        shift: f64,
+    ) -> MotionCheck {
         let (n, _) = self.steps(q0, q1, &self.cfg.exact_motion, opts.held.as_ref());
+        let prep = Self::exact_prepare(env);
+        let mut poses = vec![Isometry3::identity(); self.model.link_count()];
+        let mut aabbs = Vec::new();
         self.walk(q0, q1, n, opts, |q, rep| {
-            let poses = self.model.link_poses(q);
-            self.exact_at(env, &poses, opts, rep)
+            self.poses_into(q, shift, &mut poses);
+            self.exact_at(env, &prep, &poses, opts, &mut aabbs, rep)
         })
+    }
+
+    fn exact_prepare(env: &Environment) -> ExactPrepared {
+        ExactPrepared {
+            boxes: env
+                .boxes
+                .iter()
+                .map(|b| {
+                    let c = Cuboid::new(b.half_extents);
+                    let a = c.compute_aabb(&b.pose);
+                    (b.pose, c, a)
+                })
+                .collect(),
+            objects: env
+                .objects
+                .iter()
+                .map(|o| {
+                    let (s, l) = o.shape.to_parry();
+                    let p = o.pose * l;
+                    let a = s.compute_aabb(&p);
+                    (o.id, s, p, a)
+                })
+                .collect(),
+        }
     }
 
     fn exact_at(
         &self,
         env: &Environment,
+        prep: &ExactPrepared,
         poses: &[Isometry3<f64>],
         opts: &CheckOptions,
+        aabbs: &mut Vec<(Isometry3<f64>, Aabb)>,
         rep: &mut CollisionReport,
     ) {
         let stop = |rep: &CollisionReport| !opts.all_contacts && !rep.is_free();
+        // World pose and AABB of every link shape, flat in link order.
+        aabbs.clear();
         for l in 0..self.model.link_count() {
             for (s, local) in &self.exact[l] {
                 let p = poses[l] * local;
-                self.exact_env(env, opts, Body::Link(l), s.as_ref(), &p, rep);
+                aabbs.push((p, s.compute_aabb(&p)));
+            }
+        }
+        let mut k = 0;
+        for l in 0..self.model.link_count() {
+            for (s, _) in &self.exact[l] {
+                let (p, a) = aabbs[k];
+                k += 1;
+                self.exact_env(env, prep, opts, Body::Link(l), s.as_ref(), &p, &a, rep);
                 if stop(rep) {
                     return;
                 }
             }
         }
+        let offset = |l: usize| -> usize { (0..l).map(|i| self.exact[i].len()).sum() };
         if !opts.skip_self {
             for &(a, b) in &self.pairs {
-                let hit = self.exact[a].iter().any(|(sa, la)| {
-                    self.exact[b].iter().any(|(sb, lb)| {
-                        intersection_test(
-                            &(poses[a] * la),
-                            sa.as_ref(),
-                            &(poses[b] * lb),
-                            sb.as_ref(),
-                        )
-                        .unwrap_or(true)
+                let (oa, ob) = (offset(a), offset(b));
+                let hit = self.exact[a].iter().enumerate().any(|(i, (sa, _))| {
+                    let (pa, aa) = &aabbs[oa + i];
+                    self.exact[b].iter().enumerate().any(|(j, (sb, _))| {
+                        let (pb, ab) = &aabbs[ob + j];
+                        aa.intersects(ab)
+                            && intersection_test(pa, sa.as_ref(), pb, sb.as_ref()).unwrap_or(true)
                     })
                 });
                 if hit {
@@ -604,8 +1179,9 @@ impl CollisionModel {
             let (s, local) = h.shape.to_parry();
             let p =
                 poses[self.model.tip_link] * self.model.tool_offset * h.tool_from_object * local;
+            let ha = s.compute_aabb(&p);
             let body = Body::Held(h.id);
-            self.exact_env(env, opts, body, s.as_ref(), &p, rep);
+            self.exact_env(env, prep, opts, body, s.as_ref(), &p, &ha, rep);
             if stop(rep) {
                 return;
             }
@@ -613,8 +1189,11 @@ impl CollisionModel {
                 if self.model.is_gripper_link(l) || self.exempt(opts, h.id, Body::Link(l)) {
                     continue;
                 }
-                let hit = self.exact[l].iter().any(|(sl, ll)| {
-                    intersection_test(&(poses[l] * ll), sl.as_ref(), &p, s.as_ref()).unwrap_or(true)
+                let ol = offset(l);
+                let hit = self.exact[l].iter().enumerate().any(|(i, (sl, _))| {
+                    let (pl, al) = &aabbs[ol + i];
+                    al.intersects(&ha)
+                        && intersection_test(pl, sl.as_ref(), &p, s.as_ref()).unwrap_or(true)
                 });
                 if hit {
                     rep.push(Contact {
@@ -629,18 +1208,21 @@ impl CollisionModel {
         }
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn exact_env(
         &self,
         env: &Environment,
+        prep: &ExactPrepared,
         opts: &CheckOptions,
         body: Body,
         s: &dyn ParryShape,
         p: &Isometry3<f64>,
+        aabb: &Aabb,
         rep: &mut CollisionReport,
     ) {
         let stop = |rep: &CollisionReport| !opts.all_contacts && !rep.is_free();
-        for (i, b) in env.boxes.iter().enumerate() {
-            if intersection_test(p, s, &b.pose, &Cuboid::new(b.half_extents)).unwrap_or(true) {
+        for (i, (bp, c, ba)) in prep.boxes.iter().enumerate() {
+            if aabb.intersects(ba) && intersection_test(p, s, bp, c).unwrap_or(true) {
                 rep.push(Contact {
                     body,
                     obstacle: Obstacle::WorkspaceBox(i),
@@ -650,18 +1232,19 @@ impl CollisionModel {
                 }
             }
         }
-        for o in &env.objects {
-            if matches!(body, Body::Held(id) if id == o.id)
-                || opts.held.as_ref().is_some_and(|h| h.id == o.id)
-                || self.exempt(opts, o.id, body)
+        for (id, os, op, oa) in &prep.objects {
+            let id = *id;
+            if !aabb.intersects(oa)
+                || matches!(body, Body::Held(h) if h == id)
+                || opts.held.as_ref().is_some_and(|h| h.id == id)
+                || self.exempt(opts, id, body)
             {
                 continue;
             }
-            let (os, ol) = o.shape.to_parry();
-            if intersection_test(p, s, &(o.pose * ol), os.as_ref()).unwrap_or(true) {
+            if intersection_test(p, s, op, os.as_ref()).unwrap_or(true) {
                 rep.push(Contact {
                     body,
-                    obstacle: Obstacle::Object(o.id),
+                    obstacle: Obstacle::Object(id),
                 });
                 if stop(rep) {
                     return;
@@ -669,7 +1252,6 @@ impl CollisionModel {
             }
         }
         if let Some(v) = &env.voxels {
-            let aabb = s.compute_aabb(p);
             let g = v.grid();
             let Some((lo, hi)) = g.index_range(aabb.mins.into(), aabb.maxs.into()) else {
                 return;
@@ -709,7 +1291,12 @@ fn held_extent(_model: &RobotModel, h: &HeldObject) -> f64 {
 
 /// Per active joint: (bound on point displacement per unit motion over all
 /// link spheres, bound on the tool origin's distance to the joint).
-fn motion_bounds(model: &RobotModel, spheres: &SphereModel) -> (Vec<f64>, Vec<f64>) {
+#[allow(clippy::type_complexity)]
+fn motion_bounds(
+    model: &RobotModel,
+    spheres: &SphereModel,
+    finger_travel: f64,
+) -> (Vec<f64>, Vec<f64>, Vec<Vec<f64>>) {
     let tree = &model.tree;
     let n_links = tree.links.len();
     // Extent of each link's spheres from its origin.
@@ -720,6 +1307,11 @@ fn motion_bounds(model: &RobotModel, spheres: &SphereModel) -> (Vec<f64>, Vec<f6
                 .iter()
                 .map(|s| s.center.coords.norm() + s.radius)
                 .fold(0.0, f64::max)
+                + if model.is_finger_link(l) {
+                    finger_travel
+                } else {
+                    0.0
+                }
         })
         .collect();
     // Prismatic travel adds to lengths.
@@ -733,6 +1325,7 @@ fn motion_bounds(model: &RobotModel, spheres: &SphereModel) -> (Vec<f64>, Vec<f6
         s.origin.translation.vector.norm() + travel
     };
     let mut reach = vec![0.0; model.dof()];
+    let mut link_reach = vec![vec![0.0; model.dof()]; n_links];
     let mut tool_reach = vec![0.0; model.dof()];
     let tool_len = model.tool_offset.translation.vector.norm();
     for (k, s) in model.steps.iter().enumerate() {
@@ -756,6 +1349,11 @@ fn motion_bounds(model: &RobotModel, spheres: &SphereModel) -> (Vec<f64>, Vec<f6
         let revolute = matches!(s.motion, Motion::Revolute(_));
         let per = |d: f64| if revolute { d } else { 1.0 };
         let m = multiplier.abs();
+        for l in 0..n_links {
+            if !dist[l].is_nan() {
+                link_reach[l][index] += m * per(dist[l] + extent[l]);
+            }
+        }
         let r = (0..n_links)
             .filter(|&l| !dist[l].is_nan())
             .map(|l| per(dist[l] + extent[l]))
@@ -765,5 +1363,5 @@ fn motion_bounds(model: &RobotModel, spheres: &SphereModel) -> (Vec<f64>, Vec<f6
             tool_reach[index] += m * per(dist[model.tip_link] + tool_len);
         }
     }
-    (reach, tool_reach)
+    (reach, tool_reach, link_reach)
 }

@@ -47,8 +47,15 @@
 //!   non-gripper links; voxels of the held object itself must be removed
 //!   from the obstacle grid by the caller.
 //! - The default SDA10F model keeps the torso at 0 and does not model the
-//!   left arm; its fingers are fixed at the maximum opening; its default
-//!   base pose is an assumption ([`sda10f::default_base_pose`]).
+//!   left arm; its URDF fingers sit at the maximum opening and the
+//!   collision model moves them inwards per check
+//!   ([`collision::CollisionModel::with_opening`]; the plain methods use
+//!   the maximum opening); its default base pose is an assumption
+//!   ([`sda10f::default_base_pose`]).
+//! - The fast checks use conservative advancement: the sphere model's
+//!   clearance lower bound (per-link bounding spheres as the broad phase)
+//!   sets the next checked configuration; fixed links (pedestal, torso) are
+//!   checked against the environment once per motion.
 
 pub mod collision;
 pub mod distance_field;
@@ -65,7 +72,9 @@ pub mod self_collision;
 pub mod spheres;
 pub mod urdf_load;
 
-pub use collision::{CheckOptions, CollisionConfig, CollisionModel, CollisionReport, MotionCheck};
+pub use collision::{
+    CheckOptions, CollisionConfig, CollisionModel, CollisionReport, GripperView, MotionCheck,
+};
 pub use environment::{EnvObject, Environment, HeldObject, WorkspaceBox};
 pub use error::RobotError;
 pub use geometry::{CollisionGeom, LinkShape};

@@ -5,6 +5,7 @@ use crate::error::RobotError;
 use crate::model::{ModelSpec, RobotModel};
 use crate::urdf_load::{load_urdf_str, LoadOptions};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rummage_geom::Shape;
 
 /// The embedded URDF text.
 pub const SDA10F_RIGHT_URDF: &str = include_str!("../urdf/sda10f_right.urdf");
@@ -15,9 +16,43 @@ pub const START_CONFIG: [f64; 7] = [1.75, 0.8, 0.0, -0.66, 0.0, 0.0, 0.0];
 /// Distance from the flange to the grasp centre along the tool z axis (m).
 pub const GRASP_DEPTH: f64 = 0.135;
 
-/// Maximum finger opening of the gripper (m); the collision model keeps
-/// the fingers fixed at this opening.
+/// Maximum finger opening of the gripper (m): the opening of the URDF's
+/// finger geometry ([`crate::collision::CollisionModel::with_opening`]
+/// checks narrower ones).
 pub const GRIPPER_MAX_OPENING: f64 = 0.085;
+
+/// Clearance per side between an object and the open fingers before a
+/// grasp and after a release (m).
+pub const FINGER_CLEARANCE: f64 = 0.015;
+
+/// The finger opening used around a grasp of an object `width` wide
+/// between the fingers: `width` + 2 [`FINGER_CLEARANCE`], at most
+/// [`GRIPPER_MAX_OPENING`].
+pub fn finger_opening_for_width(width: f64) -> f64 {
+    (width + 2.0 * FINGER_CLEARANCE).clamp(0.0, GRIPPER_MAX_OPENING)
+}
+
+/// Width of `shape` (pose `tool_from_object` in the tool frame) along the
+/// tool's y axis (the finger closing direction).
+pub fn width_between_fingers(shape: &Shape, tool_from_object: &Isometry3<f64>) -> f64 {
+    let d = tool_from_object
+        .rotation
+        .inverse_transform_vector(&Vector3::y());
+    match *shape {
+        Shape::Box { size } => d.x.abs() * size[0] + d.y.abs() * size[1] + d.z.abs() * size[2],
+        Shape::Cylinder { radius, height } => {
+            2.0 * radius * (1.0 - d.z * d.z).max(0.0).sqrt() + height * d.z.abs()
+        }
+    }
+}
+
+/// The finger opening for holding (and approaching, and releasing) `shape`
+/// at `tool_from_object`: [`finger_opening_for_width`] of
+/// [`width_between_fingers`]. Planner and executors use it to agree on the
+/// gripper's pre-grasp opening.
+pub fn finger_opening_for(shape: &Shape, tool_from_object: &Isometry3<f64>) -> f64 {
+    finger_opening_for_width(width_between_fingers(shape, tool_from_object))
+}
 
 /// Widest object the paper's fixed-finger grasps accept (m).
 pub const GRIPPER_USABLE_WIDTH: f64 = 0.044;

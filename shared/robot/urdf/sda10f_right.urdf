@@ -13,9 +13,13 @@
   not on the planning chain torso_link -> arm_right_link_7_t). The left arm is
   not modelled.
 
-  Gripper: fingers are fixed at the maximum opening (inner faces 0.085 m
-  apart, along the gripper's y axis); the grasp centre is 0.135 m beyond the
-  flange along tool0's z axis.
+  Gripper: the palm is a 0.075 m x 0.085 m (x, y) block, at least the real
+  Robotiq 2F-85 palm cross-section. The fingers are written at the maximum
+  opening (inner faces 0.085 m apart, along the gripper's y axis); each
+  finger box also covers its linkage down to the palm's base (z 0.065). The
+  collision model moves them inwards per check
+  (rummage_robot::collision::CollisionModel::with_opening). The grasp centre
+  is 0.135 m beyond the flange along tool0's z axis.
 -->
 <robot name="sda10f_right">
   <link name="base_link">
@@ -174,9 +178,9 @@
       <geometry><cylinder radius="0.045" length="0.07"/></geometry>
     </collision>
     <collision>
-      <!-- finger mechanism housing, wide along y (the closing direction) -->
+      <!-- palm (finger mechanism housing): Robotiq 2F-85 cross-section -->
       <origin xyz="0 0 0.08" rpy="0 0 0"/>
-      <geometry><box size="0.06 0.15 0.03"/></geometry>
+      <geometry><box size="0.075 0.085 0.03"/></geometry>
     </collision>
   </link>
 
@@ -188,8 +192,9 @@
 
   <link name="gripper_left_finger">
     <collision>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.022 0.055"/></geometry>
+      <!-- finger pad and linkage: z in [-0.0575, 0.0275] from the joint -->
+      <origin xyz="0 0 -0.015" rpy="0 0 0"/>
+      <geometry><box size="0.03 0.022 0.085"/></geometry>
     </collision>
   </link>
 
@@ -201,8 +206,9 @@
 
   <link name="gripper_right_finger">
     <collision>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.022 0.055"/></geometry>
+      <!-- finger pad and linkage: z in [-0.0575, 0.0275] from the joint -->
+      <origin xyz="0 0 -0.015" rpy="0 0 0"/>
+      <geometry><box size="0.03 0.022 0.085"/></geometry>
     </collision>
   </link>
 </robot>

@@ -140,6 +140,22 @@ pub fn truth_check(
         env.objects.retain(|o| o.id != h.id);
     }
     let mut released: Option<u32> = None;
+    // The gripper opens only as wide as the grasp needs (the planner's and
+    // executor's shared rule), derived from the held or grasped object.
+    let open = held
+        .as_ref()
+        .map(|h| (h.shape, h.tool_from_object))
+        .or_else(|| {
+            traj.events.iter().find_map(|e| match &e.action {
+                GripperAction::Attach {
+                    object,
+                    tool_to_object,
+                } => Some((shape(*object), tool_to_object.to_isometry())),
+                _ => None,
+            })
+        })
+        .map(|(s, t)| rummage_robot::sda10f::finger_opening_for(&s, &t));
+    let cm = cm.with_opening(open);
     let pts = &traj.points;
     if pts.is_empty() {
         return Err("empty trajectory".into());

@@ -311,3 +311,148 @@ fn voxel_fast_check_is_never_less_conservative_than_exact() {
     );
     assert!(both > 10 && free > 10, "test must exercise both outcomes");
 }
+
+/// Random objects (boxes and cylinders) on the table.
+fn object_env(rng: &mut SplitMix64, with_voxels: bool, seed: u64) -> Environment {
+    let mut env = if with_voxels {
+        voxel_env(seed)
+    } else {
+        Environment::new()
+    };
+    env.add_box(table());
+    for id in 0..10 {
+        let shape = if rng.next_f64() < 0.5 {
+            Shape::Box {
+                size: [
+                    rng.uniform(0.02, 0.08),
+                    rng.uniform(0.02, 0.08),
+                    rng.uniform(0.03, 0.15),
+                ],
+            }
+        } else {
+            Shape::Cylinder {
+                radius: rng.uniform(0.01, 0.04),
+                height: rng.uniform(0.03, 0.15),
+            }
+        };
+        let pose = Pose::from_xyz_yaw(
+            [
+                rng.uniform(0.7, 1.04),
+                rng.uniform(-0.32, 0.32),
+                0.90 + shape.height() / 2.0,
+            ],
+            rng.uniform(-3.0, 3.0),
+        );
+        env.add_object(EnvObject::new(id, shape, &pose));
+    }
+    env
+}
+
+/// The fast checks (configurations and motions, any finger opening, with
+/// and without a held object) never say free where the exact check
+/// collides.
+#[test]
+fn fast_checks_are_conservative_at_any_finger_opening() {
+    let c = cm();
+    let m = c.model();
+    let cfg = IkConfig {
+        max_attempts: 4,
+        ..Default::default()
+    };
+    let mut rng = SplitMix64::new(11);
+    let (mut fast_free, mut exact_hit, mut motions_free) = (0, 0, 0);
+    let (mut fast_s, mut n_fast) = (0.0, 0);
+    for k in 0..8u64 {
+        let env = object_env(&mut rng, k % 2 == 0, k);
+        for _ in 0..30 {
+            let target = Isometry3::from_parts(
+                nalgebra::Translation3::new(
+                    rng.uniform(0.7, 1.04),
+                    rng.uniform(-0.32, 0.32),
+                    rng.uniform(0.93, 1.1),
+                ),
+                UnitQuaternion::from_euler_angles(
+                    std::f64::consts::PI + rng.uniform(-0.6, 0.6),
+                    rng.uniform(-0.6, 0.6),
+                    rng.uniform(-3.0, 3.0),
+                ),
+            );
+            let Ok(sol) = m.solve_ik(&IkTarget::pose(target), Some(&START_CONFIG), &cfg) else {
+                continue;
+            };
+            let opening = if rng.next_f64() < 0.2 {
+                None
+            } else {
+                Some(rng.uniform(0.03, GRIPPER_MAX_OPENING))
+            };
+            let held = (rng.next_f64() < 0.3).then(|| HeldObject {
+                id: 99,
+                shape: Shape::Box {
+                    size: [0.03, 0.03, 0.06],
+                },
+                tool_from_object: Isometry3::translation(0.0, 0.0, 0.02),
+            });
+            let o = CheckOptions {
+                held,
+                ..Default::default()
+            };
+            let v = c.with_opening(opening);
+            let t = Instant::now();
+            let fast = v.check_config(&env, &sol.q, &o).is_free();
+            fast_s += t.elapsed().as_secs_f64();
+            n_fast += 1;
+            let exact = v.exact_check_config(&env, &sol.q, &o).is_free();
+            assert!(
+                exact || !fast,
+                "fast free, exact collides at {:?} opening {opening:?}: {:?}",
+                sol.q,
+                v.exact_check_config(&env, &sol.q, &o).describe(m)
+            );
+            fast_free += fast as usize;
+            exact_hit += (!exact) as usize;
+            // A random motion from there.
+            let q1: Vec<f64> = sol
+                .q
+                .iter()
+                .zip(m.lower_limits().iter().zip(m.upper_limits()))
+                .map(|(q, (lo, hi))| (q + rng.uniform(-0.4, 0.4)).clamp(*lo, *hi))
+                .collect();
+            if v.check_motion(&env, &sol.q, &q1, &o).is_free() {
+                motions_free += 1;
+                assert!(
+                    v.exact_check_motion(&env, &sol.q, &q1, &o).is_free(),
+                    "fast motion free, exact collides ({:?} → {q1:?}, opening {opening:?})",
+                    sol.q
+                );
+            }
+        }
+    }
+    eprintln!(
+        "fast free {fast_free}, exact collides {exact_hit}, free motions {motions_free}; fast check {:.2} µs",
+        fast_s / n_fast as f64 * 1e6
+    );
+    assert!(fast_free > 10 && exact_hit > 10 && motions_free > 10);
+}
+
+#[test]
+fn narrower_fingers_move_inwards_only() {
+    let c = cm();
+    let m = c.model();
+    let q = START_CONFIG;
+    let wide = m.link_poses(&q);
+    let mut narrow = wide.clone();
+    c.with_opening(Some(0.045)).link_poses_into(&q, &mut narrow);
+    let tool = m.tool_pose(&q);
+    for l in 0..m.link_count() {
+        let a = tool.inverse_transform_point(&wide[l].translation.vector.into());
+        let b = tool.inverse_transform_point(&narrow[l].translation.vector.into());
+        if m.is_finger_link(l) {
+            assert!((a.y.abs() - b.y.abs() - 0.02).abs() < 1e-9, "{a:?} {b:?}");
+            assert!((a.x - b.x).abs() < 1e-9 && (a.z - b.z).abs() < 1e-9);
+        } else {
+            assert!((a - b).norm() < 1e-12);
+        }
+    }
+    assert!((c.with_opening(Some(0.045)).opening() - 0.045).abs() < 1e-12);
+    assert!((c.with_opening(Some(1.0)).opening() - GRIPPER_MAX_OPENING).abs() < 1e-12);
+}
