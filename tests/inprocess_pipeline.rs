@@ -96,3 +96,121 @@ fn grasp_report_diagnostic() {
         }
     }
 }
+
+/// Diagnostic: per grasp, the fast (sphere) and exact contacts at the grasp
+/// and pre-grasp, and the ground-truth contacts.
+#[test]
+#[ignore]
+fn grasp_contact_diagnostic() {
+    use rummage_motion_planner::{enumerate_grasps, GraspGeometry, PlanningScene};
+    use rummage_msgs::motion::PlanResolution;
+    use rummage_robot::collision::{CheckOptions, ExemptScope, Exemption};
+    use rummage_robot::environment::{EnvObject, Environment};
+    use rummage_robot::sda10f::finger_opening_for_width;
+    use rummage_robot::{IkConfig, IkTarget};
+    use rummage_task_planner::cell::Cell;
+    let cm = rummage_motion_planner::default_collision_model();
+    let m = cm.model();
+    let mcfg = rummage::inprocess::default_motion_config();
+    let geo = GraspGeometry::from_config(&mcfg);
+    let seeds: Vec<u64> = std::env::var("DIAG_SEEDS")
+        .ok()
+        .map(|s| s.split(',').map(|x| x.parse().unwrap()).collect())
+        .unwrap_or(vec![0]);
+    for seed in seeds {
+        let scene = generate(&GenerateOptions {
+            objects: 8,
+            seed,
+            ..Default::default()
+        })
+        .unwrap();
+        let mut cell = InProcessCell::new(scene, InProcessConfig::default()).unwrap();
+        let obs = cell.sense().unwrap();
+        let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
+        let env = ps.environment();
+        let mut truth = Environment::new();
+        for b in &env.boxes {
+            truth.add_box(*b);
+        }
+        for (id, shape, pose) in cell.driver().backend().world().objects() {
+            truth.add_object(EnvObject {
+                id: 1000 + id.0,
+                shape,
+                pose,
+            });
+        }
+        eprintln!(
+            "seed {seed}: {} recognised, {} partial, {} blocked voxels",
+            ps.objects().len(),
+            ps.partial_objects().len(),
+            ps.blocked_voxels()
+        );
+        let ik = IkConfig {
+            max_attempts: mcfg.ik_attempts,
+            max_iterations: mcfg.ik_iterations,
+            ..Default::default()
+        };
+        for o in ps.objects() {
+            let gs = enumerate_grasps(&o.shape, &o.pose, &PlanResolution::default(), &geo);
+            eprintln!(
+                " object {} {:?} at {:.3?}: {} grasps",
+                o.id,
+                o.shape,
+                o.pose.translation.vector.as_slice(),
+                gs.len()
+            );
+            for g in &gs {
+                let open = finger_opening_for_width(g.width);
+                let v = cm.with_opening(Some(open));
+                let Ok(sol) =
+                    m.solve_ik(&IkTarget::pose(g.grasp), Some(&obs.joints.positions), &ik)
+                else {
+                    eprintln!("  {} {:?}: no IK", g.index, g.kind);
+                    continue;
+                };
+                let q = sol.q;
+                let ex = CheckOptions {
+                    exemptions: vec![Exemption {
+                        object: o.id.0,
+                        scope: ExemptScope::Fingers,
+                    }],
+                    all_contacts: true,
+                    ..Default::default()
+                };
+                let fast = v.check_config(env, &q, &ex).describe(m);
+                let exact = v.exact_check_config(env, &q, &ex).describe(m);
+                let gt = v
+                    .exact_check_config(
+                        &truth,
+                        &q,
+                        &CheckOptions {
+                            all_contacts: true,
+                            skip_self: true,
+                            ..Default::default()
+                        },
+                    )
+                    .describe(m);
+                let pre = m
+                    .solve_ik(&IkTarget::pose(g.pre_grasp), Some(&q), &ik)
+                    .ok()
+                    .map(|s| {
+                        let o2 = CheckOptions {
+                            all_contacts: true,
+                            ..Default::default()
+                        };
+                        (
+                            v.check_config(env, &s.q, &o2).describe(m),
+                            v.exact_check_config(env, &s.q, &o2).describe(m),
+                        )
+                    });
+                eprintln!(
+                    "  {} {:?} w={:.3} yaw-closing={:.2?}\n    fast: {fast:?}\n    exact: {exact:?}\n    truth: {gt:?}\n    pre: {pre:?}",
+                    g.index,
+                    g.kind,
+                    g.width,
+                    g.grasp.rotation.to_rotation_matrix().matrix().column(1).iter().copied().collect::<Vec<f64>>(),
+                );
+            }
+        }
+    }
+}

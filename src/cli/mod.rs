@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 pub mod bench;
 pub mod bench_motion;
+pub mod retrieve;
 pub mod robot;
 pub mod scene;
 pub mod up;
@@ -26,6 +27,8 @@ pub enum Command {
     Scene(scene::SceneCommand),
     /// Start the whole system (router + all services), retrieve the target of a simulated scene, stop.
     Up(up::UpArgs),
+    /// Ask a running system to retrieve a target and follow its progress.
+    Retrieve(retrieve::RetrieveArgs),
     /// Run one service (connects to a Zenoh router as a client).
     Serve(crate::serve::ServeArgs),
     /// Run a stand-alone Zenoh router.
@@ -58,6 +61,7 @@ pub fn run() -> ExitCode {
         Command::Robot(c) => robot::run(c),
         Command::Serve(a) => crate::serve::serve(a),
         Command::Up(a) => up::up(a),
+        Command::Retrieve(a) => retrieve::retrieve(a),
         Command::Router(a) => crate::serve::router(a),
     };
     match result {

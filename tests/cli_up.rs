@@ -1,0 +1,79 @@
+//! `rummage up`, run as a user would: the whole system, one retrieval, a report.
+
+use std::process::Command;
+
+fn up(extra: &[&str]) -> (bool, serde_json::Value, String) {
+    let dir = std::env::temp_dir().join(format!(
+        "rummage-up-test-{}-{}",
+        std::process::id(),
+        extra.join("_")
+    ));
+    let out = Command::new(env!("CARGO_BIN_EXE_rummage"))
+        .args([
+            "up",
+            "--objects",
+            "6",
+            "--seed",
+            "1",
+            "--time-limit",
+            "120",
+            "--json",
+            "--report",
+        ])
+        .arg(&dir)
+        .args(extra)
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let last = stdout.lines().last().unwrap_or_default().to_string();
+    let v: serde_json::Value = serde_json::from_str(&last)
+        .unwrap_or_else(|e| panic!("{e}: {last}\n{}", String::from_utf8_lossy(&out.stderr)));
+    assert!(dir.join("report.json").exists());
+    assert!(std::fs::read_dir(&dir).unwrap().any(|e| e
+        .unwrap()
+        .file_name()
+        .to_string_lossy()
+        .starts_with("frame_")));
+    (
+        out.status.success(),
+        v,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn check(ok: bool, v: &serde_json::Value, stderr: &str) {
+    for k in [
+        "success",
+        "algorithm",
+        "objects",
+        "actions",
+        "planning_s",
+        "execution_s",
+        "wall_s",
+        "collisions",
+        "refusals",
+        "failure",
+    ] {
+        assert!(v.get(k).is_some(), "report lacks `{k}`: {v}");
+    }
+    assert_eq!(v["objects"], 6);
+    assert_eq!(v["algorithm"], "rc-heuristic");
+    assert_eq!(v["collisions"], 0, "{stderr}");
+    assert_eq!(v["refusals"], 0, "{stderr}");
+    // Exit status 0 exactly when the target was retrieved; a failure names its reason.
+    assert_eq!(ok, v["success"] == true);
+    assert_eq!(v["failure"].is_null(), v["success"] == true);
+}
+
+#[test]
+fn up_in_one_process() {
+    let (ok, v, err) = up(&[]);
+    check(ok, &v, &err);
+}
+
+#[test]
+fn up_with_every_service_its_own_process() {
+    let (ok, v, err) = up(&["--processes"]);
+    check(ok, &v, &err);
+}
