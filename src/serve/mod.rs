@@ -73,8 +73,9 @@ pub struct ServeArgs {
 /// Arguments of `rummage router`.
 #[derive(Args, Debug)]
 pub struct RouterArgs {
-    /// Endpoint to listen on (repeatable).
-    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    /// Endpoint to listen on (repeatable; default `tcp/127.0.0.1:7447`, or
+    /// the listen endpoints of `--zenoh-config` when that file names some).
+    #[arg(long)]
     pub listen: Vec<String>,
     /// Zenoh json5 configuration file applied first.
     #[arg(long)]
