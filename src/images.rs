@@ -18,6 +18,22 @@ pub fn write_rgb_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result
     Ok(())
 }
 
+/// Writes a 16-bit greyscale PNG (e.g. depth in millimetres).
+pub fn write_gray16_png(path: &Path, width: u32, height: u32, values: &[u16]) -> Result<()> {
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    enc.set_color(png::ColorType::Grayscale);
+    enc.set_depth(png::BitDepth::Sixteen);
+    let mut w = enc
+        .write_header()
+        .with_context(|| format!("writing {}", path.display()))?;
+    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_be_bytes()).collect();
+    w.write_image_data(&bytes)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
 /// Maps depth (metres, NaN invalid) to a readable colour image: near is
 /// yellow, far is dark blue (viridis-like), invalid is black.
 pub fn depth_to_rgb(depth: &[f32]) -> Vec<u8> {

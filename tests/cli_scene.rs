@@ -40,7 +40,7 @@ fn generate_then_render_with_json() {
         .arg(&scene)
         .arg("--out")
         .arg(dir.join("img"))
-        .args(["--width", "160", "--height", "120", "--json"])
+        .args(["--width", "160", "--height", "120", "--json", "--raw"])
         .output()
         .unwrap();
     assert!(
@@ -61,7 +61,13 @@ fn generate_then_render_with_json() {
         .iter()
         .any(|o| o["visible_pixels"].as_u64().unwrap() > 0));
     assert!(v["render_ms"].as_f64().unwrap() > 0.0);
-    for f in ["color.png", "depth.png", "segmentation.png"] {
+    let cam: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("img/camera.json")).unwrap())
+            .unwrap();
+    assert_eq!(cam["intrinsics"]["width"], 160);
+    let raw = std::fs::read(dir.join("img").join("depth_mm.png")).unwrap();
+    assert_eq!(raw[24], 16, "16-bit depth");
+    for f in ["color.png", "depth.png", "segmentation.png", "depth_mm.png"] {
         let bytes = std::fs::read(dir.join("img").join(f)).unwrap();
         assert_eq!(&bytes[1..4], b"PNG", "{f}");
         // Width and height in the IHDR chunk.

@@ -130,7 +130,7 @@ fn grasp_contact_diagnostic() {
         let env = ps.environment();
         let mut truth = Environment::new();
         for b in &env.boxes {
-            truth.add_box(*b);
+            truth.add_box(b.clone());
         }
         for (id, shape, pose) in cell.driver().backend().world().objects() {
             truth.add_object(EnvObject {

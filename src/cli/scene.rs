@@ -50,6 +50,11 @@ pub struct RenderArgs {
     /// Image height (default: the scene camera's).
     #[arg(long)]
     pub height: Option<u32>,
+    /// Also write the raw frame for replay through a sensor bridge:
+    /// `depth_mm.png` (16-bit, millimetres, 0 = invalid) and `camera.json`
+    /// (camera name, intrinsics, optical-frame pose).
+    #[arg(long)]
+    pub raw: bool,
     /// Print one JSON object as the last line.
     #[arg(long)]
     pub json: bool,
@@ -114,6 +119,29 @@ pub fn run(cmd: SceneCommand) -> Result<ExitCode> {
                 h,
                 &label_to_rgb(&view.labels),
             )?;
+            if a.raw {
+                let mm: Vec<u16> = view
+                    .depth
+                    .iter()
+                    .map(|&d| {
+                        if d.is_finite() {
+                            (d * 1000.0).round().clamp(1.0, u16::MAX as f32) as u16
+                        } else {
+                            0
+                        }
+                    })
+                    .collect();
+                crate::images::write_gray16_png(&a.out.join("depth_mm.png"), w, h, &mm)?;
+                let camera = serde_json::json!({
+                    "camera": scene.camera.name,
+                    "intrinsics": scene.camera.intrinsics.resized(w, h),
+                    "pose": scene.camera.pose,
+                });
+                std::fs::write(
+                    a.out.join("camera.json"),
+                    serde_json::to_string_pretty(&camera)?,
+                )?;
+            }
             let objects: Vec<ObjectReport> = scene
                 .objects
                 .iter()
