@@ -42,13 +42,6 @@ pub struct ParallelBenchArgs {
     pub json: bool,
 }
 
-/// A planning problem as the services would see it: the frame of a
-/// generated scene through perception and mapping.
-pub struct SensedProblem {
-    /// The planner's inputs.
-    pub problem: MotionProblem,
-}
-
 /// Renders each scene, runs perception and mapping on the frame, and
 /// returns the planner inputs (never the ground truth).
 pub fn sensed_problems(objects: usize, scenes: u64) -> Result<Vec<MotionProblem>> {

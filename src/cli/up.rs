@@ -170,7 +170,6 @@ pub async fn run_up(a: UpArgs, verbose: bool) -> Result<Report> {
     }
 
     let client = Bus::open(&cfg.bus).await?;
-    let keys = client.keys().clone();
     let result = drive(&a, &client, n_objects, verbose).await;
 
     // Stop everything cleanly.
@@ -197,7 +196,6 @@ pub async fn run_up(a: UpArgs, verbose: bool) -> Result<Report> {
             let _ = c.kill().await;
         }
     }
-    let _ = keys;
     client.close().await.ok();
     router.close().await.ok();
     result
