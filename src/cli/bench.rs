@@ -18,6 +18,10 @@ pub enum BenchCommand {
     Motion(super::bench_motion::MotionBenchArgs),
     /// The same batch of plan requests through the worker pool with 1 and 2 worker processes.
     Parallel(super::bench_motion::ParallelBenchArgs),
+    /// Zenoh round trips of a plan query and a voxel-map publication vs bare Zenoh of the same size.
+    Transport(super::bench_transport::TransportBenchArgs),
+    /// Every benchmark, one table.
+    All(super::bench_transport::AllBenchArgs),
 }
 
 /// Arguments of `bench perception`.
@@ -290,6 +294,32 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
                 f.two_workers_s, f.latency_ms_median_2
             );
             println!("  speedup with 2 workers: {:.2}x", f.speedup_2_workers);
+            if a.json {
+                println!("{}", serde_json::to_string(&f)?);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Transport(a) => {
+            let f = super::bench_transport::transport_bench(&a)?;
+            println!(
+                "transport through a local router ({} round trips each)",
+                a.iterations
+            );
+            println!(
+                "  plan query ({} B):   {:.1} µs median; bare Zenoh get of the same size {:.1} µs",
+                f.plan_request_bytes, f.plan_query_us_median, f.bare_query_us_median
+            );
+            println!(
+                "  voxel map ({} B) pub/sub echo: {:.1} µs median; bare Zenoh put {:.1} µs",
+                f.map_bytes, f.map_pubsub_us_median, f.bare_pubsub_us_median
+            );
+            if a.json {
+                println!("{}", serde_json::to_string(&f)?);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::All(a) => {
+            let f = super::bench_transport::all_bench(&a)?;
             if a.json {
                 println!("{}", serde_json::to_string(&f)?);
             }

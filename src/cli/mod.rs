@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 pub mod bench;
 pub mod bench_motion;
+pub mod bench_transport;
 pub mod retrieve;
 pub mod robot;
 pub mod scene;
