@@ -293,11 +293,8 @@ async fn drive(a: &UpArgs, client: &Bus, n_objects: usize, verbose: bool) -> Res
             );
         }
         if let Some(dir) = &a.report {
-            if matches!(
-                ev.phase,
-                Phase::TryMoveOne | Phase::Retrieving | Phase::MoveOrPlaceback
-            ) && ev.message.starts_with("graph")
-            {
+            // The graph of each iteration, before its action.
+            if ev.message.starts_with("graph:") {
                 graphs += 1;
                 if let Ok(dot) = client
                     .query_bytes(
