@@ -352,11 +352,21 @@ fn world_refuses_bad_picks_and_places() {
 #[test]
 fn shelf_and_larger_scenes_generate() {
     for (n, shelf) in [(8, true), (12, true), (20, false), (24, false)] {
-        let s = generate(&GenerateOptions { objects: n, seed: 9, shelf, ..Default::default() }).unwrap();
+        let s = generate(&GenerateOptions {
+            objects: n,
+            seed: 9,
+            shelf,
+            ..Default::default()
+        })
+        .unwrap();
         let w = World::new(s.clone());
         w.check_resting().unwrap();
         assert_eq!(s.objects.len(), n);
-        assert_eq!(w.render(320, 320, &[]).count_label(LABEL_OBJECT_BASE + s.target.0), 0);
+        assert_eq!(
+            w.render(320, 320, &[])
+                .count_label(LABEL_OBJECT_BASE + s.target.0),
+            0
+        );
         assert_eq!(s.workspace.boxes.len(), if shelf { 5 } else { 1 });
     }
 }

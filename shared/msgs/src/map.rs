@@ -124,7 +124,11 @@ impl VoxelMap {
     /// column, x fastest): a column is blocked when any of its voxels is
     /// occupied, occluded or unknown — except voxels occupied only by an
     /// object in `ignore` (e.g. the object about to be moved).
-    pub fn top_down_mask(grid: &GridSpec, states: &[VoxelState], ignore: &[ObjectId]) -> rummage_geom::Mask2 {
+    pub fn top_down_mask(
+        grid: &GridSpec,
+        states: &[VoxelState],
+        ignore: &[ObjectId],
+    ) -> rummage_geom::Mask2 {
         let [nx, ny, nz] = grid.dims;
         let mut mask = rummage_geom::Mask2::filled(nx, ny, false);
         for k in 0..nz {
@@ -252,7 +256,12 @@ mod tests {
         states[g.linear([0, 0, 1])] = VoxelState::Occupied(ObjectId(3));
         states[g.linear([1, 1, 0])] = VoxelState::Unknown;
         let m = VoxelMap::top_down_mask(&g, &states, &[]);
-        assert!(m.get_or(0, 0, false) && m.get_or(1, 1, false) && !m.get_or(1, 0, true) && !m.get_or(0, 1, true));
+        assert!(
+            m.get_or(0, 0, false)
+                && m.get_or(1, 1, false)
+                && !m.get_or(1, 0, true)
+                && !m.get_or(0, 1, true)
+        );
         let m = VoxelMap::top_down_mask(&g, &states, &[ObjectId(3)]);
         assert!(!m.get_or(0, 0, true));
     }
