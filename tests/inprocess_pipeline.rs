@@ -117,9 +117,12 @@ fn grasp_contact_diagnostic() {
         .ok()
         .map(|s| s.split(',').map(|x| x.parse().unwrap()).collect())
         .unwrap_or(vec![0]);
+    let objects: usize = std::env::var("DIAG_OBJECTS")
+        .ok()
+        .map_or(8, |s| s.parse().unwrap());
     for seed in seeds {
         let scene = generate(&GenerateOptions {
-            objects: 8,
+            objects,
             seed,
             ..Default::default()
         })
@@ -203,6 +206,44 @@ fn grasp_contact_diagnostic() {
                             v.exact_check_config(env, &s.q, &o2).describe(m),
                         )
                     });
+                let states = obs.map.expand().unwrap();
+                let mut hist = std::collections::BTreeMap::<String, u32>::new();
+                for c in v.exact_check_config(env, &q, &ex).contacts {
+                    if let rummage_robot::collision::Obstacle::Voxel(ijk) = c.obstacle {
+                        let st = states[obs.map.grid.linear(ijk)];
+                        let k = match st {
+                            rummage_msgs::map::VoxelState::Occluded { direct, .. }
+                                if direct == o.id =>
+                            {
+                                "self-shadow".to_string()
+                            }
+                            rummage_msgs::map::VoxelState::Occluded { direct, .. } => {
+                                format!("shadow-of-{direct}")
+                            }
+                            s => format!("{s:?}"),
+                        };
+                        if std::env::var("DIAG_VOX").is_ok() {
+                            let c = obs.map.grid.center(ijk);
+                            let l = o.pose.inverse_transform_point(&c);
+                            let t = g.grasp.inverse_transform_point(&c);
+                            eprintln!(
+                                "      vox {ijk:?} {st:?} obj-local {:.3?} tool {:.3?}",
+                                l.coords.as_slice(),
+                                t.coords.as_slice()
+                            );
+                        }
+                        *hist
+                            .entry(format!(
+                                "{}:{k}",
+                                m.link_name(match c.body {
+                                    rummage_robot::collision::Body::Link(l) => l,
+                                    _ => 0,
+                                })
+                            ))
+                            .or_default() += 1;
+                    }
+                }
+                eprintln!("    voxel states: {hist:?}");
                 eprintln!(
                     "  {} {:?} w={:.3} yaw-closing={:.2?}\n    fast: {fast:?}\n    exact: {exact:?}\n    truth: {gt:?}\n    pre: {pre:?}",
                     g.index,
