@@ -204,21 +204,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                     Self::planning_s(reply),
                     format!("place {o} at {}", pose_text(&c.candidates[i])),
                 );
-                let shape = scene
-                    .obs
-                    .objects
-                    .objects
-                    .iter()
-                    .find(|x| x.id == o)
-                    .and_then(|x| graph::shape_of(x, &scene.obs.library));
-                let origin = scene
-                    .obs
-                    .objects
-                    .objects
-                    .iter()
-                    .find(|x| x.id == o)
-                    .map(|x| x.pose)
-                    .unwrap_or_default();
+                let (shape, origin) = scene.shape_and_pose(o);
                 match self.execute(pick_rec, ActionKind::Pick, Some(o), pick.trajectory.clone())? {
                     Exec::Done => {
                         self.held = Some(Held {
@@ -336,21 +322,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
             out_s,
             format!("lift {sink} out of view"),
         );
-        let shape = scene
-            .obs
-            .objects
-            .objects
-            .iter()
-            .find(|x| x.id == sink)
-            .and_then(|x| graph::shape_of(x, &scene.obs.library));
-        let origin = scene
-            .obs
-            .objects
-            .objects
-            .iter()
-            .find(|x| x.id == sink)
-            .map(|x| x.pose)
-            .unwrap_or_default();
+        let (shape, origin) = scene.shape_and_pose(sink);
         match self.execute(
             pick_rec,
             ActionKind::Pick,

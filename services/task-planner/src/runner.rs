@@ -146,6 +146,17 @@ pub(crate) struct Scene {
     pub target: Option<ObjectId>,
 }
 
+impl Scene {
+    /// Shape (if recognised) and current pose of a perceived object.
+    pub fn shape_and_pose(&self, o: ObjectId) -> (Option<rummage_geom::Shape>, rummage_geom::Pose) {
+        let found = self.obs.objects.objects.iter().find(|x| x.id == o);
+        (
+            found.and_then(|x| crate::graph::shape_of(x, &self.obs.library)),
+            found.map(|x| x.pose).unwrap_or_default(),
+        )
+    }
+}
+
 /// The running task.
 pub(crate) struct Runner<'a, C: Cell + ?Sized> {
     pub cell: &'a mut C,
