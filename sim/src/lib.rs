@@ -20,6 +20,6 @@ pub mod support;
 pub mod world;
 
 pub use generate::{generate, GenerateOptions};
-pub use render::{Renderable, Rendered, Renderer};
+pub use render::{robot_renderables, Renderable, Rendered, Renderer};
 pub use scene::{CameraSpec, ObjectInstance, Scene, SceneError, Workspace, WorkspaceBox};
 pub use world::{World, WorldError};

@@ -34,6 +34,30 @@ pub struct Renderable {
     pub color: [u8; 3],
 }
 
+/// The robot's collision shapes at joint positions `q`, as renderables
+/// with label `LABEL_ROBOT` (the simulated camera sees them; perception
+/// uses the same shapes to filter the robot out of depth-only frames).
+pub fn robot_renderables(
+    model: &rummage_robot::RobotModel,
+    q: &[f64],
+    color: [u8; 3],
+) -> Vec<Renderable> {
+    let poses = model.link_poses(q);
+    let mut out = Vec::new();
+    for (i, link) in model.tree().links.iter().enumerate() {
+        for c in &link.collisions {
+            let (shape, local) = c.shape.to_parry();
+            out.push(Renderable {
+                shape,
+                iso: poses[i] * c.origin * local,
+                label: rummage_msgs::sensor::LABEL_ROBOT,
+                color,
+            });
+        }
+    }
+    out
+}
+
 /// A rendered view.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rendered {

@@ -196,19 +196,7 @@ async fn spawn_ros2_input(
 /// depth matches the measured depth (within 2 cm) or the measurement is
 /// invalid.
 pub fn robot_mask(robot: &RobotModel, q: &[f64], frame: &RgbdFrame) -> Vec<bool> {
-    let poses = robot.link_poses(q);
-    let mut items = Vec::new();
-    for (i, link) in robot.tree().links.iter().enumerate() {
-        for c in &link.collisions {
-            let (shape, local) = c.shape.to_parry();
-            items.push(rummage_sim::Renderable {
-                shape,
-                iso: poses[i] * c.origin * local,
-                label: LABEL_ROBOT,
-                color: [0; 3],
-            });
-        }
-    }
+    let items = rummage_sim::robot_renderables(robot, q, [0; 3]);
     let cam = rummage_sim::CameraSpec {
         name: frame.camera.clone(),
         intrinsics: frame.intrinsics,

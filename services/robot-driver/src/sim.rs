@@ -14,7 +14,7 @@
 use crate::backend::{BackendError, JointLimits, RobotBackend};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use rummage_msgs::robot::{GripperAction, JointState, JointTrajectory};
-use rummage_msgs::sensor::{RgbdFrame, LABEL_OBJECT_BASE, LABEL_ROBOT};
+use rummage_msgs::sensor::RgbdFrame;
 use rummage_msgs::ObjectId;
 use rummage_robot::collision::{CheckOptions, CollisionModel, ExemptScope, Exemption};
 use rummage_robot::environment::{EnvObject, Environment, HeldObject, WorkspaceBox};
@@ -63,23 +63,9 @@ impl SimBackend {
         self.collision.model()
     }
 
-    /// The robot's links and the held object as renderables for the camera.
+    /// The robot's links as renderables for the camera (the held object is a world object).
     pub fn robot_renderables(&self) -> Vec<Renderable> {
-        let m = self.model();
-        let poses = m.link_poses(&self.q);
-        let mut out = Vec::new();
-        for (i, link) in m.tree().links.iter().enumerate() {
-            for c in &link.collisions {
-                let (shape, local) = c.shape.to_parry();
-                out.push(Renderable {
-                    shape,
-                    iso: poses[i] * c.origin * local,
-                    label: LABEL_ROBOT,
-                    color: [200, 200, 210],
-                });
-            }
-        }
-        out
+        rummage_sim::robot_renderables(self.model(), &self.q, [200, 200, 210])
     }
 
     /// Renders the camera at its native size, robot included.
@@ -420,9 +406,4 @@ impl RobotBackend for SimBackend {
     fn target_retrieved(&self) -> bool {
         self.retrieved
     }
-}
-
-/// The label of an object of the simulated world in camera frames.
-pub fn object_label(id: ObjectId) -> u32 {
-    LABEL_OBJECT_BASE + id.0
 }
