@@ -273,6 +273,11 @@ pub async fn run(bus: Bus, cfg: TaskService, mut shutdown: Shutdown) -> Result<(
         }
     });
 
+    // One cell (subscriptions + worker pool) for the service's lifetime,
+    // lent to one task at a time.
+    let cell = Arc::new(Mutex::new(
+        ZenohCell::connect(&bus, library, &cfg, cancel.clone()).await?,
+    ));
     let q_task = bus.queryable(&keys.task_retrieve()).await?;
     let mut task_no = 0u64;
     tracing::info!("task planner ready");
@@ -301,10 +306,9 @@ pub async fn run(bus: Bus, cfg: TaskService, mut shutdown: Shutdown) -> Result<(
                 cancel.store(false, Ordering::Relaxed);
                 let mut pcfg = cfg.planner.clone();
                 pcfg.task_id = Some(task_id.clone());
-                let cell = ZenohCell::connect(&bus, library.clone(), &cfg, cancel.clone()).await?;
                 spawn_task(
                     bus.clone(),
-                    cell,
+                    cell.clone(),
                     req,
                     pcfg,
                     task_id.clone(),
@@ -325,7 +329,7 @@ pub async fn run(bus: Bus, cfg: TaskService, mut shutdown: Shutdown) -> Result<(
 
 fn spawn_task(
     bus: Bus,
-    mut cell: ZenohCell,
+    cell: Arc<Mutex<ZenohCell>>,
     req: TaskRequest,
     cfg: PlannerConfig,
     task_id: String,
@@ -340,9 +344,15 @@ fn spawn_task(
         }
     });
     tokio::task::spawn_blocking(move || {
+        let mut cell = cell.lock().unwrap_or_else(|e| e.into_inner());
+        // A new task senses a fresh frame first.
+        cell.pending_seq = None;
         let mut seq = 0u64;
-        let out =
-            rummage_task_planner::run(&mut cell, &req, &cfg, &mut |s: &PlannerState, msg: &str| {
+        let out = rummage_task_planner::run(
+            &mut *cell,
+            &req,
+            &cfg,
+            &mut |s: &PlannerState, msg: &str| {
                 *state.lock().unwrap_or_else(|e| e.into_inner()) = s.clone();
                 seq += 1;
                 let _ = tx.send(TaskEvent {
@@ -352,20 +362,10 @@ fn spawn_task(
                     iteration: s.iteration,
                     message: msg.to_string(),
                 });
-            });
-        *state.lock().unwrap_or_else(|e| e.into_inner()) = out.state.clone();
-        let msg = if out.success {
-            "target retrieved".to_string()
-        } else {
-            format!("failed: {}", out.failure.clone().unwrap_or_default())
-        };
-        let _ = tx.send(TaskEvent {
-            task_id: task_id.clone(),
-            seq: seq + 1,
-            phase: out.state.phase,
-            iteration: out.state.iteration,
-            message: msg,
-        });
+            },
+        );
+        // The runner's last event already announced the end; keep its final state.
+        *state.lock().unwrap_or_else(|e| e.into_inner()) = out.state;
         running.store(false, Ordering::SeqCst);
     });
 }
