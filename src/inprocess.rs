@@ -21,8 +21,9 @@ use rummage_task_planner::cell::{CameraModel, Cell, CellError, Observation};
 use std::sync::Arc;
 
 /// Where the motion planner carries a held object to get it out of the
-/// default camera's view: above and behind the camera.
-pub const OUT_OF_VIEW: [f64; 3] = [0.45, -0.15, 1.75];
+/// default camera's view: behind and above the camera (96° off its axis,
+/// reachable with a top-down tool at any yaw).
+pub const OUT_OF_VIEW: [f64; 3] = [0.30, -0.50, 1.50];
 
 /// The motion-planner configuration used with the default scene camera.
 pub fn default_motion_config() -> MotionConfig {

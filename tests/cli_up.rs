@@ -16,7 +16,7 @@ fn up(extra: &[&str]) -> (bool, serde_json::Value, String) {
             "--seed",
             "1",
             "--time-limit",
-            "120",
+            "45",
             "--json",
             "--report",
         ])
@@ -61,6 +61,9 @@ fn check(ok: bool, v: &serde_json::Value, stderr: &str) {
     assert_eq!(v["algorithm"], "rc-heuristic");
     assert_eq!(v["collisions"], 0, "{stderr}");
     assert_eq!(v["refusals"], 0, "{stderr}");
+    // Picks and places run end to end (this scene's first pick and place
+    // are planned and executed within the time limit).
+    assert!(v["actions"].as_u64().unwrap_or(0) >= 1, "no action: {v}");
     // Exit status 0 exactly when the target was retrieved; a failure names its reason.
     assert_eq!(ok, v["success"] == true);
     assert_eq!(v["failure"].is_null(), v["success"] == true);

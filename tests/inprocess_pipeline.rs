@@ -32,7 +32,7 @@ fn run(
         target: TargetSpec::Name("target".into()),
         algorithm: Some(algorithm),
         seed: Some(seed),
-        time_limit_s: Some(120.0),
+        time_limit_s: Some(60.0),
     };
     let cfg = PlannerConfig::default();
     let out = rummage_task_planner::run(&mut cell, &req, &cfg, &mut |_, msg| eprintln!("  {msg}"));
@@ -48,6 +48,9 @@ fn rc_heuristic_on_a_small_scene() {
     );
     assert_eq!(stats.collisions, 0);
     assert_eq!(stats.refusals, 0);
+    // Picks and places are planned and executed (the pick-and-place loop
+    // works end to end; retrieving this scene's target is not yet reliable).
+    assert!(out.actions_executed >= 2, "{} actions", out.actions_executed);
 }
 
 /// Diagnostic: grasp reports of every perceived object of a sensed scene.
@@ -143,10 +146,11 @@ fn grasp_contact_diagnostic() {
             });
         }
         eprintln!(
-            "seed {seed}: {} recognised, {} partial, {} blocked voxels",
+            "seed {seed}: {} recognised, {} partial, {} blocked voxels ({} outline voxels cleared)",
             ps.objects().len(),
             ps.partial_objects().len(),
-            ps.blocked_voxels()
+            ps.blocked_voxels(),
+            ps.outline_voxels_cleared()
         );
         let ik = IkConfig {
             max_attempts: mcfg.ik_attempts,
@@ -154,6 +158,8 @@ fn grasp_contact_diagnostic() {
             ..Default::default()
         };
         for o in ps.objects() {
+            let pick = ps.pick_environment(o.id);
+            let env = pick.as_ref().map_or(env, |p| &p.full);
             let gs = enumerate_grasps(&o.shape, &o.pose, &PlanResolution::default(), &geo);
             eprintln!(
                 " object {} {:?} at {:.3?}: {} grasps",
@@ -173,10 +179,16 @@ fn grasp_contact_diagnostic() {
                 };
                 let q = sol.q;
                 let ex = CheckOptions {
-                    exemptions: vec![Exemption {
-                        object: o.id.0,
-                        scope: ExemptScope::Fingers,
-                    }],
+                    exemptions: vec![
+                        Exemption {
+                            object: o.id.0,
+                            scope: ExemptScope::Fingers,
+                        },
+                        Exemption {
+                            object: rummage_motion_planner::scene::shell_id(o.id),
+                            scope: ExemptScope::Fingers,
+                        },
+                    ],
                     all_contacts: true,
                     ..Default::default()
                 };
@@ -243,15 +255,83 @@ fn grasp_contact_diagnostic() {
                             .or_default() += 1;
                     }
                 }
-                eprintln!("    voxel states: {hist:?}");
+                if std::env::var("DIAG_VERBOSE").is_ok() {
+                    eprintln!(
+                        "  {} {:?} w={:.3}\n    fast: {fast:?}\n    exact: {exact:?}\n    truth: {gt:?}\n    pre: {pre:?}",
+                        g.index, g.kind, g.width,
+                    );
+                }
                 eprintln!(
-                    "  {} {:?} w={:.3} yaw-closing={:.2?}\n    fast: {fast:?}\n    exact: {exact:?}\n    truth: {gt:?}\n    pre: {pre:?}",
+                    "  {} {:?} w={:.3} contacts fast={} exact={} truth={} pre={:?} voxels {hist:?}",
                     g.index,
                     g.kind,
                     g.width,
-                    g.grasp.rotation.to_rotation_matrix().matrix().column(1).iter().copied().collect::<Vec<f64>>(),
+                    fast.len(),
+                    exact.len(),
+                    gt.len(),
+                    pre.as_ref().map(|p| (p.0.len(), p.1.len())),
                 );
             }
+        }
+    }
+}
+
+/// Diagnostic: plans a pick of every perceived object of a sensed scene
+/// (env DIAG_OBJECTS, DIAG_SEEDS) with planner tracing on (`RUST_LOG`).
+#[test]
+#[ignore]
+fn pick_diagnostic() {
+    use rummage_motion_planner::{Planner, PlanningScene};
+    use rummage_msgs::motion::{PlanGoal, PlanOutcome, PlanRequest, PlanResolution};
+    use rummage_task_planner::cell::Cell;
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .try_init();
+    let objects: usize = std::env::var("DIAG_OBJECTS")
+        .ok()
+        .map_or(6, |s| s.parse().unwrap());
+    let seeds: Vec<u64> = std::env::var("DIAG_SEEDS")
+        .ok()
+        .map(|s| s.split(',').map(|x| x.parse().unwrap()).collect())
+        .unwrap_or(vec![1]);
+    let mcfg = rummage::inprocess::default_motion_config();
+    let planner = Planner::new(mcfg.clone());
+    for seed in seeds {
+        let scene = generate(&GenerateOptions {
+            objects,
+            seed,
+            ..Default::default()
+        })
+        .unwrap();
+        let mut cell = InProcessCell::new(scene, InProcessConfig::default()).unwrap();
+        let obs = cell.sense().unwrap();
+        let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
+        for o in ps.objects() {
+            let req = PlanRequest {
+                request_id: o.id.0 as u64,
+                map_version: obs.map.version,
+                objects_version: obs.objects.version,
+                start: obs.joints.positions.clone(),
+                held: None,
+                goal: PlanGoal::Pick { object: o.id },
+                resolution: PlanResolution::default(),
+                seed: 1,
+                budget_ms: 14_000,
+            };
+            let (out, st) = planner.plan_with_stats(&ps, &req);
+            let what = match out {
+                PlanOutcome::Planned(_) => "planned".to_string(),
+                PlanOutcome::Failed(f) => format!("failed {f:?}"),
+            };
+            eprintln!(
+                "seed {seed} pick {} ({} shell voxels): {what}; {:.2} s, {} rrt iterations, {} checks",
+                o.id,
+                ps.shell_voxels(o.id),
+                st.total_s,
+                st.rrt_iterations,
+                st.config_checks + st.motion_checks
+            );
         }
     }
 }

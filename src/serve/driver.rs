@@ -1,8 +1,8 @@
 //! The robot-driver service shell (simulator backend).
 //!
 //! Answers `robot/execute` (validated, idempotent by action id), publishes
-//! `robot/joint_state` and a camera frame after every action and on
-//! `sensor/<camera>/capture`, answers `models` with the scene's model
+//! `robot/joint_state` at 10 Hz, and joint state and a camera frame after
+//! every action and on `sensor/<camera>/capture`, answers `models` with the scene's model
 //! library (the robot's prior knowledge) and `robot/stats` with its
 //! counters. Only this shell and the launcher read the simulated world.
 
@@ -86,7 +86,24 @@ pub async fn run(bus: Bus, cfg: DriverService, scene: Scene, mut shutdown: Shutd
             let _ = i.reply_json(&s).await;
         }
     });
+    // Joint state at 10 Hz, as a hardware driver publishes it.
+    let (d, b, jk) = (driver.clone(), bus.clone(), keys.joint_state());
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(Duration::from_millis(100));
+        loop {
+            tick.tick().await;
+            let js = d
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .backend()
+                .joint_state();
+            if b.put(&jk, &js).await.is_err() {
+                break;
+            }
+        }
+    });
     let (d, b, seg) = (driver.clone(), bus.clone(), cfg.segmentation);
+    let jk = keys.joint_state();
     let cam_key = keys.rgbd(&camera)?;
     let q_capture = bus.queryable(&keys.capture(&camera)?).await?;
     let ck = cam_key.clone();
@@ -96,6 +113,12 @@ pub async fn run(bus: Bus, cfg: DriverService, scene: Scene, mut shutdown: Shutd
                 .decode::<CaptureRequest>()
                 .map(|c| c.with_segmentation)
                 .unwrap_or(seg);
+            let js = d
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .backend()
+                .joint_state();
+            let _ = b.put(&jk, &js).await;
             let frame = tokio::task::block_in_place(|| capture(&d, with_seg));
             if let Some(frame) = frame {
                 let _ = b.put(&ck, &frame).await;

@@ -163,7 +163,12 @@ impl Cell for ZenohCell {
         loop {
             {
                 let g = self.latest.lock().unwrap_or_else(|e| e.into_inner());
-                if let Some(map) = g.map.as_ref().filter(|m| m.frame_seq >= seq) {
+                let joints_known = g.joints.as_ref().is_some_and(|j| !j.positions.is_empty());
+                if let Some(map) = g
+                    .map
+                    .as_ref()
+                    .filter(|m| m.frame_seq >= seq && joints_known)
+                {
                     if let Some(objects) = g.objects.get(&map.objects_version) {
                         let camera = match self.last_frame {
                             Some((_, c)) => c,
@@ -193,7 +198,12 @@ impl Cell for ZenohCell {
         self.rt
             .block_on(self.pool.request_all::<PlanRequest, PlanReply>(requests))
             .into_iter()
-            .map(|r| r.map_err(|e| CellError::Plan(e.to_string())))
+            .map(|r| {
+                r.map_err(|e| {
+                    tracing::warn!(error = %e, "plan request failed");
+                    CellError::Plan(e.to_string())
+                })
+            })
             .collect()
     }
 

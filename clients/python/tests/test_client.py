@@ -48,12 +48,12 @@ def test_retrieval_protocol(system):
     cb_sub = c.on_event(callback_events.append)
     try:
         with c.events() as events:
-            task_id = c.start_retrieval("target", algorithm="rc-heuristic", seed=1, time_limit_s=120.0)
+            task_id = c.start_retrieval("target", algorithm="rc-heuristic", seed=1, time_limit_s=30.0)
             assert task_id
             # The first task needs at least a capture, a perception and a mapping
             # round trip: a request sent right away must find it running.
             with pytest.raises(rc.RetrievalRefused) as refused:
-                c.start_retrieval(time_limit_s=120.0)
+                c.start_retrieval(time_limit_s=30.0)
             assert "already running" in refused.value.reason
 
             seen = list(events.follow(task_id, timeout=RETRIEVAL_TIMEOUT))
@@ -104,7 +104,7 @@ def test_second_retrieval_after_the_first_is_accepted(system):
     c = system.client
     c.wait_done(timeout=RETRIEVAL_TIMEOUT)
     with c.events() as events:
-        task_id = c.start_retrieval(algorithm="random", seed=3, time_limit_s=60.0)
+        task_id = c.start_retrieval(algorithm="random", seed=3, time_limit_s=20.0)
         last = None
         for last in events.follow(task_id, timeout=RETRIEVAL_TIMEOUT):
             pass
@@ -134,7 +134,7 @@ def test_concurrent_clients_read_state_while_a_task_runs(system):
     t = threading.Thread(target=poll, daemon=True)
     t.start()
     try:
-        task_id = c.start_retrieval(time_limit_s=60.0)
+        task_id = c.start_retrieval(time_limit_s=20.0)
         st = c.wait_done(timeout=RETRIEVAL_TIMEOUT, task_id=task_id)
     finally:
         stop.set()

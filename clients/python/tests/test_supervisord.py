@@ -94,7 +94,7 @@ def test_retrieval_under_supervisord(supervised):
 
         phases = []
         with c.events() as events:
-            task_id = c.start_retrieval(time_limit_s=120.0)
+            task_id = c.start_retrieval(time_limit_s=30.0)
             deadline = time.monotonic() + 240
             final = None
             while final is None:

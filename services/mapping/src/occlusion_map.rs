@@ -66,6 +66,7 @@ pub struct OcclusionMap {
     version: u64,
     frame_seq: u64,
     objects_version: u64,
+    camera_eye: Option<[f64; 3]>,
 }
 
 fn centroid(o: &PerceivedObject) -> [f64; 3] {
@@ -122,6 +123,7 @@ impl OcclusionMap {
             version: 0,
             frame_seq: 0,
             objects_version: 0,
+            camera_eye: None,
         })
     }
 
@@ -339,6 +341,7 @@ impl OcclusionMap {
         self.objects = objects.clone();
         self.version += 1;
         self.frame_seq = f.seq;
+        self.camera_eye = Some(f.camera_pose.position);
         self.objects_version = lf.objects.version;
         Ok(UpdateStats {
             total_ms: t0.elapsed().as_secs_f64() * 1e3,
@@ -488,6 +491,7 @@ impl OcclusionMap {
             occluder_sets,
             volumes,
             stacks,
+            camera_eye: self.camera_eye,
         }
     }
 

@@ -137,8 +137,14 @@ pub fn bench_motion(
             if feasible {
                 f.picks_feasible += 1;
             }
-            let PlanOutcome::Planned(ok) = out else {
-                continue;
+            let ok = match out {
+                PlanOutcome::Planned(ok) => ok,
+                PlanOutcome::Failed(e) => {
+                    if feasible {
+                        tracing::debug!("bench problem {pi}: pick of {} failed: {e:?}", o.id);
+                    }
+                    continue;
+                }
             };
             if feasible {
                 f.picks_planned += 1;
@@ -151,6 +157,7 @@ pub fn bench_motion(
             let held = HeldObject {
                 object: o.id,
                 tool_to_object: grasp,
+                shape: None,
             };
             let goal = PlanGoal::Place {
                 object: o.id,

@@ -49,6 +49,14 @@ pub struct PlannerConfig {
     pub static_boxes: Vec<StaticBox>,
     /// Pre-grasp offset back along the approach direction (m). Default 0.02 (paper).
     pub pre_grasp_offset: f64,
+    /// Extra straight-line approach before the pre-grasp (m): the transit
+    /// ends this much farther back along the approach, clear of the
+    /// clutter's conservative margins, and a straight tool line runs from
+    /// there through the pre-grasp to the grasp.
+    pub approach_standoff: f64,
+    /// A place ends with a transit back to the robot's home configuration
+    /// (out of the camera's way) when one is found.
+    pub home_after_place: bool,
     /// Pre-place offset above the placement (m). Default 0.08 (paper).
     pub pre_place_offset: f64,
     /// Straight-up lift after the grasp (m). Default 0.12.
@@ -59,6 +67,14 @@ pub struct PlannerConfig {
     /// Widest object side the fingers close on (m). Default
     /// `sda10f::GRIPPER_USABLE_WIDTH` (0.044).
     pub gripper_width: f64,
+    /// Pose margin (m) of the exact shadow test that replaces the map's
+    /// conservative outline of a recognised object (see
+    /// [`crate::scene::PlanningScene`]); negative turns the replacement off.
+    pub shadow_margin: f64,
+    /// Width (m) of the own-shadow shell next to a recognised object that
+    /// the fingers of a grasp of that object may enter (see
+    /// [`crate::scene::PlanningScene`]); negative turns the shell off.
+    pub own_shadow_reach: f64,
     /// Bottom slab of a held object ignored while it leaves or reaches its
     /// support (lift and place descent; the slab only sweeps the object's own
     /// space or the checked placement volume). Default 0.02 m.
@@ -110,9 +126,13 @@ impl Default for PlannerConfig {
                 size: [0.5, 0.8, 0.05],
             }],
             pre_grasp_offset: 0.02,
+            approach_standoff: 0.05,
+            home_after_place: true,
             pre_place_offset: 0.08,
             lift_height: 0.12,
             grasp_depth: 0.02,
+            shadow_margin: 0.003,
+            own_shadow_reach: 0.04,
             gripper_width: rummage_robot::sda10f::GRIPPER_USABLE_WIDTH,
             support_clearance: 0.02,
             place_clearance: 0.002,

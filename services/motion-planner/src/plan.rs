@@ -22,7 +22,7 @@ use crate::cartesian::straight_line;
 use crate::config::PlannerConfig;
 use crate::grasps::{enumerate_grasps, tool_frame, Grasp, GraspGeometry};
 use crate::rrt::{rrt_connect, RrtStats};
-use crate::scene::{Blocker, PlanningScene, SceneObject};
+use crate::scene::{Blocker, PickEnvironment, PlanningScene, SceneObject};
 use crate::shortcut::shortcut;
 use crate::timing::time_parameterize;
 use crate::verify::{verify_motion, HeldSpec, PlannedMotion, SegmentMode};
@@ -66,6 +66,8 @@ pub struct PlanStats {
     pub config_checks: u64,
     /// Fast motion checks.
     pub motion_checks: u64,
+    /// Exact checks after a fast check reported a contact near the grasp.
+    pub exact_checks: u64,
     /// RRT-Connect extensions.
     pub rrt_iterations: u64,
     /// Grasps evaluated.
@@ -158,9 +160,20 @@ impl Planner {
         } else {
             req.budget_ms
         };
+        // A plan that picks an object may let the fingers into its
+        // own-shadow shell (see the scene's module docs).
+        let picked = match req.goal {
+            PlanGoal::Pick { object } | PlanGoal::GraspCheck { object } => Some(object),
+            PlanGoal::Retrieve { object } if req.held.is_none() => Some(object),
+            _ => None,
+        };
+        let pick_env = picked.and_then(|o| scene.pick_environment(o));
         let mut ctx = Ctx {
             p: self,
             scene,
+            env: pick_env.as_ref().map_or(scene.environment(), |p| &p.full),
+            shell: pick_env.as_ref().map(|p| p.shell_id),
+            pick_env: pick_env.as_ref(),
             req,
             rng: ChaCha8Rng::seed_from_u64(req.seed ^ 0x6D6F_7469_6F6E),
             stats: PlanStats::default(),
@@ -189,6 +202,13 @@ impl Planner {
 struct Ctx<'a> {
     p: &'a Planner,
     scene: &'a PlanningScene,
+    /// The collision environment of this plan (the scene's, or its pick
+    /// environment with the picked object's own-shadow shell).
+    env: &'a Environment,
+    /// Environment id of the picked object's shell, when there is one.
+    shell: Option<u32>,
+    /// The pick environments (for the final check).
+    pick_env: Option<&'a PickEnvironment>,
     req: &'a PlanRequest,
     rng: ChaCha8Rng,
     stats: PlanStats,
@@ -312,13 +332,14 @@ impl<'a> Ctx<'a> {
         if !h.tool_to_object.is_valid() {
             return Err(bad("held.tool_to_object is not a valid pose"));
         }
-        let o = self
-            .scene
-            .object(h.object)
-            .ok_or(PlanFailure::UnknownObject { object: h.object })?;
+        let shape = match (self.scene.object(h.object), h.shape) {
+            (Some(o), _) => o.shape,
+            (None, Some(s)) if s.validate().is_ok() => s,
+            _ => return Err(PlanFailure::UnknownObject { object: h.object }),
+        };
         Ok(Some(HeldSpec {
             id: h.object,
-            shape: o.shape,
+            shape,
             tool_to_object: h.tool_to_object.to_isometry(),
         }))
     }
@@ -469,6 +490,39 @@ impl<'a> Ctx<'a> {
         )
     }
 
+    /// The fast check, and the exact one when the fast check reports a
+    /// contact: for the few configurations next to the grasped object (the
+    /// sphere cover reaches up to about a centimetre past the fingers, which
+    /// there turns most grasps into false positives).
+    fn config_free_near(&mut self, env: &Environment, q: &[f64], o: &CheckOptions) -> bool {
+        if self.config_free(env, q, o) {
+            return true;
+        }
+        self.stats.exact_checks += 1;
+        self.view().exact_check_config(env, q, o).is_free()
+    }
+
+    /// [`Ctx::config_free_near`] for a short motion.
+    fn motion_free_near(
+        &mut self,
+        env: &Environment,
+        a: &[f64],
+        b: &[f64],
+        o: &CheckOptions,
+    ) -> bool {
+        if self.motion_free(env, a, b, o) {
+            return true;
+        }
+        self.stats.exact_checks += 1;
+        self.view().exact_check_motion(env, a, b, o).is_free()
+    }
+
+    /// [`Ctx::motion_free_near`] along a short path.
+    fn path_free_near(&mut self, env: &Environment, path: &[Vec<f64>], o: &CheckOptions) -> bool {
+        path.windows(2)
+            .all(|w| self.motion_free_near(env, &w[0], &w[1], o))
+    }
+
     fn path_free(&mut self, env: &Environment, path: &[Vec<f64>], o: &CheckOptions) -> bool {
         path.windows(2)
             .all(|w| self.motion_free(env, &w[0], &w[1], o))
@@ -479,6 +533,17 @@ impl<'a> Ctx<'a> {
             object: object.0,
             scope: ExemptScope::Fingers,
         }]
+    }
+
+    /// `o` with the fingers let into the picked object's own-shadow shell.
+    fn pick_opts(&self, mut o: CheckOptions) -> CheckOptions {
+        if let Some(id) = self.shell {
+            o.exemptions.push(Exemption {
+                object: id,
+                scope: ExemptScope::Fingers,
+            });
+        }
+        o
     }
 
     /// IK and quick checks of one grasp.
@@ -493,24 +558,31 @@ impl<'a> Ctx<'a> {
         let Some(qg) = self.solve(IkTarget::pose(g.grasp), &start) else {
             return ev;
         };
-        let Some(mut back) = self.line(&qg, &g.pre_grasp) else {
+        let a = g.grasp.rotation * Vector3::z();
+        let standoff = Isometry3::from_parts(
+            Translation3::from(
+                g.pre_grasp.translation.vector - a * self.p.cfg.approach_standoff.max(0.0),
+            ),
+            g.grasp.rotation,
+        );
+        let Some(mut back) = self.line(&qg, &standoff) else {
             ev.q_grasp = Some(qg);
             return ev;
         };
         back.reverse();
-        let env = self.scene.environment();
-        let grasp_opts = CheckOptions {
+        let env = self.env;
+        let grasp_opts = self.pick_opts(CheckOptions {
             exemptions: Self::fingers(obj.id),
             ..Default::default()
-        };
-        ev.grasp_free = self.config_free(env, &qg, &grasp_opts);
-        ev.pre_free = ev.grasp_free && self.config_free(env, &back[0], &CheckOptions::default());
+        });
+        let free = self.pick_opts(CheckOptions::default());
+        ev.grasp_free = self.config_free_near(env, &qg, &grasp_opts);
+        ev.pre_free = ev.grasp_free && self.config_free_near(env, &back[0], &free);
         if ev.pre_free {
-            let free = CheckOptions::default();
             let n = back.len();
             ev.approach_free = (0..n - 1).all(|k| {
                 let o = if k + 2 == n { &grasp_opts } else { &free };
-                self.motion_free(env, &back[k], &back[k + 1], o)
+                self.motion_free_near(env, &back[k], &back[k + 1], o)
             });
         }
         ev.q_grasp = Some(qg);
@@ -526,7 +598,7 @@ impl<'a> Ctx<'a> {
         lift: &[Vec<f64>],
         height: f64,
     ) -> bool {
-        let env = self.scene.environment();
+        let env = self.env;
         let cfg = &self.p.cfg;
         if !is_upright(&obj.pose) {
             let o = CheckOptions {
@@ -536,25 +608,49 @@ impl<'a> Ctx<'a> {
             return self.path_free(env, lift, &o);
         }
         let (shape, pose) = extruded(&obj.shape, &obj.pose, height);
-        if self
+        if let Some(why) = self
             .scene
             .volume_blocked(&shape, &pose, cfg.support_clearance, obj.id)
-            .is_some()
         {
+            tracing::trace!("lift of {}: swept volume meets {why}", obj.id);
             return false;
         }
-        let robot = CheckOptions {
+        let robot = self.pick_opts(CheckOptions {
             exemptions: vec![Exemption {
                 object: obj.id.0,
                 scope: ExemptScope::Gripper,
             }],
             ..Default::default()
-        };
+        });
         let links = CheckOptions {
             held: Some(held.full()),
             ..Default::default()
         };
-        self.config_free(&Environment::new(), &lift[0], &links) && self.path_free(env, lift, &robot)
+        if !self.config_free(&Environment::new(), &lift[0], &links) {
+            tracing::trace!("lift of {}: the held object meets the arm", obj.id);
+            return false;
+        }
+        if !self.path_free_near(env, lift, &robot) {
+            if tracing::enabled!(tracing::Level::TRACE) {
+                let o = CheckOptions {
+                    all_contacts: true,
+                    ..robot.clone()
+                };
+                for q in lift {
+                    let r = self.view().exact_check_config(env, q, &o);
+                    if !r.is_free() {
+                        tracing::trace!(
+                            "lift of {}: {}",
+                            obj.id,
+                            r.describe(self.model()).join("; ")
+                        );
+                        break;
+                    }
+                }
+            }
+            return false;
+        }
+        true
     }
 
     /// The place descent (robot, swept held volume, held object against the arm).
@@ -565,7 +661,7 @@ impl<'a> Ctx<'a> {
         descent: &[Vec<f64>],
         height: f64,
     ) -> bool {
-        let env = self.scene.environment();
+        let env = self.env;
         let cfg = &self.p.cfg;
         if !is_upright(obj_pose) {
             let o = CheckOptions {
@@ -610,7 +706,7 @@ impl<'a> Ctx<'a> {
         g: &Grasp,
         ev: &GraspEval,
     ) -> Result<(PlannedMotion, Isometry3<f64>), String> {
-        let env = self.scene.environment();
+        let env = self.env;
         let approach = ev.approach.clone().ok_or("no approach")?;
         let qg = ev.q_grasp.clone().ok_or("no grasp configuration")?;
         let free = CheckOptions::default();
@@ -630,26 +726,48 @@ impl<'a> Ctx<'a> {
         };
         let mut lifted = None;
         for extra in [0.0, self.p.cfg.hover_height] {
-            let height = self.p.cfg.lift_height + extra;
+            // High enough that the object leaves its old place (and the
+            // unseen space around it in this map) entirely.
+            let height = self.p.cfg.lift_height.max(obj.shape.height() + 0.04) + extra;
             let lift_pose = Isometry3::from_parts(
                 Translation3::from(tool.translation.vector + Vector3::z() * height),
                 tool.rotation,
             );
             let Some(lift) = self.line(&qg, &lift_pose) else {
+                tracing::trace!("grasp {} of {}: no straight lift line", g.index, obj.id);
                 continue;
             };
-            if self.lift_free(obj, &held, &lift, height)
-                && self.config_free(env, &lift[lift.len() - 1], &full)
-            {
-                lifted = Some(lift);
-                break;
+            let top = &lift[lift.len() - 1];
+            if self.lift_free(obj, &held, &lift, height) {
+                if self.config_free_near(env, top, &full) {
+                    lifted = Some(lift);
+                    break;
+                }
+                tracing::trace!(
+                    "grasp {} of {}: lifted configuration: {}",
+                    g.index,
+                    obj.id,
+                    self.view()
+                        .check_config(env, top, &full)
+                        .describe(self.model())
+                        .join("; ")
+                );
             }
         }
         let lift = lifted.ok_or_else(|| format!("grasp {}: no free lift", g.index))?;
+        tracing::trace!("grasp {} of {}: lifted", g.index, obj.id);
         let start = self.req.start.clone();
-        let transit = self
-            .transit(&start, &approach[0], &free)
-            .map_err(|f| format!("grasp {}: {f:?}", g.index))?;
+        // The transit ends at the stand-off, normally clear of the shell:
+        // plan it in the scene's environment (the shell as voxels, checked
+        // through the distance field) unless the stand-off needs the shell.
+        let plain = self.scene.environment();
+        let transit = if self.shell.is_some() && !self.config_free(plain, &approach[0], &free) {
+            let to_pre = self.pick_opts(free);
+            self.transit(&start, &approach[0], &to_pre)
+        } else {
+            self.transit_in(plain, &start, &approach[0], &free)
+        }
+        .map_err(|f| format!("grasp {}: {f:?}", g.index))?;
         let mut m = PlannedMotion::start_at(&start);
         m.extend(&transit, SegmentMode::Transit);
         m.extend_with_last(
@@ -755,7 +873,7 @@ impl<'a> Ctx<'a> {
             let ev = self.eval_grasp(obj, &g);
             evals.push(ev);
         }
-        let env = self.scene.environment();
+        let env = self.env;
         let mut rep = GraspReport {
             object: obj.id,
             total: grasps.len() as u32,
@@ -775,14 +893,15 @@ impl<'a> Ctx<'a> {
                 continue;
             }
             let mut blockers: Vec<ObjectId> = Vec::new();
-            let all = CheckOptions {
+            let all = self.pick_opts(CheckOptions {
                 all_contacts: true,
                 ..Default::default()
-            };
-            let grasp_all = CheckOptions {
+            });
+            let grasp_all = self.pick_opts(CheckOptions {
                 exemptions: Self::fingers(obj.id),
-                ..all.clone()
-            };
+                all_contacts: true,
+                ..Default::default()
+            });
             self.stats.config_checks += 2;
             self.open = ev.open;
             let r1 = self.view().check_config(env, qg, &grasp_all);
@@ -824,7 +943,18 @@ impl<'a> Ctx<'a> {
         goal: &[f64],
         opts: &CheckOptions,
     ) -> Result<Vec<Vec<f64>>, PlanFailure> {
-        let env = self.scene.environment();
+        let env = self.env;
+        self.transit_in(env, start, goal, opts)
+    }
+
+    /// [`Ctx::transit`] in `env`.
+    fn transit_in(
+        &mut self,
+        env: &Environment,
+        start: &[f64],
+        goal: &[f64],
+        opts: &CheckOptions,
+    ) -> Result<Vec<Vec<f64>>, PlanFailure> {
         if !self.config_free(env, start, opts) {
             let r = self.view().check_config(env, start, opts);
             return Err(no_path(format!(
@@ -838,6 +968,14 @@ impl<'a> Ctx<'a> {
         if self.motion_free(env, start, goal, opts) {
             return Ok(vec![start.to_vec(), goal.to_vec()]);
         }
+        if tracing::enabled!(tracing::Level::TRACE) {
+            let o = CheckOptions {
+                all_contacts: false,
+                ..opts.clone()
+            };
+            let r = self.view().exact_check_motion(env, start, goal, &o);
+            tracing::trace!("transit: direct motion blocked: {r:?}");
+        }
         // Straight vertical tool lines up from the goal and the start (free
         // space above the clutter), joined by a joint motion.
         let lines: Vec<Option<Vec<Vec<f64>>>> = [goal, start]
@@ -848,6 +986,11 @@ impl<'a> Ctx<'a> {
                 self.line(q, &up)
             })
             .collect();
+        tracing::trace!(
+            "transit: vertical lines from goal {} and start {}",
+            lines[0].is_some(),
+            lines[1].is_some()
+        );
         if let Some(g) = &lines[0] {
             let mut down = g.clone();
             down.reverse();
@@ -903,6 +1046,7 @@ impl<'a> Ctx<'a> {
                 return Ok(c);
             }
         }
+        tracing::trace!("transit: {} hover waypoints; RRT-Connect", hovers.len());
         let cm = self.view();
         let model = self.model();
         let step = self.req.resolution.max_joint_step_rad;
@@ -949,7 +1093,7 @@ impl<'a> Ctx<'a> {
     ) -> Result<Vec<f64>, PlanFailure> {
         let rot = self.model().tool_pose(from).rotation;
         let t = Translation3::new(pos[0], pos[1], pos[2]);
-        let env = self.scene.environment();
+        let env = self.env;
         let targets = [
             IkTarget::pose(Isometry3::from_parts(t, rot)),
             IkTarget::free_z(Isometry3::from_parts(
@@ -1032,7 +1176,7 @@ impl<'a> Ctx<'a> {
                 };
                 d.reverse();
                 if self.descent_free(h, &obj_pose, &d, height)
-                    && self.config_free(self.scene.environment(), &d[0], &held_full)
+                    && self.config_free(self.env, &d[0], &held_full)
                 {
                     found = Some(d);
                     break;
@@ -1075,6 +1219,22 @@ impl<'a> Ctx<'a> {
                 action: GripperAction::Detach { object: h.id },
             });
             m.extend(&retreat, SegmentMode::Retreat { object: h.id });
+            if self.p.cfg.home_after_place {
+                // Out of the camera's way before the next frame, around the
+                // object just released.
+                let mut after = self.env.clone();
+                after.add_object(EnvObject {
+                    id: h.id.0,
+                    shape: h.shape,
+                    pose: self.model().tool_pose(&qp) * h.tool_to_object,
+                });
+                let home = self.model().home().to_vec();
+                let from = descent[0].clone();
+                match self.transit_in(&after, &from, &home, &CheckOptions::default()) {
+                    Ok(back) => m.extend(&back, SegmentMode::Transit),
+                    Err(e) => tracing::debug!(candidate = i, "place: no way home: {e:?}"),
+                }
+            }
             return Ok((m, i as u32));
         }
         Err(PlanFailure::PlacementInfeasible { tried })
@@ -1099,6 +1259,7 @@ impl<'a> Ctx<'a> {
                 held_at_start,
                 &motion,
                 self.p.cfg.support_clearance,
+                self.pick_env,
             );
             self.stats.verify_s += t.elapsed().as_secs_f64();
             match r {

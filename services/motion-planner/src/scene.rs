@@ -18,10 +18,35 @@
 //! - Every other voxel that is not `Free` (`Occluded`, `Unknown`, occupied
 //!   by an object perception no longer reports) is blocked: the arm never
 //!   enters space not seen to be free. Space outside the map's grid is free.
+//! - **Outline replacement.** The map marks a voxel occluded when any of
+//!   its nine samples falls behind an object's silhouette dilated by one
+//!   pixel, so a recognised object is wrapped in a one-to-two-voxel outline
+//!   of "occluded" space beside its visible faces — exactly where the
+//!   fingers of a grasp go. When the map names the camera, a voxel hidden
+//!   by one recognised object `X` alone (its occluder set is `{X}`) is
+//!   unblocked if none of a 4 × 4 × 4 lattice of its points (2.5 mm apart,
+//!   corners included) lies in the shadow that `X`, grown by
+//!   [`PlannerConfig::shadow_margin`], casts from the camera. The voxel is
+//!   then provably seen free, up to the margin: every point of it is in
+//!   front of the measured surface along its ray or inside the grown `X`.
+//!   Voxels behind `X` (its true shadow) stay blocked.
+//! - **Own-shadow shell.** The blocked voxels hidden by a recognised object
+//!   `X` alone and within [`PlannerConfig::own_shadow_reach`] of it form
+//!   `X`'s shell: the strip of its own shadow the far finger of a grasp of
+//!   `X` must pass through (a camera that is not straight overhead cannot
+//!   see it). [`PlanningScene::pick_environment`] turns the shell into
+//!   1-voxel boxes with id [`shell_id`]`(X)`, so a plan that picks `X` can
+//!   let the **fingers alone** enter them; every other link, the held
+//!   object, and every plan that does not pick `X` still treat them as
+//!   blocked. This is the one place where the planner accepts unseen space,
+//!   bounded to a few centimetres next to the object being grasped (the
+//!   paper's MoveIt set-up removed octomap cells around the target the same
+//!   way); the driver's pre-flight check against the true world refuses a
+//!   finger that would touch a hidden object there.
 
 use crate::config::PlannerConfig;
 use nalgebra::{Isometry3, Point3, Vector3};
-use parry3d_f64::query::intersection_test;
+use parry3d_f64::query::{intersection_test, Ray};
 use parry3d_f64::shape::Cuboid;
 use rummage_geom::{GridSpec, Pose, Shape};
 use rummage_msgs::map::{MapError, VoxelMap, VoxelState};
@@ -84,6 +109,33 @@ pub struct PlanningScene {
     blocked_sum: Vec<u32>,
     env: Environment,
     env_voxels: Option<Environment>,
+    shadow_margin: f64,
+    outline_cleared: usize,
+    own_shadow_reach: f64,
+    /// Own-shadow shells: object and voxel indices.
+    shells: Vec<(ObjectId, Vec<usize>)>,
+}
+
+/// The collision environments of a plan that picks an object with an
+/// own-shadow shell ([`PlanningScene::pick_environment`]).
+#[derive(Clone, Debug)]
+pub struct PickEnvironment {
+    /// Boxes, recognised objects, the shell boxes and the other voxels.
+    pub full: Environment,
+    /// The voxel obstacles without the shell.
+    pub voxels: Environment,
+    /// The shell as 1-voxel boxes.
+    pub shell: Vec<EnvObject>,
+    /// Their environment id.
+    pub shell_id: u32,
+}
+
+/// Bit that marks the environment id of an own-shadow shell.
+pub const SHELL_BIT: u32 = 0x8000_0000;
+
+/// Environment object id of `object`'s own-shadow shell (module docs).
+pub fn shell_id(object: ObjectId) -> u32 {
+    object.0 | SHELL_BIT
 }
 
 impl PlanningScene {
@@ -154,6 +206,10 @@ impl PlanningScene {
             blocked_sum: Vec::new(),
             env,
             env_voxels: None,
+            shadow_margin: cfg.shadow_margin,
+            outline_cleared: 0,
+            own_shadow_reach: cfg.own_shadow_reach,
+            shells: Vec::new(),
         };
         if let Some(map) = map {
             scene.add_voxels(map, objects)?;
@@ -221,6 +277,12 @@ impl PlanningScene {
                 }
             }
         }
+        if let (Some(eye), true) = (map.camera_eye, self.shadow_margin >= 0.0) {
+            self.replace_outlines(map, &states, eye, &mut blocked);
+        }
+        if self.own_shadow_reach >= 0.0 {
+            self.collect_shells(map, &states, &blocked);
+        }
         self.blocked_sum = summed_volume(&g, &blocked);
         let mut vox_env = Environment::new();
         vox_env.set_voxels(g, blocked.clone());
@@ -230,6 +292,159 @@ impl PlanningScene {
         self.owner = owner;
         self.grid = Some(g);
         Ok(())
+    }
+
+    /// Unblocks the outline voxels of recognised objects (module docs).
+    fn replace_outlines(
+        &mut self,
+        map: &VoxelMap,
+        states: &[VoxelState],
+        eye: [f64; 3],
+        blocked: &mut [bool],
+    ) {
+        let g = map.grid;
+        let eye = Point3::from(eye);
+        if !eye.coords.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let sole: Vec<Option<ObjectId>> = map
+            .occluder_sets
+            .iter()
+            .map(|s| (s.len() == 1).then(|| s[0]))
+            .collect();
+        let r = g.resolution;
+        const N: usize = 4;
+        for o in &self.objects {
+            let grown = o.shape.grown(self.shadow_margin);
+            let (s, local) = grown.to_parry();
+            let sp = o.pose * local;
+            let aabb = o.shape.world_aabb(&o.pose);
+            let pad = Vector3::repeat(2.0 * r);
+            let Some((lo, hi)) = g.index_range((aabb.mins - pad).into(), (aabb.maxs + pad).into())
+            else {
+                continue;
+            };
+            for k in lo[2]..hi[2] {
+                for j in lo[1]..hi[1] {
+                    for i in lo[0]..hi[0] {
+                        let idx = g.linear([i, j, k]);
+                        if !blocked[idx] {
+                            continue;
+                        }
+                        let VoxelState::Occluded { set, .. } = states[idx] else {
+                            continue;
+                        };
+                        if sole.get(set as usize).copied().flatten() != Some(o.id) {
+                            continue;
+                        }
+                        let c = g.center([i, j, k]);
+                        let lit = (0..N * N * N).all(|n| {
+                            let f = |d: usize| (d as f64 / (N - 1) as f64 - 0.5) * r;
+                            let p = c + Vector3::new(f(n % N), f(n / N % N), f(n / (N * N)));
+                            if s.contains_point(&sp, &p) {
+                                return true;
+                            }
+                            let ray = Ray::new(eye, p - eye);
+                            s.cast_ray(&sp, &ray, 1.0, true).is_none()
+                        });
+                        if lit {
+                            blocked[idx] = false;
+                            self.outline_cleared += 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Records every recognised object's own-shadow shell (module docs).
+    fn collect_shells(&mut self, map: &VoxelMap, states: &[VoxelState], blocked: &[bool]) {
+        let g = map.grid;
+        let r = g.resolution;
+        let cube = Cuboid::new(Vector3::repeat(r * 0.5));
+        let mut shells = Vec::new();
+        for o in &self.objects {
+            let grown = o.shape.grown(self.own_shadow_reach);
+            let (s, local) = grown.to_parry();
+            let sp = o.pose * local;
+            let aabb = grown.world_aabb(&o.pose);
+            let Some((lo, hi)) = g.index_range(aabb.mins.into(), aabb.maxs.into()) else {
+                continue;
+            };
+            let mut cells = Vec::new();
+            for k in lo[2]..hi[2] {
+                for j in lo[1]..hi[1] {
+                    for i in lo[0]..hi[0] {
+                        let idx = g.linear([i, j, k]);
+                        if !blocked[idx] {
+                            continue;
+                        }
+                        let VoxelState::Occluded { set, .. } = states[idx] else {
+                            continue;
+                        };
+                        if map.occluder_sets.get(set as usize).map(Vec::as_slice) != Some(&[o.id]) {
+                            continue;
+                        }
+                        let c = g.center([i, j, k]);
+                        let cp = Isometry3::translation(c.x, c.y, c.z);
+                        if intersection_test(&sp, s.as_ref(), &cp, &cube).unwrap_or(false) {
+                            cells.push(idx);
+                        }
+                    }
+                }
+            }
+            if !cells.is_empty() {
+                shells.push((o.id, cells));
+            }
+        }
+        self.shells = shells;
+    }
+
+    /// Voxels of `id`'s own-shadow shell (module docs).
+    pub fn shell_voxels(&self, id: ObjectId) -> usize {
+        self.shells
+            .iter()
+            .find(|(o, _)| *o == id)
+            .map_or(0, |(_, c)| c.len())
+    }
+
+    /// The environments of a plan that picks `id`: `id`'s own-shadow shell
+    /// leaves the voxel obstacles and becomes 1-voxel boxes with id
+    /// [`shell_id`]`(id)` that an exemption can let the fingers enter
+    /// (module docs). `None` when `id` has no shell.
+    pub fn pick_environment(&self, id: ObjectId) -> Option<PickEnvironment> {
+        let (_, cells) = self.shells.iter().find(|(o, _)| *o == id)?;
+        let g = self.grid?;
+        let mut blocked = self.blocked.clone();
+        let size = [g.resolution; 3];
+        let mut shell = Vec::with_capacity(cells.len());
+        for &idx in cells {
+            blocked[idx] = false;
+            let c = g.center(g.ijk(idx));
+            shell.push(EnvObject {
+                id: shell_id(id),
+                shape: Shape::Box { size },
+                pose: Isometry3::translation(c.x, c.y, c.z),
+            });
+        }
+        let mut voxels = Environment::new();
+        voxels.set_voxels(g, blocked);
+        let mut full = Environment::new();
+        full.boxes = self.env.boxes.clone();
+        full.objects = self.env.objects.clone();
+        full.objects.extend(shell.iter().cloned());
+        full.voxels = voxels.voxels.clone();
+        Some(PickEnvironment {
+            full,
+            voxels,
+            shell,
+            shell_id: shell_id(id),
+        })
+    }
+
+    /// Outline voxels unblocked by the exact shadow test (module docs).
+    pub fn outline_voxels_cleared(&self) -> usize {
+        self.outline_cleared
     }
 
     /// Version of the voxel map the scene was built from (0 without a map).
@@ -325,6 +540,7 @@ impl PlanningScene {
     /// What a contact is attributed to.
     pub fn attribute(&self, c: &Contact) -> Blocker {
         match c.obstacle {
+            Obstacle::Object(id) if id & SHELL_BIT != 0 => Blocker::Environment,
             Obstacle::Object(id) => Blocker::Object(ObjectId(id)),
             Obstacle::Voxel(ijk) => match &self.grid {
                 Some(g) => self.owner[g.linear(ijk)].map_or(Blocker::Environment, Blocker::Object),

@@ -123,5 +123,6 @@ pub fn voxel_map(
         occluder_sets: sets,
         volumes: Vec::new(),
         stacks: Vec::new(),
+        camera_eye: Some(camera),
     }
 }

@@ -16,12 +16,16 @@
 //!   checked exactly).
 //! - [`SegmentMode::Retreat`]: the fingers may touch the just-released object.
 //! - The fingers are at [`PlannedMotion::finger_opening`] throughout.
+//! - With a pick environment ([`PlanningScene::pick_environment`]), the
+//!   picked object's own-shadow shell is checked as boxes that the fingers
+//!   (only) may enter up to the end of the lift after the grasp; the other
+//!   voxels are checked without it.
 //! - A broad phase keeps only obstacles whose bounding box meets a bound
 //!   of the segment's swept volume (link bounding spheres at the segment's
 //!   start grown by the robot crate's displacement bound); blocked voxels
 //!   are checked only when some lie in that bound.
 
-use crate::scene::PlanningScene;
+use crate::scene::{PickEnvironment, PlanningScene};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rummage_geom::Shape;
 use rummage_msgs::robot::{GripperAction, GripperEvent};
@@ -159,7 +163,11 @@ pub fn verify_motion(
     held_at_start: Option<HeldSpec>,
     motion: &PlannedMotion,
     support_clearance: f64,
+    pick: Option<&PickEnvironment>,
 ) -> Result<VerifyStats, String> {
+    // The fingers may enter the shell until the lift after the grasp ends.
+    let mut shell_open = pick.is_some();
+    let mut lifting = false;
     let model = cm.model();
     let view = cm.with_opening(motion.finger_opening);
     let mut stats = VerifyStats::default();
@@ -216,13 +224,23 @@ pub fn verify_motion(
             (_, Some(h)) => Some(h.full()),
             _ => None,
         };
-        let exemptions = match mode {
+        if lifting && !matches!(mode, SegmentMode::Support) {
+            shell_open = false;
+        }
+        lifting = matches!(mode, SegmentMode::Support) && held.is_some();
+        let mut exemptions = match mode {
             SegmentMode::Retreat { object } => vec![Exemption {
                 object: object.0,
                 scope: ExemptScope::Fingers,
             }],
             _ => Vec::new(),
         };
+        if let (true, Some(p)) = (shell_open, pick) {
+            exemptions.push(Exemption {
+                object: p.shell_id,
+                scope: ExemptScope::Fingers,
+            });
+        }
         let opts = CheckOptions {
             held: robot_held.clone(),
             exemptions,
@@ -269,6 +287,11 @@ pub fn verify_motion(
                 env.add_object(p.clone());
             }
         }
+        for b in pick.iter().flat_map(|p| &p.shell) {
+            if meets(&b.shape.world_aabb(&b.pose)) {
+                env.add_object(b.clone());
+            }
+        }
         stats.segments += 1;
         let grasp_end = match mode {
             SegmentMode::Approach {
@@ -304,7 +327,8 @@ pub fn verify_motion(
             }
         };
         check(&env, &opts)?;
-        if let Some(venv) = scene.voxel_environment() {
+        let venv = pick.map(|p| &p.voxels).or(scene.voxel_environment());
+        if let Some(venv) = venv {
             if scene.any_blocked_in(lo.into(), hi.into()) {
                 stats.voxel_segments += 1;
                 let vopts = CheckOptions {

@@ -124,6 +124,7 @@ fn print_place_failures() {
         r.held = Some(HeldObject {
             object: o.id,
             tool_to_object: s.grasp.unwrap(),
+            shape: None,
         });
         let (out, st) = pl.plan_with_stats(&p.scene, &r);
         let h = rummage_motion_planner::HeldSpec {

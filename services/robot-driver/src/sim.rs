@@ -35,6 +35,9 @@ pub struct SimBackend {
     seq: u64,
     stamp_ns: u64,
     retrieved: bool,
+    /// The planner's id of the held object (the attach event's), reported
+    /// in joint states: the true id never leaves the simulator.
+    held_as: Option<ObjectId>,
 }
 
 impl SimBackend {
@@ -51,6 +54,7 @@ impl SimBackend {
             seq: 0,
             stamp_ns: 0,
             retrieved: false,
+            held_as: None,
         }
     }
 
@@ -264,14 +268,21 @@ impl SimBackend {
         exempt: Option<ObjectId>,
         opening: Option<f64>,
     ) -> Result<(), BackendError> {
+        let (q0, q1) = (&t.points[i].positions, &t.points[i + 1].positions);
         let opts = CheckOptions {
-            held: held.map(|(id, tf)| HeldObject {
-                id: id.0,
-                shape: self
+            held: held.map(|(id, tf)| {
+                let shape = self
                     .world
                     .shape(id)
-                    .unwrap_or(rummage_geom::Shape::Box { size: [0.01; 3] }),
-                tool_from_object: tf,
+                    .unwrap_or(rummage_geom::Shape::Box { size: [0.01; 3] });
+                let m = self.model();
+                let (a, b) = (m.tool_pose(q0) * tf, m.tool_pose(q1) * tf);
+                let (shape, tool_from_object) = support_trim(shape, tf, &a, &b);
+                HeldObject {
+                    id: id.0,
+                    shape,
+                    tool_from_object,
+                }
             }),
             exemptions: exempt
                 .map(|o| {
@@ -284,12 +295,10 @@ impl SimBackend {
             all_contacts: false,
             skip_self: false,
         };
-        let r = self.collision.with_opening(opening).exact_check_motion(
-            env,
-            &t.points[i].positions,
-            &t.points[i + 1].positions,
-            &opts,
-        );
+        let r = self
+            .collision
+            .with_opening(opening)
+            .exact_check_motion(env, q0, q1, &opts);
         if r.is_free() {
             Ok(())
         } else {
@@ -305,6 +314,40 @@ impl SimBackend {
             )))
         }
     }
+}
+
+/// Bottom slab of a held object left out of the check of a vertical motion
+/// (lifting it off, or lowering it onto, its support), as the planner does.
+pub const SUPPORT_SLAB: f64 = 0.02;
+
+/// The held shape and transform for a segment moving the held object from
+/// `a` to `b`: an upright object moving straight up or down loses its
+/// bottom [`SUPPORT_SLAB`] (it rests on, or is set down onto, its support;
+/// the slab only sweeps the object's own column), anything else is whole.
+fn support_trim(
+    shape: rummage_geom::Shape,
+    tf: Isometry3<f64>,
+    a: &Isometry3<f64>,
+    b: &Isometry3<f64>,
+) -> (rummage_geom::Shape, Isometry3<f64>) {
+    let upright = |p: &Isometry3<f64>| (p.rotation * Vector3::z()).z > 0.999;
+    let d = b.translation.vector - a.translation.vector;
+    let vertical = (d.x * d.x + d.y * d.y).sqrt() < 0.005;
+    let h = shape.height();
+    if !(upright(a) && upright(b) && vertical && h > 2.0 * SUPPORT_SLAB) {
+        return (shape, tf);
+    }
+    let trimmed = match shape {
+        rummage_geom::Shape::Box { size } => rummage_geom::Shape::Box {
+            size: [size[0], size[1], size[2] - SUPPORT_SLAB],
+        },
+        rummage_geom::Shape::Cylinder { radius, height } => rummage_geom::Shape::Cylinder {
+            radius,
+            height: height - SUPPORT_SLAB,
+        },
+    };
+    let up = Isometry3::translation(0.0, 0.0, SUPPORT_SLAB * 0.5);
+    (trimmed, tf * up)
 }
 
 impl RobotBackend for SimBackend {
@@ -333,7 +376,7 @@ impl RobotBackend for SimBackend {
                 .collect(),
             positions: self.q.clone(),
             velocities: vec![0.0; self.q.len()],
-            held: self.world.held().map(|h| h.0),
+            held: self.world.held().and(self.held_as),
         }
     }
 
@@ -353,7 +396,10 @@ impl RobotBackend for SimBackend {
                     break;
                 }
                 match &e.action {
-                    GripperAction::Attach { tool_to_object, .. } => {
+                    GripperAction::Attach {
+                        object,
+                        tool_to_object,
+                    } => {
                         let (id, tf) = self
                             .match_object(&self.q, &tool_to_object.to_isometry())
                             .ok_or_else(|| {
@@ -362,6 +408,7 @@ impl RobotBackend for SimBackend {
                         self.world
                             .attach(id, tf)
                             .map_err(|e| BackendError::Failed(e.to_string()))?;
+                        self.held_as = Some(*object);
                     }
                     GripperAction::Detach { .. } => {
                         if let Some((id, tf)) = self.world.held() {
@@ -370,6 +417,7 @@ impl RobotBackend for SimBackend {
                                 .place(id, &rest)
                                 .map_err(|e| BackendError::Failed(e.to_string()))?;
                         }
+                        self.held_as = None;
                     }
                 }
                 events.next();

@@ -381,6 +381,7 @@ mod tests {
             occluder_sets: vec![],
             volumes: vec![],
             stacks,
+            camera_eye: None,
         }
     }
 

@@ -543,6 +543,7 @@ impl Cell for MockCell {
                     .collect(),
                 volumes: vec![],
                 stacks: self.stacks(),
+                camera_eye: None,
             },
             joints: self.joints(),
             camera: CameraModel {

@@ -134,6 +134,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                         let held = HeldObject {
                             object: o,
                             tool_to_object: p.grasp,
+                            shape: scene.shape_and_pose(o).0,
                         };
                         let goal = PlanGoal::Place {
                             object: o,
@@ -289,6 +290,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
         let held = HeldObject {
             object: sink,
             tool_to_object: pick.grasp,
+            shape: scene.shape_and_pose(sink).0,
         };
         let seed = self.seed_for(Purpose::MoveOut, sink, attempt);
         let req = self.request(

@@ -396,6 +396,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
         for (o, r) in ids.into_iter().zip(replies) {
             match r {
                 Ok(reply) => {
+                    tracing::debug!("grasp check of {o}: {:?}", reply.outcome);
                     if let Some(rep) = graph::grasp_report(&reply.outcome, o) {
                         out.insert(o, rep);
                     }
@@ -608,6 +609,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             Some(HeldObject {
                 object: held.object,
                 tool_to_object: held.tool_to_object,
+                shape: held.shape,
             }),
             PlanGoal::Place {
                 object: held.object,

@@ -76,6 +76,19 @@ impl Shape {
         }
     }
 
+    /// The shape grown by `margin` on every side (sizes clamped at zero).
+    pub fn grown(&self, margin: f64) -> Shape {
+        match *self {
+            Shape::Box { size } => Shape::Box {
+                size: size.map(|v| (v + 2.0 * margin).max(0.0)),
+            },
+            Shape::Cylinder { radius, height } => Shape::Cylinder {
+                radius: (radius + margin).max(0.0),
+                height: (height + 2.0 * margin).max(0.0),
+            },
+        }
+    }
+
     /// Volume in cubic metres.
     pub fn volume(&self) -> f64 {
         match *self {

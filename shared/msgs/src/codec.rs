@@ -21,7 +21,7 @@ use serde::Serialize;
 /// Envelope magic.
 pub const MAGIC: [u8; 4] = *b"RMG1";
 /// Version of the message schemas; bumped on any incompatible change.
-pub const SCHEMA_VERSION: u16 = 1;
+pub const SCHEMA_VERSION: u16 = 2;
 /// Envelope header length in bytes.
 pub const HEADER_LEN: usize = 12;
 /// Largest payload accepted or produced (64 MiB).
@@ -123,23 +123,23 @@ macro_rules! messages {
 }
 
 messages! {
-    crate::sensor::RgbdFrame => RgbdFrame, "rummage/RgbdFrame/v1";
-    crate::sensor::CaptureRequest => CaptureRequest, "rummage/CaptureRequest/v1";
-    crate::objects::ModelLibrary => ModelLibrary, "rummage/ModelLibrary/v1";
-    crate::objects::PerceivedObjects => PerceivedObjects, "rummage/PerceivedObjects/v1";
-    crate::objects::LabelledFrame => LabelledFrame, "rummage/LabelledFrame/v1";
-    crate::map::VoxelMap => VoxelMap, "rummage/VoxelMap/v1";
-    crate::motion::PlanRequest => PlanRequest, "rummage/PlanRequest/v1";
-    crate::motion::PlanReply => PlanReply, "rummage/PlanReply/v1";
-    crate::robot::JointState => JointState, "rummage/JointState/v1";
-    crate::robot::ExecuteRequest => ExecuteRequest, "rummage/ExecuteRequest/v1";
-    crate::robot::ExecuteReply => ExecuteReply, "rummage/ExecuteReply/v1";
-    crate::robot::DriverStats => DriverStats, "rummage/DriverStats/v1";
-    crate::task::TaskRequest => TaskRequest, "rummage/TaskRequest/v1";
-    crate::task::TaskReply => TaskReply, "rummage/TaskReply/v1";
-    crate::task::TaskEvent => TaskEvent, "rummage/TaskEvent/v1";
-    crate::task::PlannerState => PlannerState, "rummage/PlannerState/v1";
-    crate::graph::DependencyGraph => DependencyGraph, "rummage/DependencyGraph/v1";
+    crate::sensor::RgbdFrame => RgbdFrame, "rummage/RgbdFrame/v2";
+    crate::sensor::CaptureRequest => CaptureRequest, "rummage/CaptureRequest/v2";
+    crate::objects::ModelLibrary => ModelLibrary, "rummage/ModelLibrary/v2";
+    crate::objects::PerceivedObjects => PerceivedObjects, "rummage/PerceivedObjects/v2";
+    crate::objects::LabelledFrame => LabelledFrame, "rummage/LabelledFrame/v2";
+    crate::map::VoxelMap => VoxelMap, "rummage/VoxelMap/v2";
+    crate::motion::PlanRequest => PlanRequest, "rummage/PlanRequest/v2";
+    crate::motion::PlanReply => PlanReply, "rummage/PlanReply/v2";
+    crate::robot::JointState => JointState, "rummage/JointState/v2";
+    crate::robot::ExecuteRequest => ExecuteRequest, "rummage/ExecuteRequest/v2";
+    crate::robot::ExecuteReply => ExecuteReply, "rummage/ExecuteReply/v2";
+    crate::robot::DriverStats => DriverStats, "rummage/DriverStats/v2";
+    crate::task::TaskRequest => TaskRequest, "rummage/TaskRequest/v2";
+    crate::task::TaskReply => TaskReply, "rummage/TaskReply/v2";
+    crate::task::TaskEvent => TaskEvent, "rummage/TaskEvent/v2";
+    crate::task::PlannerState => PlannerState, "rummage/PlannerState/v2";
+    crate::graph::DependencyGraph => DependencyGraph, "rummage/DependencyGraph/v2";
 }
 
 /// Why bytes could not be decoded (or a value encoded).

@@ -81,6 +81,11 @@ pub struct VoxelMap {
     pub volumes: Vec<ObjectVolumes>,
     /// Per-stack direct occlusion volumes (the "hidden by" weights).
     pub stacks: Vec<StackVolume>,
+    /// World position of the camera of the latest frame incorporated (none
+    /// before the first frame): planners use it to replace the map's
+    /// conservative outline of a recognised object by the exact shadow the
+    /// object casts.
+    pub camera_eye: Option<[f64; 3]>,
 }
 
 /// Why a voxel map cannot be expanded.
@@ -244,6 +249,7 @@ mod tests {
             occluder_sets: vec![vec![ObjectId(3)]],
             volumes: vec![],
             stacks: vec![],
+            camera_eye: None,
         };
         assert_eq!(map.runs.len(), 4);
         assert_eq!(map.expand().unwrap(), states);
@@ -283,6 +289,7 @@ mod tests {
             occluder_sets: vec![],
             volumes: vec![],
             stacks: vec![],
+            camera_eye: None,
         };
         assert!(matches!(map.expand(), Err(MapError::Coverage { .. })));
         map.runs = vec![VoxelRun {

@@ -39,6 +39,9 @@ pub struct HeldObject {
     pub object: ObjectId,
     /// Its pose in the tool frame.
     pub tool_to_object: Pose,
+    /// Its shape: the planner uses it when the perceived objects no longer
+    /// list the object (perception drops an object held out of view).
+    pub shape: Option<rummage_geom::Shape>,
 }
 
 /// What to plan.

@@ -23,7 +23,7 @@ pub const GRIPPER_MAX_OPENING: f64 = 0.085;
 
 /// Clearance per side between an object and the open fingers before a
 /// grasp and after a release (m).
-pub const FINGER_CLEARANCE: f64 = 0.015;
+pub const FINGER_CLEARANCE: f64 = 0.008;
 
 /// The finger opening used around a grasp of an object `width` wide
 /// between the fingers: `width` + 2 [`FINGER_CLEARANCE`], at most

@@ -6,7 +6,7 @@ Mirrors ``shared/msgs/src/codec.rs``:
 bytes     field
 ========  ==========================================
 0..4      magic ``b"RMG1"``
-4..6      schema version (u16 LE, currently 1)
+4..6      schema version (u16 LE, currently 2)
 6..8      message kind (u16 LE, e.g. RgbdFrame = 1)
 8..12     payload length (u32 LE)
 12..      bincode 2 "standard" payload, exactly that long
@@ -32,11 +32,11 @@ from enum import IntEnum
 from typing import List, Sequence, Tuple
 
 MAGIC = b"RMG1"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 HEADER_LEN = 12
 MAX_MESSAGE_BYTES = 64 << 20
 
-#: Zenoh media type of binary payloads; the schema is ``rummage/<Type>/v1``.
+#: Zenoh media type of binary payloads; the schema is ``rummage/<Type>/v2``.
 BINARY_ENCODING = "application/octet-stream"
 JSON_ENCODING = "application/json"
 
@@ -276,6 +276,6 @@ def open_envelope(data: bytes, expected: MessageKind) -> bytes:
 
 
 def schema(type_name: str) -> str:
-    """The Zenoh encoding schema of a binary message type, e.g. ``rummage/RgbdFrame/v1``."""
+    """The Zenoh encoding schema of a binary message type, e.g. ``rummage/RgbdFrame/v2``."""
     return f"rummage/{type_name}/v{SCHEMA_VERSION}"
 
