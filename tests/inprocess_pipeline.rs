@@ -50,7 +50,11 @@ fn rc_heuristic_on_a_small_scene() {
     assert_eq!(stats.refusals, 0);
     // Picks and places are planned and executed (the pick-and-place loop
     // works end to end; retrieving this scene's target is not yet reliable).
-    assert!(out.actions_executed >= 2, "{} actions", out.actions_executed);
+    assert!(
+        out.actions_executed >= 2,
+        "{} actions",
+        out.actions_executed
+    );
 }
 
 /// Diagnostic: grasp reports of every perceived object of a sensed scene.

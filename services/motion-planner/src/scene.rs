@@ -653,3 +653,141 @@ fn box_sum(g: &GridSpec, s: &[u32], lo: [u32; 3], hi: [u32; 3]) -> u32 {
         .wrapping_add(s[at(d, b, c)])
         .wrapping_sub(s[at(a, b, c)])
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rummage_msgs::objects::{ObjectModel, PerceivedObject};
+
+    const X: ObjectId = ObjectId(7);
+
+    /// One 4 × 4 × 8 cm box seen from the front (−y) and above, wrapped in
+    /// the mapping's kind of conservative outline: every voxel within
+    /// 2.5 cm of it is "occluded by X".
+    fn scene() -> (PlanningScene, GridSpec) {
+        scene_with(PlannerConfig {
+            static_boxes: vec![],
+            ..Default::default()
+        })
+    }
+
+    fn scene_with(cfg: PlannerConfig) -> (PlanningScene, GridSpec) {
+        let grid = GridSpec::covering([0.6, -0.2, 0.9], [1.0, 0.2, 1.2], 0.01).unwrap();
+        let shape = Shape::Box {
+            size: [0.04, 0.04, 0.08],
+        };
+        let pose = Pose::from_xyz_yaw([0.8, 0.0, 0.94], 0.0);
+        let iso = pose.to_isometry();
+        let (s, local) = shape.grown(0.025).to_parry();
+        let cube = Cuboid::new(Vector3::repeat(0.005));
+        let states: Vec<VoxelState> = (0..grid.len())
+            .map(|i| {
+                let c = grid.center(grid.ijk(i));
+                let cp = Isometry3::translation(c.x, c.y, c.z);
+                if shape.contains_world(&iso, &c) {
+                    VoxelState::Occupied(X)
+                } else if intersection_test(&(iso * local), s.as_ref(), &cp, &cube).unwrap() {
+                    VoxelState::Occluded { direct: X, set: 0 }
+                } else {
+                    VoxelState::Free
+                }
+            })
+            .collect();
+        let map = VoxelMap {
+            version: 1,
+            frame_seq: 1,
+            objects_version: 1,
+            grid,
+            runs: VoxelMap::encode_runs(&states),
+            occluder_sets: vec![vec![X]],
+            volumes: vec![],
+            stacks: vec![],
+            camera_eye: Some([0.8, -0.8, 1.4]),
+        };
+        let library = ModelLibrary {
+            models: vec![ObjectModel {
+                id: ModelId(1),
+                name: "box".into(),
+                shape,
+                color: [200, 0, 0],
+            }],
+        };
+        let objects = PerceivedObjects {
+            version: 1,
+            frame_seq: 1,
+            objects: vec![PerceivedObject {
+                id: X,
+                model: Some(ModelId(1)),
+                pose,
+                confidence: 1.0,
+                visible_fraction: 1.0,
+                status: ObjectStatus::Recognised,
+                points: vec![],
+                last_seen_seq: 1,
+            }],
+            discovered: vec![X],
+        };
+        let scene = PlanningScene::build(&library, &objects, Some(&map), &cfg).unwrap();
+        (scene, grid)
+    }
+
+    fn blocked_at(s: &PlanningScene, p: [f64; 3]) -> bool {
+        let e = 1e-4;
+        s.any_blocked_in(
+            [p[0] - e, p[1] - e, p[2] - e],
+            [p[0] + e, p[1] + e, p[2] + e],
+        )
+    }
+
+    #[test]
+    fn outline_beside_a_visible_face_is_seen_free_and_the_shadow_is_not() {
+        let (s, g) = scene();
+        assert!(s.outline_voxels_cleared() > 0);
+        // Beside the +x face (edge-on to the camera), at mid height: lit.
+        let side = g.center(g.locate(&Point3::new(0.835, 0.0, 0.965)).unwrap());
+        assert!(!blocked_at(&s, side.into()), "{side}");
+        // In front of the front face: lit.
+        let front = g.center(g.locate(&Point3::new(0.8, -0.035, 0.945)).unwrap());
+        assert!(!blocked_at(&s, front.into()), "{front}");
+        // Right behind the back face, below the top: the box's shadow.
+        let back = g.center(g.locate(&Point3::new(0.8, 0.035, 0.925)).unwrap());
+        assert!(blocked_at(&s, back.into()), "{back}");
+        // With the replacement off, the outline stays an obstacle.
+        let (off, _) = scene_with(PlannerConfig {
+            shadow_margin: -1.0,
+            static_boxes: vec![],
+            ..Default::default()
+        });
+        assert_eq!(off.outline_voxels_cleared(), 0);
+        assert!(blocked_at(&off, side.into()));
+    }
+
+    #[test]
+    fn the_own_shadow_shell_is_only_for_a_pick_of_its_object() {
+        let (s, g) = scene();
+        let n = s.shell_voxels(X);
+        assert!(n > 0);
+        assert_eq!(s.shell_voxels(ObjectId(99)), 0);
+        assert!(s.pick_environment(ObjectId(99)).is_none());
+        let pick = s.pick_environment(X).unwrap();
+        assert_eq!(pick.shell.len(), n);
+        assert!(pick.shell.iter().all(|b| b.id == shell_id(X)));
+        // The shadow voxel behind the box is a shell box, not a voxel, in the
+        // pick environment, and still a voxel obstacle in the scene's.
+        let back = g.locate(&Point3::new(0.8, 0.035, 0.925)).unwrap();
+        let c = g.center(back);
+        assert!(pick
+            .shell
+            .iter()
+            .any(|b| (b.pose.translation.vector - c.coords).norm() < 1e-9));
+        let field = |env: &Environment| env.voxels.as_ref().unwrap().blocked()[g.linear(back)];
+        assert!(!field(&pick.voxels) && !field(&pick.full));
+        assert!(field(s.environment()));
+        // Contacts with the shell are the environment's, not an object's.
+        let c = Contact {
+            body: rummage_robot::collision::Body::Link(0),
+            obstacle: Obstacle::Object(shell_id(X)),
+        };
+        assert_eq!(s.attribute(&c), Blocker::Environment);
+    }
+}

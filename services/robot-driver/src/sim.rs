@@ -455,3 +455,35 @@ impl RobotBackend for SimBackend {
         self.retrieved
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_a_vertical_upright_motion_loses_the_support_slab() {
+        let b = rummage_geom::Shape::Box {
+            size: [0.04, 0.04, 0.1],
+        };
+        let tf = Isometry3::translation(0.0, 0.0, 0.05);
+        let a = Isometry3::translation(0.9, 0.0, 0.95);
+        let up = Isometry3::translation(0.9, 0.0, 1.0);
+        let (s, t) = support_trim(b, tf, &a, &up);
+        assert_eq!(
+            s,
+            rummage_geom::Shape::Box {
+                size: [0.04, 0.04, 0.1 - SUPPORT_SLAB]
+            }
+        );
+        // The trimmed box keeps its top: its centre moves up by half the slab.
+        assert!((t.translation.z - (0.05 + SUPPORT_SLAB / 2.0)).abs() < 1e-12);
+        // Sideways, or tilted: whole.
+        let side = Isometry3::translation(0.95, 0.0, 0.95);
+        assert_eq!(support_trim(b, tf, &a, &side).0, b);
+        let tilt = Isometry3::from_parts(
+            a.translation,
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.3),
+        );
+        assert_eq!(support_trim(b, tf, &tilt, &tilt).0, b);
+    }
+}
