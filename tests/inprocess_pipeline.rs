@@ -311,6 +311,21 @@ fn pick_diagnostic() {
         let mut cell = InProcessCell::new(scene, InProcessConfig::default()).unwrap();
         let obs = cell.sense().unwrap();
         let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
+        let states = obs.map.expand().unwrap();
+        let g = obs.map.grid;
+        let unknown: Vec<usize> = (0..states.len())
+            .filter(|&i| states[i] == rummage_msgs::map::VoxelState::Unknown)
+            .collect();
+        let top = unknown
+            .iter()
+            .filter(|&&i| g.ijk(i)[2] + 5 >= g.dims[2])
+            .count();
+        eprintln!(
+            "seed {seed}: {} unknown voxels of {} ({top} in the top 5 layers), grid {:?}",
+            unknown.len(),
+            states.len(),
+            g.dims
+        );
         for o in ps.objects() {
             let req = PlanRequest {
                 request_id: o.id.0 as u64,

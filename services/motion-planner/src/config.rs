@@ -57,6 +57,9 @@ pub struct PlannerConfig {
     /// A place ends with a transit back to the robot's home configuration
     /// (out of the camera's way) when one is found.
     pub home_after_place: bool,
+    /// Further IK solutions (from random seeds) tried for a feasible grasp
+    /// whose lift or transit failed with the first one.
+    pub ik_alternatives: u32,
     /// Pre-place offset above the placement (m). Default 0.08 (paper).
     pub pre_place_offset: f64,
     /// Straight-up lift after the grasp (m). Default 0.12.
@@ -128,6 +131,7 @@ impl Default for PlannerConfig {
             pre_grasp_offset: 0.02,
             approach_standoff: 0.05,
             home_after_place: true,
+            ik_alternatives: 2,
             pre_place_offset: 0.08,
             lift_height: 0.12,
             grasp_depth: 0.02,

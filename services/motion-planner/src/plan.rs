@@ -27,7 +27,7 @@ use crate::shortcut::shortcut;
 use crate::timing::time_parameterize;
 use crate::verify::{verify_motion, HeldSpec, PlannedMotion, SegmentMode};
 use nalgebra::{Isometry3, Translation3, Vector3};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rummage_geom::Pose;
 use rummage_msgs::motion::{
@@ -548,14 +548,19 @@ impl<'a> Ctx<'a> {
 
     /// IK and quick checks of one grasp.
     fn eval_grasp(&mut self, obj: &SceneObject, g: &Grasp) -> GraspEval {
+        let start = self.req.start.clone();
+        self.eval_grasp_from(obj, g, &start)
+    }
+
+    /// [`Ctx::eval_grasp`] with the grasp's IK seeded from `seed`.
+    fn eval_grasp_from(&mut self, obj: &SceneObject, g: &Grasp, seed: &[f64]) -> GraspEval {
         self.stats.grasps_evaluated += 1;
         self.open = Some(finger_opening_for_width(g.width));
         let mut ev = GraspEval {
             open: self.open,
             ..Default::default()
         };
-        let start = self.req.start.clone();
-        let Some(qg) = self.solve(IkTarget::pose(g.grasp), &start) else {
+        let Some(qg) = self.solve(IkTarget::pose(g.grasp), seed) else {
             return ev;
         };
         let a = g.grasp.rotation * Vector3::z();
@@ -824,6 +829,41 @@ impl<'a> Ctx<'a> {
                         return Ok((m, t2o, report));
                     }
                     Err(e) => last_failure = e,
+                }
+                // Other arm postures for the same grasp: IK from random
+                // seeds, kept when they differ from the first solution.
+                for _ in 0..self.p.cfg.ik_alternatives {
+                    if Instant::now() >= self.deadline {
+                        break;
+                    }
+                    let m = self.model();
+                    let seed: Vec<f64> = (0..m.dof())
+                        .map(|i| {
+                            let (lo, hi) = (m.lower_limits()[i], m.upper_limits()[i]);
+                            lo + (hi - lo) * self.rng.random::<f64>()
+                        })
+                        .collect();
+                    let alt = self.eval_grasp_from(&obj, g, &seed);
+                    let differs = match (&alt.q_grasp, &ev.q_grasp) {
+                        (Some(a), Some(b)) => a.iter().zip(b).any(|(x, y)| (x - y).abs() > 0.3),
+                        _ => false,
+                    };
+                    if !(alt.feasible() && differs) {
+                        continue;
+                    }
+                    self.open = alt.open;
+                    match self.complete_pick(&obj, g, &alt) {
+                        Ok((m, t2o)) => {
+                            evals.push(ev);
+                            let report = if self.p.cfg.report_on_pick {
+                                Some(self.report(&obj, &grasps, &mut evals))
+                            } else {
+                                None
+                            };
+                            return Ok((m, t2o, report));
+                        }
+                        Err(e) => last_failure = e,
+                    }
                 }
             }
             evals.push(ev);
