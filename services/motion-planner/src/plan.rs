@@ -552,6 +552,37 @@ impl<'a> Ctx<'a> {
         self.eval_grasp_from(obj, g, &start)
     }
 
+    /// Another arm posture for the feasible grasp `g` (first evaluated as
+    /// `first`): IK from random seeds, up to `ik_alternatives` tries counted
+    /// in `tries`, kept when feasible and different from the first solution.
+    fn alternative(
+        &mut self,
+        obj: &SceneObject,
+        g: &Grasp,
+        first: &GraspEval,
+        tries: &mut u32,
+    ) -> Option<GraspEval> {
+        while *tries < self.p.cfg.ik_alternatives && Instant::now() < self.deadline {
+            *tries += 1;
+            let m = self.model();
+            let seed: Vec<f64> = (0..m.dof())
+                .map(|i| {
+                    let (lo, hi) = (m.lower_limits()[i], m.upper_limits()[i]);
+                    lo + (hi - lo) * self.rng.random::<f64>()
+                })
+                .collect();
+            let alt = self.eval_grasp_from(obj, g, &seed);
+            let differs = match (&alt.q_grasp, &first.q_grasp) {
+                (Some(a), Some(b)) => a.iter().zip(b).any(|(x, y)| (x - y).abs() > 0.3),
+                _ => false,
+            };
+            if alt.feasible() && differs {
+                return Some(alt);
+            }
+        }
+        None
+    }
+
     /// [`Ctx::eval_grasp`] with the grasp's IK seeded from `seed`.
     fn eval_grasp_from(&mut self, obj: &SceneObject, g: &Grasp, seed: &[f64]) -> GraspEval {
         self.stats.grasps_evaluated += 1;
@@ -817,42 +848,12 @@ impl<'a> Ctx<'a> {
         for g in &grasps {
             let ev = self.eval_grasp(&obj, g);
             if ev.feasible() {
-                self.open = ev.open;
-                match self.complete_pick(&obj, g, &ev) {
-                    Ok((m, t2o)) => {
-                        evals.push(ev);
-                        let report = if self.p.cfg.report_on_pick {
-                            Some(self.report(&obj, &grasps, &mut evals))
-                        } else {
-                            None
-                        };
-                        return Ok((m, t2o, report));
-                    }
-                    Err(e) => last_failure = e,
-                }
-                // Other arm postures for the same grasp: IK from random
-                // seeds, kept when they differ from the first solution.
-                for _ in 0..self.p.cfg.ik_alternatives {
-                    if Instant::now() >= self.deadline {
-                        break;
-                    }
-                    let m = self.model();
-                    let seed: Vec<f64> = (0..m.dof())
-                        .map(|i| {
-                            let (lo, hi) = (m.lower_limits()[i], m.upper_limits()[i]);
-                            lo + (hi - lo) * self.rng.random::<f64>()
-                        })
-                        .collect();
-                    let alt = self.eval_grasp_from(&obj, g, &seed);
-                    let differs = match (&alt.q_grasp, &ev.q_grasp) {
-                        (Some(a), Some(b)) => a.iter().zip(b).any(|(x, y)| (x - y).abs() > 0.3),
-                        _ => false,
-                    };
-                    if !(alt.feasible() && differs) {
-                        continue;
-                    }
-                    self.open = alt.open;
-                    match self.complete_pick(&obj, g, &alt) {
+                let mut tries = 0;
+                let mut alt: Option<GraspEval> = None;
+                loop {
+                    let cand = alt.as_ref().unwrap_or(&ev);
+                    self.open = cand.open;
+                    match self.complete_pick(&obj, g, cand) {
                         Ok((m, t2o)) => {
                             evals.push(ev);
                             let report = if self.p.cfg.report_on_pick {
@@ -863,6 +864,10 @@ impl<'a> Ctx<'a> {
                             return Ok((m, t2o, report));
                         }
                         Err(e) => last_failure = e,
+                    }
+                    alt = self.alternative(&obj, g, &ev, &mut tries);
+                    if alt.is_none() {
+                        break;
                     }
                 }
             }

@@ -307,11 +307,6 @@ impl PlanningScene {
         if !eye.coords.iter().all(|v| v.is_finite()) {
             return;
         }
-        let sole: Vec<Option<ObjectId>> = map
-            .occluder_sets
-            .iter()
-            .map(|s| (s.len() == 1).then(|| s[0]))
-            .collect();
         let r = g.resolution;
         const N: usize = 4;
         for o in &self.objects {
@@ -324,34 +319,20 @@ impl PlanningScene {
             else {
                 continue;
             };
-            for k in lo[2]..hi[2] {
-                for j in lo[1]..hi[1] {
-                    for i in lo[0]..hi[0] {
-                        let idx = g.linear([i, j, k]);
-                        if !blocked[idx] {
-                            continue;
-                        }
-                        let VoxelState::Occluded { set, .. } = states[idx] else {
-                            continue;
-                        };
-                        if sole.get(set as usize).copied().flatten() != Some(o.id) {
-                            continue;
-                        }
-                        let c = g.center([i, j, k]);
-                        let lit = (0..N * N * N).all(|n| {
-                            let f = |d: usize| (d as f64 / (N - 1) as f64 - 0.5) * r;
-                            let p = c + Vector3::new(f(n % N), f(n / N % N), f(n / (N * N)));
-                            if s.contains_point(&sp, &p) {
-                                return true;
-                            }
-                            let ray = Ray::new(eye, p - eye);
-                            s.cast_ray(&sp, &ray, 1.0, true).is_none()
-                        });
-                        if lit {
-                            blocked[idx] = false;
-                            self.outline_cleared += 1;
-                        }
+            for idx in hidden_by_alone(map, states, blocked, o.id, lo, hi) {
+                let c = g.center(g.ijk(idx));
+                let lit = (0..N * N * N).all(|n| {
+                    let f = |d: usize| (d as f64 / (N - 1) as f64 - 0.5) * r;
+                    let p = c + Vector3::new(f(n % N), f(n / N % N), f(n / (N * N)));
+                    if s.contains_point(&sp, &p) {
+                        return true;
                     }
+                    let ray = Ray::new(eye, p - eye);
+                    s.cast_ray(&sp, &ray, 1.0, true).is_none()
+                });
+                if lit {
+                    blocked[idx] = false;
+                    self.outline_cleared += 1;
                 }
             }
         }
@@ -371,28 +352,14 @@ impl PlanningScene {
             let Some((lo, hi)) = g.index_range(aabb.mins.into(), aabb.maxs.into()) else {
                 continue;
             };
-            let mut cells = Vec::new();
-            for k in lo[2]..hi[2] {
-                for j in lo[1]..hi[1] {
-                    for i in lo[0]..hi[0] {
-                        let idx = g.linear([i, j, k]);
-                        if !blocked[idx] {
-                            continue;
-                        }
-                        let VoxelState::Occluded { set, .. } = states[idx] else {
-                            continue;
-                        };
-                        if map.occluder_sets.get(set as usize).map(Vec::as_slice) != Some(&[o.id]) {
-                            continue;
-                        }
-                        let c = g.center([i, j, k]);
-                        let cp = Isometry3::translation(c.x, c.y, c.z);
-                        if intersection_test(&sp, s.as_ref(), &cp, &cube).unwrap_or(false) {
-                            cells.push(idx);
-                        }
-                    }
-                }
-            }
+            let cells: Vec<usize> = hidden_by_alone(map, states, blocked, o.id, lo, hi)
+                .into_iter()
+                .filter(|&idx| {
+                    let c = g.center(g.ijk(idx));
+                    let cp = Isometry3::translation(c.x, c.y, c.z);
+                    intersection_test(&sp, s.as_ref(), &cp, &cube).unwrap_or(false)
+                })
+                .collect();
             if !cells.is_empty() {
                 shells.push((o.id, cells));
             }
@@ -613,6 +580,36 @@ impl PlanningScene {
     pub fn object_pose(&self, id: ObjectId) -> Option<Pose> {
         self.object(id).map(|o| Pose::from_isometry(&o.pose))
     }
+}
+
+/// Blocked voxels in the index box `[lo, hi)` hidden by object `id` alone
+/// (occluded, with occluder set `{id}`).
+fn hidden_by_alone(
+    map: &VoxelMap,
+    states: &[VoxelState],
+    blocked: &[bool],
+    id: ObjectId,
+    lo: [u32; 3],
+    hi: [u32; 3],
+) -> Vec<usize> {
+    let g = &map.grid;
+    let mut out = Vec::new();
+    for k in lo[2]..hi[2] {
+        for j in lo[1]..hi[1] {
+            for i in lo[0]..hi[0] {
+                let idx = g.linear([i, j, k]);
+                if !blocked[idx] {
+                    continue;
+                }
+                if let VoxelState::Occluded { set, .. } = states[idx] {
+                    if map.occluder_sets.get(set as usize).map(Vec::as_slice) == Some(&[id]) {
+                        out.push(idx);
+                    }
+                }
+            }
+        }
+    }
+    out
 }
 
 fn summed_volume(g: &GridSpec, blocked: &[bool]) -> Vec<u32> {
