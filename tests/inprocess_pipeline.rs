@@ -39,6 +39,33 @@ fn run(
     (out, cell.stats())
 }
 
+/// Diagnostics' scene choice: `DIAG_SEEDS` (comma-separated) and
+/// `DIAG_OBJECTS`, with defaults.
+fn diag_scenes(seeds: u64, objects: usize) -> (Vec<u64>, usize) {
+    let seeds = std::env::var("DIAG_SEEDS")
+        .ok()
+        .map(|s| s.split(',').map(|x| x.parse().unwrap()).collect())
+        .unwrap_or(vec![seeds]);
+    let objects = std::env::var("DIAG_OBJECTS")
+        .ok()
+        .map_or(objects, |s| s.parse().unwrap());
+    (seeds, objects)
+}
+
+/// A generated scene in an in-process cell, sensed once.
+fn sensed(objects: usize, seed: u64) -> (InProcessCell, rummage_task_planner::cell::Observation) {
+    use rummage_task_planner::cell::Cell;
+    let scene = generate(&GenerateOptions {
+        objects,
+        seed,
+        ..Default::default()
+    })
+    .unwrap();
+    let mut cell = InProcessCell::new(scene, InProcessConfig::default()).unwrap();
+    let obs = cell.sense().unwrap();
+    (cell, obs)
+}
+
 #[test]
 fn rc_heuristic_on_a_small_scene() {
     let (out, stats) = run(6, 1, Algorithm::RcHeuristic);
@@ -115,27 +142,13 @@ fn grasp_contact_diagnostic() {
     use rummage_robot::environment::{EnvObject, Environment};
     use rummage_robot::sda10f::finger_opening_for_width;
     use rummage_robot::{IkConfig, IkTarget};
-    use rummage_task_planner::cell::Cell;
     let cm = rummage_motion_planner::default_collision_model();
     let m = cm.model();
     let mcfg = rummage::inprocess::default_motion_config();
     let geo = GraspGeometry::from_config(&mcfg);
-    let seeds: Vec<u64> = std::env::var("DIAG_SEEDS")
-        .ok()
-        .map(|s| s.split(',').map(|x| x.parse().unwrap()).collect())
-        .unwrap_or(vec![0]);
-    let objects: usize = std::env::var("DIAG_OBJECTS")
-        .ok()
-        .map_or(8, |s| s.parse().unwrap());
+    let (seeds, objects) = diag_scenes(0, 8);
     for seed in seeds {
-        let scene = generate(&GenerateOptions {
-            objects,
-            seed,
-            ..Default::default()
-        })
-        .unwrap();
-        let mut cell = InProcessCell::new(scene, InProcessConfig::default()).unwrap();
-        let obs = cell.sense().unwrap();
+        let (cell, obs) = sensed(objects, seed);
         let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
         let env = ps.environment();
         let mut truth = Environment::new();
@@ -287,29 +300,15 @@ fn grasp_contact_diagnostic() {
 fn pick_diagnostic() {
     use rummage_motion_planner::{Planner, PlanningScene};
     use rummage_msgs::motion::{PlanGoal, PlanOutcome, PlanRequest, PlanResolution};
-    use rummage_task_planner::cell::Cell;
     let _ = tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
         .with_writer(std::io::stderr)
         .try_init();
-    let objects: usize = std::env::var("DIAG_OBJECTS")
-        .ok()
-        .map_or(6, |s| s.parse().unwrap());
-    let seeds: Vec<u64> = std::env::var("DIAG_SEEDS")
-        .ok()
-        .map(|s| s.split(',').map(|x| x.parse().unwrap()).collect())
-        .unwrap_or(vec![1]);
+    let (seeds, objects) = diag_scenes(1, 6);
     let mcfg = rummage::inprocess::default_motion_config();
     let planner = Planner::new(mcfg.clone());
     for seed in seeds {
-        let scene = generate(&GenerateOptions {
-            objects,
-            seed,
-            ..Default::default()
-        })
-        .unwrap();
-        let mut cell = InProcessCell::new(scene, InProcessConfig::default()).unwrap();
-        let obs = cell.sense().unwrap();
+        let (_cell, obs) = sensed(objects, seed);
         let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
         let states = obs.map.expand().unwrap();
         let g = obs.map.grid;

@@ -260,21 +260,16 @@ impl PlanningScene {
             };
             let (s, local) = o.shape.to_parry();
             let sp = o.pose * local;
-            for k in lo[2]..hi[2] {
-                for j in lo[1]..hi[1] {
-                    for i in lo[0]..hi[0] {
-                        let idx = g.linear([i, j, k]);
-                        if !blocked[idx] {
-                            continue;
-                        }
-                        let c = g.center([i, j, k]);
-                        let cp = Isometry3::translation(c.x, c.y, c.z);
-                        if intersection_test(&sp, s.as_ref(), &cp, &cube).unwrap_or(false) {
-                            blocked[idx] = false;
-                            owner[idx] = None;
-                        }
-                    }
-                }
+            let rim: Vec<usize> = blocked_in(&g, &blocked, lo, hi)
+                .filter(|&idx| {
+                    let c = g.center(g.ijk(idx));
+                    let cp = Isometry3::translation(c.x, c.y, c.z);
+                    intersection_test(&sp, s.as_ref(), &cp, &cube).unwrap_or(false)
+                })
+                .collect();
+            for idx in rim {
+                blocked[idx] = false;
+                owner[idx] = None;
             }
         }
         if let (Some(eye), true) = (map.camera_eye, self.shadow_margin >= 0.0) {
@@ -553,27 +548,21 @@ impl PlanningScene {
             return None;
         }
         let cube = Cuboid::new(Vector3::repeat(g.resolution * 0.5));
-        for k in lo[2]..hi[2] {
-            for j in lo[1]..hi[1] {
-                for i in lo[0]..hi[0] {
-                    if !self.blocked[g.linear([i, j, k])] {
-                        continue;
-                    }
-                    let c = g.center([i, j, k]);
-                    if intersection_test(
-                        &sp,
-                        s.as_ref(),
-                        &Isometry3::translation(c.x, c.y, c.z),
-                        &cube,
-                    )
-                    .unwrap_or(true)
-                    {
-                        return Some(format!("unseen or occupied voxel [{i}, {j}, {k}]"));
-                    }
-                }
-            }
-        }
-        None
+        blocked_in(g, &self.blocked, lo, hi)
+            .find(|&idx| {
+                let c = g.center(g.ijk(idx));
+                intersection_test(
+                    &sp,
+                    s.as_ref(),
+                    &Isometry3::translation(c.x, c.y, c.z),
+                    &cube,
+                )
+                .unwrap_or(true)
+            })
+            .map(|idx| {
+                let [i, j, k] = g.ijk(idx);
+                format!("unseen or occupied voxel [{i}, {j}, {k}]")
+            })
     }
 
     /// The pose message of a recognised object.
@@ -592,24 +581,27 @@ fn hidden_by_alone(
     lo: [u32; 3],
     hi: [u32; 3],
 ) -> Vec<usize> {
-    let g = &map.grid;
-    let mut out = Vec::new();
-    for k in lo[2]..hi[2] {
-        for j in lo[1]..hi[1] {
-            for i in lo[0]..hi[0] {
-                let idx = g.linear([i, j, k]);
-                if !blocked[idx] {
-                    continue;
-                }
-                if let VoxelState::Occluded { set, .. } = states[idx] {
-                    if map.occluder_sets.get(set as usize).map(Vec::as_slice) == Some(&[id]) {
-                        out.push(idx);
-                    }
-                }
+    blocked_in(&map.grid, blocked, lo, hi)
+        .filter(|&idx| match states[idx] {
+            VoxelState::Occluded { set, .. } => {
+                map.occluder_sets.get(set as usize).map(Vec::as_slice) == Some(&[id])
             }
-        }
-    }
-    out
+            _ => false,
+        })
+        .collect()
+}
+
+/// Linear indices of the blocked voxels in the index box `[lo, hi)`.
+fn blocked_in<'a>(
+    g: &'a GridSpec,
+    blocked: &'a [bool],
+    lo: [u32; 3],
+    hi: [u32; 3],
+) -> impl Iterator<Item = usize> + 'a {
+    (lo[2]..hi[2])
+        .flat_map(move |k| (lo[1]..hi[1]).flat_map(move |j| (lo[0]..hi[0]).map(move |i| [i, j, k])))
+        .map(|ijk| g.linear(ijk))
+        .filter(|&idx| blocked[idx])
 }
 
 fn summed_volume(g: &GridSpec, blocked: &[bool]) -> Vec<u32> {
