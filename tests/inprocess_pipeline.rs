@@ -353,3 +353,67 @@ fn pick_diagnostic() {
         }
     }
 }
+
+/// Diagnostic: pick every object of a sensed scene, then carry it out of
+/// view from the lift's end (RUST_LOG=rummage_motion_planner=trace shows
+/// why a transit fails).
+#[test]
+#[ignore]
+fn carry_diagnostic() {
+    use rummage_motion_planner::{Planner, PlanningScene};
+    use rummage_msgs::motion::{HeldObject, PlanGoal, PlanOutcome, PlanRequest, PlanResolution};
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .try_init();
+    let (seeds, objects) = diag_scenes(1, 6);
+    let mcfg = rummage::inprocess::default_motion_config();
+    let planner = Planner::new(mcfg.clone());
+    for seed in seeds {
+        let (_cell, obs) = sensed(objects, seed);
+        let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
+        for o in ps.objects() {
+            let req = |start: Vec<f64>, held, goal| PlanRequest {
+                request_id: o.id.0 as u64,
+                map_version: obs.map.version,
+                objects_version: obs.objects.version,
+                start,
+                held,
+                goal,
+                resolution: PlanResolution::default(),
+                seed: 1,
+                budget_ms: 14_000,
+            };
+            let pick = planner.plan(
+                &ps,
+                &req(
+                    obs.joints.positions.clone(),
+                    None,
+                    PlanGoal::Pick { object: o.id },
+                ),
+            );
+            let PlanOutcome::Planned(p) = pick else {
+                eprintln!("seed {seed} {}: no pick", o.id);
+                continue;
+            };
+            let lift = p.trajectory.points.last().unwrap().positions.clone();
+            let held = HeldObject {
+                object: o.id,
+                tool_to_object: p.grasp.unwrap(),
+                shape: None,
+            };
+            let (out, st) = planner.plan_with_stats(
+                &ps,
+                &req(lift, Some(held), PlanGoal::MoveOutOfView { object: o.id }),
+            );
+            let what = match out {
+                PlanOutcome::Planned(_) => "planned".to_string(),
+                PlanOutcome::Failed(f) => format!("failed {f:?}"),
+            };
+            eprintln!(
+                "seed {seed} carry {} out of view: {what}; {:.2} s, {} rrt iterations",
+                o.id, st.total_s, st.rrt_iterations
+            );
+        }
+    }
+}

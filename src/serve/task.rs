@@ -35,6 +35,9 @@ pub struct TaskService {
     pub plan_timeout_s: f64,
     /// Timeout of sensing: capture → map (s).
     pub sense_timeout_s: f64,
+    /// When the map of the awaited frame has not arrived after this long,
+    /// capture a new frame and wait for that one instead (s).
+    pub recapture_s: f64,
     /// Extra timeout of an execute request beyond the trajectory's duration (s).
     pub execute_timeout_s: f64,
     /// Algorithm 1 settings.
@@ -47,6 +50,7 @@ impl Default for TaskService {
             camera: rummage_msgs::keys::DEFAULT_CAMERA.into(),
             plan_timeout_s: 30.0,
             sense_timeout_s: 30.0,
+            recapture_s: 3.0,
             execute_timeout_s: 60.0,
             planner: PlannerConfig::default(),
         }
@@ -129,37 +133,42 @@ impl ZenohCell {
     pub fn pool(&self) -> &WorkerPool {
         &self.pool
     }
+
+    /// Asks the camera for a frame; returns its sequence number.
+    fn capture(&mut self) -> Result<u64, CellError> {
+        let key = self
+            .bus
+            .keys()
+            .capture(&self.camera)
+            .map_err(|e| CellError::Sense(e.to_string()))?;
+        let req = CaptureRequest {
+            camera: self.camera.clone(),
+            with_segmentation: true,
+        };
+        let frame: RgbdFrame = self
+            .rt
+            .block_on(self.bus.query(&key, &req, Duration::from_secs(10)))
+            .map_err(|e| CellError::Sense(format!("capture: {e}")))?;
+        self.last_frame = Some((
+            frame.seq,
+            CameraModel {
+                intrinsics: frame.intrinsics,
+                pose: frame.camera_pose,
+            },
+        ));
+        Ok(frame.seq)
+    }
 }
 
 impl Cell for ZenohCell {
     fn sense(&mut self) -> Result<Observation, CellError> {
-        let keys = self.bus.keys().clone();
         // A fresh frame: the one the driver published after the last action, or a capture.
-        let seq = match self.pending_seq.take() {
+        let mut seq = match self.pending_seq.take() {
             Some(s) => s,
-            None => {
-                let key = keys
-                    .capture(&self.camera)
-                    .map_err(|e| CellError::Sense(e.to_string()))?;
-                let req = CaptureRequest {
-                    camera: self.camera.clone(),
-                    with_segmentation: true,
-                };
-                let frame: RgbdFrame = self
-                    .rt
-                    .block_on(self.bus.query(&key, &req, Duration::from_secs(10)))
-                    .map_err(|e| CellError::Sense(format!("capture: {e}")))?;
-                self.last_frame = Some((
-                    frame.seq,
-                    CameraModel {
-                        intrinsics: frame.intrinsics,
-                        pose: frame.camera_pose,
-                    },
-                ));
-                frame.seq
-            }
+            None => self.capture()?,
         };
         let deadline = Instant::now() + Duration::from_secs_f64(self.cfg.sense_timeout_s);
+        let mut recapture = Instant::now() + Duration::from_secs_f64(self.cfg.recapture_s);
         loop {
             {
                 let g = self.latest.lock().unwrap_or_else(|e| e.into_inner());
@@ -189,6 +198,13 @@ impl Cell for ZenohCell {
                     "no map for frame {seq} within {} s",
                     self.cfg.sense_timeout_s
                 )));
+            }
+            if Instant::now() > recapture {
+                // The frame or its map was lost (a service that was still
+                // starting, a restarted worker): ask for a new one.
+                tracing::info!(seq, "no map for the awaited frame yet: capturing a new one");
+                seq = self.capture()?;
+                recapture = Instant::now() + Duration::from_secs_f64(self.cfg.recapture_s);
             }
             std::thread::sleep(Duration::from_millis(5));
         }

@@ -60,6 +60,15 @@ pub struct PlannerConfig {
     /// Further IK solutions (from random seeds) tried for a feasible grasp
     /// whose lift or transit failed with the first one.
     pub ik_alternatives: u32,
+    /// Further IK solutions (random seeds) tried for a grasp whose first
+    /// arm posture collides (with itself, the table or the clutter).
+    /// Default 3.
+    pub ik_retries: u32,
+    /// Blocked voxels within this distance of the robot's body (and the
+    /// held object) at a request's start are cleared for that request:
+    /// the robot occupies that space, so nothing else is there. Default
+    /// 0.01 m.
+    pub robot_space_margin: f64,
     /// Pre-place offset above the placement (m). Default 0.08 (paper).
     pub pre_place_offset: f64,
     /// Straight-up lift after the grasp (m). Default 0.12.
@@ -132,6 +141,8 @@ impl Default for PlannerConfig {
             approach_standoff: 0.05,
             home_after_place: true,
             ik_alternatives: 2,
+            ik_retries: 3,
+            robot_space_margin: 0.01,
             pre_place_offset: 0.08,
             lift_height: 0.12,
             grasp_depth: 0.02,

@@ -160,6 +160,8 @@ impl Planner {
         } else {
             req.budget_ms
         };
+        let cleared = self.without_robot_space(scene, req);
+        let scene = cleared.as_ref().unwrap_or(scene);
         // A plan that picks an object may let the fingers into its
         // own-shadow shell (see the scene's module docs).
         let picked = match req.goal {
@@ -196,6 +198,54 @@ impl Planner {
             Err(f) => PlanOutcome::Failed(f),
         };
         (outcome, ctx.stats)
+    }
+}
+
+impl Planner {
+    /// The scene without the blocked voxels the robot (and the held
+    /// object) occupies at the request's start, grown by
+    /// [`PlannerConfig::robot_space_margin`], when there are any; see
+    /// [`PlanningScene::without_space_of`].
+    fn without_robot_space(
+        &self,
+        scene: &PlanningScene,
+        req: &PlanRequest,
+    ) -> Option<PlanningScene> {
+        let m = self.cm.model();
+        let vox = scene.voxel_environment()?;
+        if req.start.len() != m.dof() || req.start.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        let held = req.held.as_ref().and_then(|h| {
+            let shape = scene.object(h.object).map(|o| o.shape).or(h.shape)?;
+            (h.tool_to_object.is_valid() && shape.validate().is_ok()).then(|| HeldSpec {
+                id: h.object,
+                shape,
+                tool_to_object: h.tool_to_object.to_isometry(),
+            })
+        });
+        let view = self.cm.with_opening(
+            held.as_ref()
+                .map(|h| finger_opening_for(&h.shape, &h.tool_to_object)),
+        );
+        let opts = CheckOptions {
+            held: held.as_ref().map(|h| h.full()),
+            ..Default::default()
+        };
+        if view.exact_check_config(vox, &req.start, &opts).is_free() {
+            return None;
+        }
+        let mut shapes = view.world_shapes(&req.start);
+        if let Some(h) = &held {
+            let (s, local) = h.shape.to_parry();
+            shapes.push((s, m.tool_pose(&req.start) * h.tool_to_object * local));
+        }
+        let (out, n) = scene.without_space_of(&shapes, self.cfg.robot_space_margin)?;
+        tracing::debug!(
+            voxels = n,
+            "blocked voxels inside the robot at the start cleared"
+        );
+        Some(out)
     }
 }
 
@@ -549,7 +599,34 @@ impl<'a> Ctx<'a> {
     /// IK and quick checks of one grasp.
     fn eval_grasp(&mut self, obj: &SceneObject, g: &Grasp) -> GraspEval {
         let start = self.req.start.clone();
-        self.eval_grasp_from(obj, g, &start)
+        let first = self.eval_grasp_from(obj, g, &start);
+        if first.feasible() || !first.with_ik() {
+            return first;
+        }
+        // The first posture collides (an elbow in the table or the
+        // torso): other IK branches, from seeds of the request's stream.
+        for _ in 0..self.p.cfg.ik_retries {
+            if Instant::now() >= self.deadline {
+                break;
+            }
+            let seed = self.random_config();
+            let alt = self.eval_grasp_from(obj, g, &seed);
+            if alt.feasible() {
+                return alt;
+            }
+        }
+        first
+    }
+
+    /// A configuration drawn uniformly within the joint limits.
+    fn random_config(&mut self) -> Vec<f64> {
+        let m = self.model();
+        (0..m.dof())
+            .map(|i| {
+                let (lo, hi) = (m.lower_limits()[i], m.upper_limits()[i]);
+                lo + (hi - lo) * self.rng.random::<f64>()
+            })
+            .collect()
     }
 
     /// Another arm posture for the feasible grasp `g` (first evaluated as
@@ -564,13 +641,7 @@ impl<'a> Ctx<'a> {
     ) -> Option<GraspEval> {
         while *tries < self.p.cfg.ik_alternatives && Instant::now() < self.deadline {
             *tries += 1;
-            let m = self.model();
-            let seed: Vec<f64> = (0..m.dof())
-                .map(|i| {
-                    let (lo, hi) = (m.lower_limits()[i], m.upper_limits()[i]);
-                    lo + (hi - lo) * self.rng.random::<f64>()
-                })
-                .collect();
+            let seed = self.random_config();
             let alt = self.eval_grasp_from(obj, g, &seed);
             let differs = match (&alt.q_grasp, &first.q_grasp) {
                 (Some(a), Some(b)) => a.iter().zip(b).any(|(x, y)| (x - y).abs() > 0.3),
@@ -646,7 +717,7 @@ impl<'a> Ctx<'a> {
         let (shape, pose) = extruded(&obj.shape, &obj.pose, height);
         if let Some(why) = self
             .scene
-            .volume_blocked(&shape, &pose, cfg.support_clearance, obj.id)
+            .lift_blocked(&shape, &pose, cfg.support_clearance, obj.id)
         {
             tracing::trace!("lift of {}: swept volume meets {why}", obj.id);
             return false;
@@ -970,6 +1041,19 @@ impl<'a> Ctx<'a> {
             if blockers.is_empty() {
                 rep.blocked_by_environment += 1;
             }
+            if tracing::enabled!(tracing::Level::TRACE) {
+                let e1 = self.view().exact_check_config(env, qg, &grasp_all);
+                let e2 = self.view().exact_check_config(env, &app[0], &all);
+                tracing::trace!(
+                    "grasp of {} infeasible (free: grasp {}, pre {}, approach {}); exact contacts at grasp: {}; at the stand-off: {}",
+                    obj.id,
+                    ev.grasp_free,
+                    ev.pre_free,
+                    ev.approach_free,
+                    e1.describe(self.model()).join("; "),
+                    e2.describe(self.model()).join("; ")
+                );
+            }
             for b in blockers {
                 *counts.entry(b).or_default() += 1;
             }
@@ -1019,7 +1103,17 @@ impl<'a> Ctx<'a> {
                 ..opts.clone()
             };
             let r = self.view().exact_check_motion(env, start, goal, &o);
-            tracing::trace!("transit: direct motion blocked: {r:?}");
+            let f = self.view().check_motion(env, start, goal, &o);
+            tracing::trace!("transit: direct motion blocked: exact {r:?}; fast {f:?}");
+            if let rummage_robot::collision::MotionCheck::Collision { q, .. } = &f {
+                let all = CheckOptions {
+                    all_contacts: true,
+                    ..opts.clone()
+                };
+                let fa = self.view().check_config(env, q, &all);
+                let ea = self.view().exact_check_config(env, q, &all);
+                tracing::trace!("transit: at the fast contact: fast {fa:?}; exact {ea:?}");
+            }
         }
         // Straight vertical tool lines up from the goal and the start (free
         // space above the clutter), joined by a joint motion.

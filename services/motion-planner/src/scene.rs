@@ -278,15 +278,68 @@ impl PlanningScene {
         if self.own_shadow_reach >= 0.0 {
             self.collect_shells(map, &states, &blocked);
         }
+        self.owner = owner;
+        self.grid = Some(g);
+        self.set_blocked(blocked);
+        Ok(())
+    }
+
+    /// Replaces the blocked voxels (and their distance field and sums).
+    fn set_blocked(&mut self, blocked: Vec<bool>) {
+        let Some(g) = self.grid else {
+            return;
+        };
         self.blocked_sum = summed_volume(&g, &blocked);
         let mut vox_env = Environment::new();
         vox_env.set_voxels(g, blocked.clone());
         self.env.voxels = vox_env.voxels.clone();
         self.env_voxels = Some(vox_env);
+        for (_, cells) in &mut self.shells {
+            cells.retain(|&i| blocked[i]);
+        }
+        self.shells.retain(|(_, c)| !c.is_empty());
         self.blocked = blocked;
-        self.owner = owner;
-        self.grid = Some(g);
-        Ok(())
+    }
+
+    /// This scene without the blocked voxels that meet `shapes` (world
+    /// poses) grown by `grow`, or `None` when none do. For the robot's own
+    /// body at a request's start: the space the robot occupies holds
+    /// nothing else, whatever the map says about it (a frame taken with the
+    /// arm in view, a gripper pixel mislabelled).
+    pub fn without_space_of(
+        &self,
+        shapes: &[(parry3d_f64::shape::SharedShape, Isometry3<f64>)],
+        grow: f64,
+    ) -> Option<(PlanningScene, usize)> {
+        let g = self.grid?;
+        let cube = Cuboid::new(Vector3::repeat(g.resolution * 0.5 + grow.max(0.0)));
+        let mut blocked = self.blocked.clone();
+        let mut cleared = 0;
+        for (s, p) in shapes {
+            let aabb = s.compute_aabb(p);
+            let pad = Vector3::repeat(grow.max(0.0));
+            let Some((lo, hi)) = g.index_range((aabb.mins - pad).into(), (aabb.maxs + pad).into())
+            else {
+                continue;
+            };
+            let cells: Vec<usize> = blocked_in(&g, &blocked, lo, hi)
+                .filter(|&idx| {
+                    let c = g.center(g.ijk(idx));
+                    let cp = Isometry3::translation(c.x, c.y, c.z);
+                    intersection_test(p, s.as_ref(), &cp, &cube).unwrap_or(true)
+                })
+                .collect();
+            for idx in cells {
+                blocked[idx] = false;
+                cleared += 1;
+            }
+        }
+        if cleared == 0 {
+            return None;
+        }
+        let mut out = self.clone();
+        out.set_blocked(blocked);
+        Some((out, cleared))
     }
 
     /// Unblocks the outline voxels of recognised objects (module docs).
@@ -347,7 +400,7 @@ impl PlanningScene {
             let Some((lo, hi)) = g.index_range(aabb.mins.into(), aabb.maxs.into()) else {
                 continue;
             };
-            let cells: Vec<usize> = hidden_by_alone(map, states, blocked, o.id, lo, hi)
+            let mut cells: Vec<usize> = hidden_by_alone(map, states, blocked, o.id, lo, hi)
                 .into_iter()
                 .filter(|&idx| {
                     let c = g.center(g.ijk(idx));
@@ -355,6 +408,7 @@ impl PlanningScene {
                     intersection_test(&sp, s.as_ref(), &cp, &cube).unwrap_or(false)
                 })
                 .collect();
+            cells.sort_unstable();
             if !cells.is_empty() {
                 shells.push((o.id, cells));
             }
@@ -522,6 +576,41 @@ impl PlanningScene {
         clearance: f64,
         ignore: ObjectId,
     ) -> Option<String> {
+        self.volume_blocked_except(shape, pose, clearance, ignore, &[])
+    }
+
+    /// [`PlanningScene::volume_blocked`] for the straight lift of the
+    /// recognised object `id` (`shape` at `pose`: its column swept up):
+    /// `id`'s own-shadow shell does not count. Whatever lies in the column
+    /// above an object rests on it and is in the camera's view of its top
+    /// face, so nothing that `id` alone hides can be in the column; shell
+    /// voxels meet the column only through the voxels' 1 cm cubes and the
+    /// shadow margin along its edges.
+    pub fn lift_blocked(
+        &self,
+        shape: &Shape,
+        pose: &Isometry3<f64>,
+        clearance: f64,
+        id: ObjectId,
+    ) -> Option<String> {
+        let shell = self
+            .shells
+            .iter()
+            .find(|(o, _)| *o == id)
+            .map_or(&[][..], |(_, c)| &c[..]);
+        self.volume_blocked_except(shape, pose, clearance, id, shell)
+    }
+
+    /// [`PlanningScene::volume_blocked`] ignoring the voxels in `skip`
+    /// (sorted indices).
+    fn volume_blocked_except(
+        &self,
+        shape: &Shape,
+        pose: &Isometry3<f64>,
+        clearance: f64,
+        ignore: ObjectId,
+        skip: &[usize],
+    ) -> Option<String> {
         let pose = Isometry3::translation(0.0, 0.0, clearance) * pose;
         let (s, local) = shape.to_parry();
         let sp = pose * local;
@@ -549,6 +638,7 @@ impl PlanningScene {
         }
         let cube = Cuboid::new(Vector3::repeat(g.resolution * 0.5));
         blocked_in(g, &self.blocked, lo, hi)
+            .filter(|idx| skip.binary_search(idx).is_err())
             .find(|&idx| {
                 let c = g.center(g.ijk(idx));
                 intersection_test(
@@ -561,7 +651,15 @@ impl PlanningScene {
             })
             .map(|idx| {
                 let [i, j, k] = g.ijk(idx);
-                format!("unseen or occupied voxel [{i}, {j}, {k}]")
+                let c = g.center([i, j, k]);
+                let owner = match self.owner[idx] {
+                    Some(o) => format!(", attributed to {o}"),
+                    None => String::new(),
+                };
+                format!(
+                    "unseen or occupied voxel [{i}, {j}, {k}] at ({:.3}, {:.3}, {:.3}){owner}",
+                    c.x, c.y, c.z
+                )
             })
     }
 

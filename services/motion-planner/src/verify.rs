@@ -18,8 +18,9 @@
 //! - The fingers are at [`PlannedMotion::finger_opening`] throughout.
 //! - With a pick environment ([`PlanningScene::pick_environment`]), the
 //!   picked object's own-shadow shell is checked as boxes that the fingers
-//!   (only) may enter up to the end of the lift after the grasp; the other
-//!   voxels are checked without it.
+//!   (only) may enter up to the end of the lift after the grasp, and the
+//!   held object during that lift (it rises through the column above its
+//!   old spot); the other voxels are checked without it.
 //! - A broad phase keeps only obstacles whose bounding box meets a bound
 //!   of the segment's swept volume (link bounding spheres at the segment's
 //!   start grown by the robot crate's displacement bound); blocked voxels
@@ -236,9 +237,16 @@ pub fn verify_motion(
             _ => Vec::new(),
         };
         if let (true, Some(p)) = (shell_open, pick) {
+            // During the lift the held object rises through the column
+            // above its old spot (see `PlanningScene::lift_blocked`).
+            let scope = if lifting {
+                ExemptScope::FingersAndHeld
+            } else {
+                ExemptScope::Fingers
+            };
             exemptions.push(Exemption {
                 object: p.shell_id,
-                scope: ExemptScope::Fingers,
+                scope,
             });
         }
         let opts = CheckOptions {

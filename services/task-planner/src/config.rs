@@ -56,7 +56,8 @@ pub struct PlannerConfig {
     pub box_yaw_steps: u32,
     /// Placement yaw steps for cylinders at level 0, over π; default `1`.
     pub cylinder_yaw_steps: u32,
-    /// Footprint padding in voxels; default `2`.
+    /// Footprint padding in voxels; default `4` (the paper used 2; 4 cm
+    /// leaves room for the fingers of a later grasp of a neighbour).
     pub footprint_padding: u32,
     /// Placement stride in cells at level 0 (every `stride`-th cell along x
     /// and y is a candidate centre); default `2`.
@@ -120,7 +121,7 @@ impl Default for PlannerConfig {
             resolution: PlanResolution::default(),
             box_yaw_steps: 12,
             cylinder_yaw_steps: 1,
-            footprint_padding: 2,
+            footprint_padding: 4,
             placement_stride: 2,
             shadow_temperature: 8.0,
             max_place_candidates: 64,

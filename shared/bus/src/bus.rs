@@ -10,6 +10,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 use zenoh::bytes::Encoding;
+use zenoh::qos::CongestionControl;
 
 /// An open client session bound to one work cell.
 #[derive(Clone)]
@@ -55,7 +56,9 @@ impl Bus {
         tracing::warn!(key, error = %e, malformed_total = n, "dropping malformed message");
     }
 
-    /// Publishes a binary message.
+    /// Publishes a binary message. Congestion blocks instead of dropping
+    /// (Zenoh's default for puts drops under congestion, and a dropped
+    /// camera frame or map stalls whoever waits for it).
     pub async fn put<M: Message>(&self, key: &str, msg: &M) -> Result<(), BusError> {
         let bytes = codec::encode(msg).map_err(|source| BusError::Codec {
             key: key.into(),
@@ -64,6 +67,7 @@ impl Bus {
         self.session
             .put(key, bytes)
             .encoding(binary_encoding::<M>())
+            .congestion_control(CongestionControl::Block)
             .await?;
         Ok(())
     }
@@ -73,6 +77,7 @@ impl Bus {
         self.session
             .put(key, codec::to_json(value))
             .encoding(Encoding::APPLICATION_JSON)
+            .congestion_control(CongestionControl::Block)
             .await?;
         Ok(())
     }

@@ -23,9 +23,9 @@ pub struct PlanResolution {
 impl Default for PlanResolution {
     fn default() -> Self {
         PlanResolution {
-            top_grasp_steps: 4,
-            side_grasp_steps: 8,
-            grasp_heights: 2,
+            top_grasp_steps: 8,
+            side_grasp_steps: 16,
+            grasp_heights: 3,
             max_joint_step_rad: 0.02,
         }
     }

@@ -22,7 +22,7 @@ use crate::self_collision::AllowedPairs;
 use crate::spheres::{cover_shape, SphereConfig, SphereModel};
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
-use parry3d_f64::query::intersection_test;
+use parry3d_f64::query::{distance, intersection_test};
 use parry3d_f64::shape::{Cuboid, Shape as ParryShape, SharedShape};
 use serde::Serialize;
 
@@ -84,6 +84,9 @@ pub enum ExemptScope {
     Fingers,
     /// All gripper links.
     Gripper,
+    /// The finger links and the held object (a lift through the held
+    /// object's own surroundings).
+    FingersAndHeld,
     /// The whole robot (and the held object).
     All,
 }
@@ -289,6 +292,18 @@ impl<'a> GripperView<'a> {
         self.cm.poses_into(q, self.shift, out)
     }
 
+    /// The exact collision shapes of every link at `q`, in world poses.
+    pub fn world_shapes(&self, q: &[f64]) -> Vec<(SharedShape, Isometry3<f64>)> {
+        let mut poses = vec![Isometry3::identity(); self.cm.model.link_count()];
+        self.link_poses_into(q, &mut poses);
+        self.cm
+            .exact
+            .iter()
+            .zip(&poses)
+            .flat_map(|(shapes, p)| shapes.iter().map(move |(s, l)| (s.clone(), p * l)))
+            .collect()
+    }
+
     /// Fast conservative check of configuration `q`.
     pub fn check_config(
         &self,
@@ -465,6 +480,8 @@ impl CollisionModel {
                     (ExemptScope::All, _) => true,
                     (ExemptScope::Fingers, Body::Link(l)) => self.model.is_finger_link(l),
                     (ExemptScope::Gripper, Body::Link(l)) => self.model.is_gripper_link(l),
+                    (ExemptScope::FingersAndHeld, Body::Link(l)) => self.model.is_finger_link(l),
+                    (ExemptScope::FingersAndHeld, Body::Held(_)) => true,
                     (_, Body::Held(_)) => false,
                 }
         })
@@ -612,15 +629,18 @@ impl CollisionModel {
             if g > margin {
                 min = min.min(g);
             } else {
+                let reach = margin.max(v.grid().resolution);
                 for (c, r) in sph {
                     let d = v.field().lower_bound(&c) - half_diag - r;
                     if d > margin {
                         min = min.min(d);
-                    } else if v.sphere_hit(&c, r + margin).is_some() {
-                        return None;
-                    } else {
-                        min = min.min(margin);
+                        continue;
                     }
+                    let d = v.sphere_clearance(&c, r, reach);
+                    if d <= margin {
+                        return None;
+                    }
+                    min = min.min(d);
                 }
             }
         }
@@ -676,16 +696,28 @@ impl CollisionModel {
                     continue;
                 }
                 let ab = poses[b].inv_mul(&poses[a]);
-                for s in self.spheres.link_spheres(a) {
+                let mut spheres_min = f64::INFINITY;
+                'pair: for s in self.spheres.link_spheres(a) {
                     let c: Point3<f64> = ab * s.center;
                     for t in self.spheres.link_spheres(b) {
                         let g = (c - t.center).norm() - s.radius - t.radius;
+                        spheres_min = spheres_min.min(g);
                         if g <= 2.0 * margin {
-                            return None;
+                            break 'pair;
                         }
-                        min = min.min(g / pr);
                     }
                 }
+                // The sphere covers overshoot the links by up to a
+                // centimetre: when they touch, the exact shapes decide.
+                let g = if spheres_min <= 2.0 * margin {
+                    self.exact_pair_distance(poses, a, b)
+                } else {
+                    spheres_min
+                };
+                if g <= 2.0 * margin {
+                    return None;
+                }
+                min = min.min(g / pr);
             }
         }
         if let Some(h) = &opts.held {
@@ -707,16 +739,27 @@ impl CollisionModel {
                     min = min.min(g / pr);
                     continue;
                 }
-                for s in self.spheres.link_spheres(l) {
+                let mut spheres_min = f64::INFINITY;
+                'link: for s in self.spheres.link_spheres(l) {
                     let c = poses[l] * s.center;
                     for (d, r) in sph.clone() {
                         let g = (c - d).norm() - s.radius - r;
+                        spheres_min = spheres_min.min(g);
                         if g <= 2.0 * margin {
-                            return None;
+                            break 'link;
                         }
-                        min = min.min(g / pr);
                     }
                 }
+                // Both covers overshoot: when they touch, the exact shapes decide.
+                let g = if spheres_min <= 2.0 * margin {
+                    self.exact_held_distance(poses, h, l)
+                } else {
+                    spheres_min
+                };
+                if g <= 2.0 * margin {
+                    return None;
+                }
+                min = min.min(g / pr);
             }
             // Fixed links against the held object.
             for &l in &self.fixed {
@@ -752,6 +795,32 @@ impl CollisionModel {
         opts: &CheckOptions,
     ) -> CollisionReport {
         self.check_config_shift(env, q, opts, 0.0)
+    }
+
+    /// Distance between the exact collision shapes of links `a` and `b` at
+    /// `poses` (0 when they intersect).
+    fn exact_pair_distance(&self, poses: &[Isometry3<f64>], a: usize, b: usize) -> f64 {
+        let mut min = f64::INFINITY;
+        for (sa, la) in &self.exact[a] {
+            let pa = poses[a] * la;
+            for (sb, lb) in &self.exact[b] {
+                let pb = poses[b] * lb;
+                let d = distance(&pa, sa.as_ref(), &pb, sb.as_ref()).unwrap_or(0.0);
+                min = min.min(d);
+            }
+        }
+        min
+    }
+
+    /// Distance between the exact shapes of link `l` and of the held
+    /// object at `poses` (0 when they intersect).
+    fn exact_held_distance(&self, poses: &[Isometry3<f64>], h: &HeldObject, l: usize) -> f64 {
+        let (s, local) = h.shape.to_parry();
+        let p = poses[self.model.tip_link] * self.model.tool_offset * h.tool_from_object * local;
+        self.exact[l]
+            .iter()
+            .map(|(sl, ll)| distance(&(poses[l] * ll), sl.as_ref(), &p, s.as_ref()).unwrap_or(0.0))
+            .fold(f64::INFINITY, f64::min)
     }
 
     fn check_config_shift(
@@ -828,7 +897,9 @@ impl CollisionModel {
         // Self-collision.
         if !opts.skip_self {
             for &(a, b) in &self.pairs {
-                if crate::self_collision::links_touch(&self.spheres, poses, a, b, inflate) {
+                if crate::self_collision::links_touch(&self.spheres, poses, a, b, inflate)
+                    && self.exact_pair_distance(poses, a, b) <= 2.0 * inflate
+                {
                     rep.push(Contact {
                         body: Body::Link(a),
                         obstacle: Obstacle::Link(b),
@@ -979,11 +1050,15 @@ impl CollisionModel {
         };
         let bound = rates.iter().fold(bound.max(held_rate), |a, b| a.max(*b));
         let mut t = 0.0f64;
+        let slack = margin / bound.max(1e-12);
         loop {
             // `tau`: motion time before anything can reach contact; each
             // sample is free by `margin`, which also covers the time
-            // `margin / bound` before it.
-            let Some(tau) = self.clearance(
+            // `margin / bound` before it. Closer than `margin` (two links
+            // passing a few millimetres apart, a held object just above its
+            // support), the step is the time to contact alone, as long as
+            // that is at least a twentieth of the usual slack.
+            let advance = match self.clearance(
                 env,
                 &prep,
                 opts,
@@ -991,13 +1066,25 @@ impl CollisionModel {
                 margin,
                 &self.moving,
                 Some((&rates, held_rate)),
-            ) else {
-                return collision(t, &q, &poses, margin);
+            ) {
+                Some(tau) => tau + slack,
+                None => match self.clearance(
+                    env,
+                    &prep,
+                    opts,
+                    &poses,
+                    0.0,
+                    &self.moving,
+                    Some((&rates, held_rate)),
+                ) {
+                    Some(tau) if tau >= slack * 0.05 => tau,
+                    _ => return collision(t, &q, &poses, margin),
+                },
             };
             if t >= 1.0 || bound <= 1e-12 {
                 return MotionCheck::Free;
             }
-            t = (t + (tau + margin / bound) * (1.0 - 1e-9)).min(1.0);
+            t = (t + advance * (1.0 - 1e-9)).min(1.0);
             for i in 0..q.len() {
                 q[i] = q0[i] + (q1[i] - q0[i]) * t;
             }

@@ -124,6 +124,45 @@ impl VoxelObstacles {
     }
 }
 
+impl VoxelObstacles {
+    /// Clearance of the sphere (`c`, `r`) to the blocked voxel cubes,
+    /// capped at `reach`: the distance from the sphere's surface to the
+    /// nearest blocked cube when that is below `reach`, else `reach`;
+    /// 0 when the sphere touches one.
+    pub fn sphere_clearance(&self, c: &Point3<f64>, r: f64, reach: f64) -> f64 {
+        let half = self.grid.resolution * 0.5;
+        let half_diag = half * 3f64.sqrt();
+        let bound = self.field.lower_bound(c) - half_diag - r;
+        if bound >= reach {
+            return reach;
+        }
+        let outer = r + reach;
+        let Some((lo, hi)) = self.grid.index_range(
+            [c.x - outer, c.y - outer, c.z - outer],
+            [c.x + outer, c.y + outer, c.z + outer],
+        ) else {
+            return reach;
+        };
+        let mut best = outer * outer;
+        for k in lo[2]..hi[2] {
+            for j in lo[1]..hi[1] {
+                for i in lo[0]..hi[0] {
+                    let ijk = [i, j, k];
+                    if !self.blocked[self.grid.linear(ijk)] {
+                        continue;
+                    }
+                    let d = (c - self.grid.center(ijk)).map(|v| (v.abs() - half).max(0.0));
+                    best = best.min(d.norm_squared());
+                    if best <= r * r {
+                        return 0.0;
+                    }
+                }
+            }
+        }
+        (best.sqrt() - r).clamp(0.0, reach)
+    }
+}
+
 /// Everything a configuration is checked against.
 #[derive(Clone, Debug, Default)]
 pub struct Environment {
