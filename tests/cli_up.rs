@@ -14,9 +14,9 @@ fn up(extra: &[&str]) -> (bool, serde_json::Value, String) {
             "--objects",
             "6",
             "--seed",
-            "1",
+            "4",
             "--time-limit",
-            "45",
+            "240",
             "--json",
             "--report",
         ])
@@ -61,12 +61,13 @@ fn check(ok: bool, v: &serde_json::Value, stderr: &str) {
     assert_eq!(v["algorithm"], "rc-heuristic");
     assert_eq!(v["collisions"], 0, "{stderr}");
     assert_eq!(v["refusals"], 0, "{stderr}");
-    // Picks and places run end to end (this scene's first pick and place
-    // are planned and executed within the time limit).
-    assert!(v["actions"].as_u64().unwrap_or(0) >= 1, "no action: {v}");
-    // Exit status 0 exactly when the target was retrieved; a failure names its reason.
-    assert_eq!(ok, v["success"] == true);
-    assert_eq!(v["failure"].is_null(), v["success"] == true);
+    // This scene's target is hidden: it takes several picks and places
+    // before the retrieval (the time limit counts simulated execution).
+    assert_eq!(v["success"], true, "not retrieved: {v}\n{stderr}");
+    assert!(v["actions"].as_u64().unwrap_or(0) >= 2, "{v}");
+    assert!(v["failure"].is_null(), "{v}");
+    // Exit status 0 exactly when the target was retrieved.
+    assert!(ok);
 }
 
 #[test]

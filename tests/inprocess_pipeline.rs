@@ -32,7 +32,7 @@ fn run(
         target: TargetSpec::Name("target".into()),
         algorithm: Some(algorithm),
         seed: Some(seed),
-        time_limit_s: Some(60.0),
+        time_limit_s: Some(240.0),
     };
     let cfg = PlannerConfig::default();
     let out = rummage_task_planner::run(&mut cell, &req, &cfg, &mut |_, msg| eprintln!("  {msg}"));
@@ -68,15 +68,15 @@ fn sensed(objects: usize, seed: u64) -> (InProcessCell, rummage_task_planner::ce
 
 #[test]
 fn rc_heuristic_on_a_small_scene() {
-    let (out, stats) = run(6, 1, Algorithm::RcHeuristic);
+    let (out, stats) = run(6, 4, Algorithm::RcHeuristic);
     eprintln!(
         "outcome: success={} failure={:?} actions={} stats={stats:?}",
         out.success, out.failure, out.actions_executed
     );
     assert_eq!(stats.collisions, 0);
     assert_eq!(stats.refusals, 0);
-    // Picks and places are planned and executed (the pick-and-place loop
-    // works end to end; retrieving this scene's target is not yet reliable).
+    // The target is hidden: objects are moved before it is retrieved.
+    assert!(out.success, "not retrieved: {:?}", out.failure);
     assert!(
         out.actions_executed >= 2,
         "{} actions",
@@ -415,5 +415,29 @@ fn carry_diagnostic() {
                 o.id, st.total_s, st.rrt_iterations
             );
         }
+    }
+}
+
+/// Diagnostic: perceived objects of a sensed scene and their "below" edges.
+#[test]
+#[ignore]
+fn below_diagnostic() {
+    let (seeds, objects) = diag_scenes(3, 6);
+    for seed in seeds {
+        let (_cell, obs) = sensed(objects, seed);
+        for o in &obs.objects.objects {
+            let s = rummage_task_planner::graph::shape_of(o, &obs.library);
+            eprintln!(
+                "seed {seed} {} {:?} {:?} at {:?}",
+                o.id, o.status, s, o.pose.position
+            );
+        }
+        let c = rummage_task_planner::graph::ContactParams {
+            gap: 0.002,
+            slack: 0.003,
+            max_tilt_rad: 30f64.to_radians(),
+        };
+        let e = rummage_task_planner::graph::below_edges(&obs.objects, &obs.library, c);
+        eprintln!("seed {seed} below edges: {e:?}");
     }
 }

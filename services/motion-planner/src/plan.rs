@@ -1018,17 +1018,19 @@ impl<'a> Ctx<'a> {
                 all_contacts: true,
                 ..Default::default()
             });
-            self.stats.config_checks += 2;
+            self.stats.exact_checks += 2;
             self.open = ev.open;
-            let r1 = self.view().check_config(env, qg, &grasp_all);
-            let r2 = self.view().check_config(env, &app[0], &all);
+            // Exact contacts: the sphere cover overshoots by up to a
+            // centimetre and would name neighbours the arm does not touch.
+            let r1 = self.view().exact_check_config(env, qg, &grasp_all);
+            let r2 = self.view().exact_check_config(env, &app[0], &all);
             let mut rest = Vec::new();
             if r1.is_free() && r2.is_free() {
                 // Blocked along the approach only.
                 for (k, q) in app.iter().enumerate().skip(1) {
                     let o = if k + 1 == app.len() { &grasp_all } else { &all };
-                    self.stats.config_checks += 1;
-                    rest.extend(self.view().check_config(env, q, o).contacts);
+                    self.stats.exact_checks += 1;
+                    rest.extend(self.view().exact_check_config(env, q, o).contacts);
                 }
             }
             for c in r1.contacts.iter().chain(&r2.contacts).chain(&rest) {

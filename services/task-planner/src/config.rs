@@ -211,8 +211,9 @@ mod tests {
         assert_eq!(l0.stride, 2);
         let l2 = c.level(2);
         assert_eq!(l2.box_yaw_steps, 48);
-        assert_eq!(l2.resolution.top_grasp_steps, 16);
-        assert_eq!(l2.resolution.grasp_heights, 4);
+        assert_eq!(l2.resolution.top_grasp_steps, 32);
+        assert_eq!(l2.resolution.side_grasp_steps, 64);
+        assert_eq!(l2.resolution.grasp_heights, 5);
         assert_eq!(l2.stride, 1);
     }
 
