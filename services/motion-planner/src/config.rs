@@ -64,6 +64,9 @@ pub struct PlannerConfig {
     /// arm posture collides (with itself, the table or the clutter).
     /// Default 3.
     pub ik_retries: u32,
+    /// Approach pitches between side and top-down grasps, aimed at the top
+    /// edge of a face (see `grasps`). Default 2 (30° and 60°).
+    pub pitched_grasp_steps: u32,
     /// Blocked voxels within this distance of the robot's body (and the
     /// held object) at a request's start are cleared for that request:
     /// the robot occupies that space, so nothing else is there. Default
@@ -142,6 +145,7 @@ impl Default for PlannerConfig {
             home_after_place: true,
             ik_alternatives: 2,
             ik_retries: 3,
+            pitched_grasp_steps: 2,
             robot_space_margin: 0.01,
             pre_place_offset: 0.08,
             lift_height: 0.12,

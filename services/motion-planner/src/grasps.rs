@@ -15,11 +15,20 @@
 //!   (ẑ × approach) fits; at `grasp_heights` heights spread evenly over the
 //!   object's height (highest first). The grasp centre lies `grasp_depth`
 //!   past the approached face (at most the half extent).
+//! - **Pitched** grasps: for every side-grasp direction whose closing
+//!   width fits, `pitched_steps` approach pitches between horizontal and
+//!   vertical (at `90° · i / (pitched_steps + 1)` below the horizontal),
+//!   aimed at the top edge of the approached face: the grasp centre lies
+//!   `grasp_depth` inside that edge along the approach. They give the arm
+//!   postures between a top-down grasp (the palm over the object, where
+//!   neighbours often are) and a side grasp (the forearm down at the
+//!   table).
 //! - Each grasp has a pre-grasp `pre_grasp_offset` back along the approach
 //!   and a lift `lift_height` straight up (world z).
 //!
-//! Order: top-down grasps by yaw step, then side grasps by height (highest
-//! first) and direction step. It depends only on the shape, pose and
+//! Order: top-down grasps by yaw step, then pitched grasps by pitch
+//! (steepest first) and direction step, then side grasps by height
+//! (highest first) and direction step. It depends only on the shape, pose and
 //! resolution.
 
 use crate::config::PlannerConfig;
@@ -35,6 +44,9 @@ pub enum GraspKind {
     TopDown,
     /// Horizontal approach.
     Side,
+    /// Approach tilted down between horizontal and vertical, at the top
+    /// edge of a face.
+    Pitched,
 }
 
 /// One candidate grasp, in world poses of the tool frame.
@@ -67,6 +79,8 @@ pub struct GraspGeometry {
     pub pre_grasp_offset: f64,
     /// Lift height (m).
     pub lift_height: f64,
+    /// Pitched approach angles between horizontal and vertical.
+    pub pitched_steps: u32,
 }
 
 impl GraspGeometry {
@@ -77,6 +91,7 @@ impl GraspGeometry {
             grasp_depth: c.grasp_depth,
             pre_grasp_offset: c.pre_grasp_offset,
             lift_height: c.lift_height,
+            pitched_steps: c.pitched_grasp_steps,
         }
     }
 }
@@ -151,6 +166,29 @@ pub fn enumerate_grasps(
         );
     }
     let side_steps = res.side_grasp_steps.min(3600);
+    let pitches = geo.pitched_steps.min(16);
+    for i in (1..=pitches).rev() {
+        let theta = 0.5 * PI * i as f64 / (pitches + 1) as f64;
+        for k in 0..side_steps {
+            let phi = 2.0 * PI * k as f64 / side_steps as f64;
+            let d = Vector3::new(phi.cos(), phi.sin(), 0.0);
+            let c = Vector3::z().cross(&d);
+            let w = width_along(shape, &c);
+            if w > geo.gripper_width {
+                continue;
+            }
+            let a = d * theta.cos() - Vector3::z() * theta.sin();
+            let e = 0.5 * width_along(shape, &d);
+            // Inside the top edge by `grasp_depth` along the approach (at
+            // most to the face's centre line and half the height).
+            let depth = geo
+                .grasp_depth
+                .min(e / theta.cos().max(1e-9))
+                .min(h * 0.5 / theta.sin().max(1e-9));
+            let centre = -d * e + Vector3::new(0.0, 0.0, h * 0.5) + a * depth;
+            push(GraspKind::Pitched, centre, a, c, w);
+        }
+    }
     let heights = res.grasp_heights.clamp(1, 64);
     for j in (0..heights).rev() {
         let z = -h * 0.5 + h * (j + 1) as f64 / (heights + 1) as f64;
@@ -180,8 +218,12 @@ pub fn enumerate_grasps(
 mod tests {
     use super::*;
 
+    /// The default geometry without pitched grasps (counted separately).
     fn geo() -> GraspGeometry {
-        GraspGeometry::from_config(&PlannerConfig::default())
+        GraspGeometry {
+            pitched_steps: 0,
+            ..GraspGeometry::from_config(&PlannerConfig::default())
+        }
     }
 
     fn res(top: u32, side: u32, heights: u32) -> PlanResolution {
@@ -263,11 +305,50 @@ mod tests {
                     assert!((g.grasp.translation.z - (top - 0.02)).abs() < 1e-9);
                 }
                 GraspKind::Side => assert!(a.z.abs() < 1e-12),
+                GraspKind::Pitched => unreachable!("no pitched grasps in this geometry"),
             }
         }
         // Side grasps: 8 directions, closing along x (3 cm) for approaches along
         // ±y, along y (4 cm) for approaches along ±x; diagonals are too wide.
         let side: Vec<_> = gs.iter().filter(|g| g.kind == GraspKind::Side).collect();
         assert_eq!(side.len(), 8);
+    }
+
+    #[test]
+    fn pitched_grasps_aim_at_the_top_edge() {
+        let wall = Shape::Box {
+            size: [0.03, 0.15, 0.15],
+        };
+        let pose = Isometry3::translation(0.9, 0.0, 0.975);
+        let geo = GraspGeometry {
+            pitched_steps: 2,
+            ..geo()
+        };
+        let gs = enumerate_grasps(&wall, &pose, &res(4, 8, 2), &geo);
+        let pitched: Vec<_> = gs.iter().filter(|g| g.kind == GraspKind::Pitched).collect();
+        // Two pitches × the two directions along the wall's long side.
+        assert_eq!(pitched.len(), 4);
+        // Ordered after the top-down and before the side grasps.
+        let first = gs
+            .iter()
+            .position(|g| g.kind == GraspKind::Pitched)
+            .unwrap();
+        assert!(gs[..first].iter().all(|g| g.kind == GraspKind::TopDown));
+        assert!(gs[first + 4..].iter().all(|g| g.kind == GraspKind::Side));
+        for (g, deg) in pitched.iter().zip([60.0f64, 60.0, 30.0, 30.0]) {
+            let a = g.grasp.rotation * Vector3::z();
+            // Tilted down by the pitch, closing horizontally across the thin side.
+            assert!((a.z + deg.to_radians().sin()).abs() < 1e-9, "{a:?}");
+            let c = g.grasp.rotation * Vector3::y();
+            assert!(c.z.abs() < 1e-9 && c.y.abs() < 1e-9);
+            assert!((g.width - 0.03).abs() < 1e-9);
+            // The centre is inside the wall, 2 cm along the approach from
+            // the top edge of the approached end face.
+            let p = g.grasp.translation.vector;
+            assert!(wall.contains_world(&pose, &p.into()));
+            let edge = p - a * 0.02;
+            assert!((edge.z - 1.05).abs() < 1e-9);
+            assert!((edge.y.abs() - 0.075).abs() < 1e-9);
+        }
     }
 }

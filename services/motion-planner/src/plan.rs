@@ -662,10 +662,18 @@ impl<'a> Ctx<'a> {
             open: self.open,
             ..Default::default()
         };
+        let a = g.grasp.rotation * Vector3::z();
         let Some(qg) = self.solve(IkTarget::pose(g.grasp), seed) else {
+            tracing::trace!(
+                "grasp {} of {} ({:?}, approach {:.2?}, at {:.3?}): no IK",
+                g.index,
+                obj.id,
+                g.kind,
+                a.as_slice(),
+                g.grasp.translation.vector.as_slice()
+            );
             return ev;
         };
-        let a = g.grasp.rotation * Vector3::z();
         let standoff = Isometry3::from_parts(
             Translation3::from(
                 g.pre_grasp.translation.vector - a * self.p.cfg.approach_standoff.max(0.0),

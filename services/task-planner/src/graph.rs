@@ -5,8 +5,11 @@
 //! `a → b` means `b` must move before `a` can be picked:
 //!
 //! - **below** (`p = 1`): `a` and `b` touch (gap ≤ `contact_gap + slack`)
-//!   with a near-vertical contact normal and `a`'s centre of mass is lower;
-//!   computed from perceived poses and models only;
+//!   with a near-vertical contact normal, or are stacked (footprints
+//!   overlapping by more than 5 mm all round, one's bottom within three such
+//!   tolerances of the other's top: perceived poses of stacked objects are
+//!   a few millimetres off), and `a`'s centre of mass is lower; computed
+//!   from perceived poses and models only;
 //! - **grasp blocked by**: `a` has no collision-free grasp and the arm
 //!   collides with `b` in some grasps; `p` = fraction of `a`'s grasps with
 //!   IK that collide with `b` (from GraspCheck replies);
@@ -17,6 +20,7 @@
 //! Sinks are nodes without outgoing edges that have a feasible grasp.
 
 use crate::rank::{rank_sinks, Ranks};
+use nalgebra::Isometry3;
 use parry3d_f64::query;
 use rummage_msgs::graph::{DependencyGraph, GraphEdge, GraphNode, Relation};
 use rummage_msgs::map::VoxelMap;
@@ -119,6 +123,23 @@ pub fn grasp_report(outcome: &PlanOutcome, object: ObjectId) -> Option<GraspRepo
     }
 }
 
+/// `shape` narrowed by `margin` on every side in x and y; `None` when
+/// nothing is left.
+fn shrink_xy(shape: &Shape, margin: f64) -> Option<Shape> {
+    match *shape {
+        Shape::Box { size } => {
+            let (x, y) = (size[0] - 2.0 * margin, size[1] - 2.0 * margin);
+            (x > 0.0 && y > 0.0).then_some(Shape::Box {
+                size: [x, y, size[2]],
+            })
+        }
+        Shape::Cylinder { radius, height } => (radius > margin).then_some(Shape::Cylinder {
+            radius: radius - margin,
+            height,
+        }),
+    }
+}
+
 /// "Below" edges between every pair of recognised objects.
 pub fn below_edges(
     objects: &PerceivedObjects,
@@ -133,7 +154,15 @@ pub fn below_edges(
             let (parry, local) = shape.to_parry();
             let iso = o.pose.to_isometry() * local;
             let aabb = parry.compute_aabb(&iso);
-            Some((o.id, o.pose.position[2], parry, iso, aabb))
+            Some((
+                o.id,
+                o.pose.position[2],
+                parry,
+                iso,
+                aabb,
+                shape,
+                o.pose.to_isometry(),
+            ))
         })
         .collect();
     let tol = c.gap + c.slack;
@@ -142,14 +171,34 @@ pub fn below_edges(
     for (ai, a) in solids.iter().enumerate() {
         for b in &solids[ai + 1..] {
             let (amin, amax, bmin, bmax) = (a.4.mins, a.4.maxs, b.4.mins, b.4.maxs);
-            if (0..3).any(|k| amin[k] > bmax[k] + tol || bmin[k] > amax[k] + tol) {
+            if (0..3).any(|k| amin[k] > bmax[k] + 3.0 * tol || bmin[k] > amax[k] + 3.0 * tol) {
                 continue;
             }
-            let Ok(Some(contact)) = query::contact(&a.3, &*a.2, &b.3, &*b.2, tol) else {
-                continue;
+            // Stacked: the footprints overlap by a centimetre or more and
+            // one's bottom is within three tolerances of the other's top
+            // (perceived poses of stacked objects are a few millimetres
+            // off, more for a partly hidden one). Otherwise a contact
+            // within the tolerance with a near-vertical normal.
+            let vgap = (bmin[2] - amax[2]).max(amin[2] - bmax[2]);
+            let stacked = vgap.abs() <= 3.0 * tol && {
+                // Footprints overlap: the upper one lowered onto the lower
+                // one's top (plus a millimetre) meets it, also when shrunk
+                // sideways by 5 mm on each side.
+                let (lower, upper) = if a.1 <= b.1 { (a, b) } else { (b, a) };
+                let drop = (upper.4.mins[2] - lower.4.maxs[2]).max(0.0) + 0.001;
+                shrink_xy(&upper.5, 0.005).is_some_and(|sh| {
+                    let (ps, local) = sh.to_parry();
+                    let moved = Isometry3::translation(0.0, 0.0, -drop) * upper.6 * local;
+                    query::intersection_test(&lower.3, &*lower.2, &moved, &*ps).unwrap_or(false)
+                })
             };
-            if contact.dist > tol || contact.normal1.z.abs() < min_nz {
-                continue;
+            if !stacked {
+                let Ok(Some(contact)) = query::contact(&a.3, &*a.2, &b.3, &*b.2, tol) else {
+                    continue;
+                };
+                if contact.dist > tol || contact.normal1.z.abs() < min_nz {
+                    continue;
+                }
             }
             let (lower, upper) = if a.1 < b.1 - 1e-6 {
                 (a.0, b.0)
@@ -411,7 +460,8 @@ mod tests {
     fn below_needs_vertical_contact_within_gap() {
         let lib = library();
         // 1 on the table; 2 (can) on top of 1 with a 1 mm gap; 3 beside 1 and 2,
-        // 0.5 mm away sideways (and 5 mm higher than 1); 5 floating 5 mm above 4.
+        // 0.5 mm away sideways (and 5 mm higher than 1); 5 floating 1 cm above 4
+        // (beyond three tolerances: not resting on it).
         let objects = PerceivedObjects {
             version: 1,
             frame_seq: 1,
@@ -420,7 +470,7 @@ mod tests {
                 obj(2, 2, [0.8, 0.0, 0.96 + 0.001 + 0.05]),
                 obj(3, 1, [0.8, 0.0405, 0.93]),
                 obj(4, 1, [0.9, 0.2, 0.93]),
-                obj(5, 1, [0.9, 0.2, 0.93 + 0.06 + 0.005]),
+                obj(5, 1, [0.9, 0.2, 0.93 + 0.06 + 0.01]),
             ],
             discovered: vec![],
         };
@@ -432,6 +482,14 @@ mod tests {
         assert_eq!(e.len(), 1, "{e:?}");
         assert_eq!((e[0].from, e[0].to), (ObjectId(1), ObjectId(2)));
         assert_eq!(e[0].relation, Relation::Below);
+        // A perceived gap of 5 mm between stacked objects (pose error) is
+        // still "below"; side by side never is.
+        objects.objects[4].pose = Pose::from_xyz_yaw([0.9, 0.2, 0.93 + 0.06 + 0.005], 0.3);
+        let e = below_edges(&objects, &lib, contact());
+        assert_eq!(e.len(), 2, "{e:?}");
+        assert!(e
+            .iter()
+            .any(|e| (e.from, e.to) == (ObjectId(4), ObjectId(5))));
     }
 
     #[test]

@@ -80,3 +80,70 @@ fn scan_base_positions() {
         }
     }
 }
+
+/// Fraction of grid points with a **collision-free** grasp posture (no
+/// self-collision, clear of the table): top-down (any yaw) and side
+/// (approach +x), over up to `seeds` IK seeds each.
+pub(crate) fn free_reachability(m: &RobotModel, seeds: usize) -> (f64, f64, usize) {
+    use crate::collision::{CheckOptions, CollisionConfig, CollisionModel};
+    use crate::environment::{Environment, WorkspaceBox};
+    use crate::rng::SplitMix64;
+    let cm = CollisionModel::new(m.clone(), CollisionConfig::default());
+    let mut env = Environment::new();
+    env.add_box(WorkspaceBox::aabb([0.62, -0.4, 0.85], [1.12, 0.4, 0.9]));
+    let cfg = IkConfig::default();
+    let mut rng = SplitMix64::new(7);
+    let opts = CheckOptions::default();
+    let mut free = |target: IkTarget, rng: &mut SplitMix64| {
+        (0..seeds).any(|k| {
+            let seed = if k == 0 {
+                START_CONFIG.to_vec()
+            } else {
+                m.random_config(rng)
+            };
+            m.solve_ik(&target, Some(&seed), &cfg)
+                .is_ok_and(|s| cm.exact_check_config(&env, &s.q, &opts).is_free())
+        })
+    };
+    let xs = [0.67, 0.77, 0.87, 0.97, 1.07];
+    let ys = [-0.35, -0.175, 0.0, 0.175, 0.35];
+    let zs = [0.95, 1.015, 1.10];
+    let (mut top, mut side, mut n) = (0, 0, 0);
+    for &x in &xs {
+        for &y in &ys {
+            for &z in &zs {
+                n += 1;
+                let t = Translation3::new(x, y, z);
+                let down = Isometry3::from_parts(t, frame(-Vector3::z(), Vector3::y()));
+                if free(IkTarget::free_z(down), &mut rng) {
+                    top += 1;
+                }
+                let s = Isometry3::from_parts(t, frame(Vector3::x(), Vector3::y()));
+                if free(IkTarget::pose(s), &mut rng) {
+                    side += 1;
+                }
+            }
+        }
+    }
+    (top as f64 / n as f64, side as f64 / n as f64, n)
+}
+
+/// Scans base positions for collision-free reach (run with `--ignored
+/// --nocapture`).
+#[test]
+#[ignore]
+fn scan_base_positions_collision_free() {
+    for y in [0.265, 0.2, 0.13, 0.0] {
+        for x in [0.3, 0.4] {
+            for z in [0.15, 0.25] {
+                let m = RobotModel::sda10f_with_base(Isometry3::translation(x, y, z)).unwrap();
+                let (top, side, n) = free_reachability(&m, 6);
+                eprintln!(
+                    "base ({x:.2}, {y:.2}, {z:.2}): collision-free top {:.1} % side {:.1} % of {n}",
+                    top * 100.0,
+                    side * 100.0
+                );
+            }
+        }
+    }
+}
