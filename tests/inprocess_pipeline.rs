@@ -52,6 +52,20 @@ fn diag_scenes(seeds: u64, objects: usize) -> (Vec<u64>, usize) {
     (seeds, objects)
 }
 
+/// Diagnostics' planner (tracing filtered by `RUST_LOG`, to stderr) and
+/// its configuration (the in-process default).
+fn diag_planner() -> (
+    rummage_motion_planner::Planner,
+    rummage_motion_planner::config::PlannerConfig,
+) {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .try_init();
+    let mcfg = rummage::inprocess::default_motion_config();
+    (rummage_motion_planner::Planner::new(mcfg.clone()), mcfg)
+}
+
 /// A generated scene in an in-process cell, sensed once.
 fn sensed(objects: usize, seed: u64) -> (InProcessCell, rummage_task_planner::cell::Observation) {
     use rummage_task_planner::cell::Cell;
@@ -298,15 +312,10 @@ fn grasp_contact_diagnostic() {
 #[test]
 #[ignore]
 fn pick_diagnostic() {
-    use rummage_motion_planner::{Planner, PlanningScene};
+    use rummage_motion_planner::PlanningScene;
     use rummage_msgs::motion::{PlanGoal, PlanOutcome, PlanRequest, PlanResolution};
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
-        .with_writer(std::io::stderr)
-        .try_init();
     let (seeds, objects) = diag_scenes(1, 6);
-    let mcfg = rummage::inprocess::default_motion_config();
-    let planner = Planner::new(mcfg.clone());
+    let (planner, mcfg) = diag_planner();
     for seed in seeds {
         let (_cell, obs) = sensed(objects, seed);
         let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
@@ -360,15 +369,10 @@ fn pick_diagnostic() {
 #[test]
 #[ignore]
 fn carry_diagnostic() {
-    use rummage_motion_planner::{Planner, PlanningScene};
+    use rummage_motion_planner::PlanningScene;
     use rummage_msgs::motion::{HeldObject, PlanGoal, PlanOutcome, PlanRequest, PlanResolution};
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
-        .with_writer(std::io::stderr)
-        .try_init();
     let (seeds, objects) = diag_scenes(1, 6);
-    let mcfg = rummage::inprocess::default_motion_config();
-    let planner = Planner::new(mcfg.clone());
+    let (planner, mcfg) = diag_planner();
     for seed in seeds {
         let (_cell, obs) = sensed(objects, seed);
         let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();

@@ -65,7 +65,10 @@ pub struct PlannerConfig {
     /// Default 3.
     pub ik_retries: u32,
     /// Approach pitches between side and top-down grasps, aimed at the top
-    /// edge of a face (see `grasps`). Default 2 (30° and 60°).
+    /// edge of a face (see `grasps`); 2 gives 30° and 60°. Default 0: with
+    /// 2, runs on 10- and 14-object scenes had picks refused by the
+    /// driver's pre-flight check (a fingertip at the table), not yet
+    /// explained.
     pub pitched_grasp_steps: u32,
     /// Blocked voxels within this distance of the robot's body (and the
     /// held object) at a request's start are cleared for that request:
@@ -145,7 +148,7 @@ impl Default for PlannerConfig {
             home_after_place: true,
             ik_alternatives: 2,
             ik_retries: 3,
-            pitched_grasp_steps: 2,
+            pitched_grasp_steps: 0,
             robot_space_margin: 0.01,
             pre_place_offset: 0.08,
             lift_height: 0.12,

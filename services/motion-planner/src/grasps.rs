@@ -165,18 +165,22 @@ pub fn enumerate_grasps(
             w,
         );
     }
+    // Horizontal directions (towards the object) whose closing width fits:
+    // (direction, closing direction, width).
     let side_steps = res.side_grasp_steps.min(3600);
-    let pitches = geo.pitched_steps.min(16);
-    for i in (1..=pitches).rev() {
-        let theta = 0.5 * PI * i as f64 / (pitches + 1) as f64;
-        for k in 0..side_steps {
+    let directions: Vec<(Vector3<f64>, Vector3<f64>, f64)> = (0..side_steps)
+        .filter_map(|k| {
             let phi = 2.0 * PI * k as f64 / side_steps as f64;
             let d = Vector3::new(phi.cos(), phi.sin(), 0.0);
             let c = Vector3::z().cross(&d);
             let w = width_along(shape, &c);
-            if w > geo.gripper_width {
-                continue;
-            }
+            (w <= geo.gripper_width).then_some((d, c, w))
+        })
+        .collect();
+    let pitches = geo.pitched_steps.min(16);
+    for i in (1..=pitches).rev() {
+        let theta = 0.5 * PI * i as f64 / (pitches + 1) as f64;
+        for &(d, c, w) in &directions {
             let a = d * theta.cos() - Vector3::z() * theta.sin();
             let e = 0.5 * width_along(shape, &d);
             // Inside the top edge by `grasp_depth` along the approach (at
@@ -192,14 +196,7 @@ pub fn enumerate_grasps(
     let heights = res.grasp_heights.clamp(1, 64);
     for j in (0..heights).rev() {
         let z = -h * 0.5 + h * (j + 1) as f64 / (heights + 1) as f64;
-        for k in 0..side_steps {
-            let phi = 2.0 * PI * k as f64 / side_steps as f64;
-            let d = Vector3::new(phi.cos(), phi.sin(), 0.0);
-            let c = Vector3::z().cross(&d);
-            let w = width_along(shape, &c);
-            if w > geo.gripper_width {
-                continue;
-            }
+        for &(d, c, w) in &directions {
             let e = 0.5 * width_along(shape, &d);
             let back = e - geo.grasp_depth.min(e);
             push(

@@ -696,23 +696,21 @@ impl CollisionModel {
                     continue;
                 }
                 let ab = poses[b].inv_mul(&poses[a]);
-                let mut spheres_min = f64::INFINITY;
-                'pair: for s in self.spheres.link_spheres(a) {
-                    let c: Point3<f64> = ab * s.center;
-                    for t in self.spheres.link_spheres(b) {
-                        let g = (c - t.center).norm() - s.radius - t.radius;
-                        spheres_min = spheres_min.min(g);
-                        if g <= 2.0 * margin {
-                            break 'pair;
-                        }
-                    }
-                }
+                let sa = self
+                    .spheres
+                    .link_spheres(a)
+                    .iter()
+                    .map(|s| (ab * s.center, s.radius));
+                let sb = self
+                    .spheres
+                    .link_spheres(b)
+                    .iter()
+                    .map(|t| (t.center, t.radius));
                 // The sphere covers overshoot the links by up to a
                 // centimetre: when they touch, the exact shapes decide.
-                let g = if spheres_min <= 2.0 * margin {
-                    self.exact_pair_distance(poses, a, b)
-                } else {
-                    spheres_min
+                let g = match spheres_gap(sa, sb, 2.0 * margin) {
+                    Some(g) => g,
+                    None => self.exact_pair_distance(poses, a, b),
                 };
                 if g <= 2.0 * margin {
                     return None;
@@ -739,22 +737,15 @@ impl CollisionModel {
                     min = min.min(g / pr);
                     continue;
                 }
-                let mut spheres_min = f64::INFINITY;
-                'link: for s in self.spheres.link_spheres(l) {
-                    let c = poses[l] * s.center;
-                    for (d, r) in sph.clone() {
-                        let g = (c - d).norm() - s.radius - r;
-                        spheres_min = spheres_min.min(g);
-                        if g <= 2.0 * margin {
-                            break 'link;
-                        }
-                    }
-                }
+                let sl = self
+                    .spheres
+                    .link_spheres(l)
+                    .iter()
+                    .map(|s| (poses[l] * s.center, s.radius));
                 // Both covers overshoot: when they touch, the exact shapes decide.
-                let g = if spheres_min <= 2.0 * margin {
-                    self.exact_held_distance(poses, h, l)
-                } else {
-                    spheres_min
+                let g = match spheres_gap(sl, sph.clone(), 2.0 * margin) {
+                    Some(g) => g,
+                    None => self.exact_held_distance(poses, h, l),
                 };
                 if g <= 2.0 * margin {
                     return None;
@@ -1371,6 +1362,26 @@ impl CollisionModel {
 }
 
 /// Largest distance from the tool frame's origin to a point of the held object.
+/// Smallest gap between two sphere sets, or `None` as soon as one pair is
+/// within `limit`.
+fn spheres_gap(
+    a: impl Iterator<Item = (Point3<f64>, f64)>,
+    b: impl Iterator<Item = (Point3<f64>, f64)> + Clone,
+    limit: f64,
+) -> Option<f64> {
+    let mut min = f64::INFINITY;
+    for (c, r) in a {
+        for (d, q) in b.clone() {
+            let g = (c - d).norm() - r - q;
+            if g <= limit {
+                return None;
+            }
+            min = min.min(g);
+        }
+    }
+    Some(min)
+}
+
 fn held_extent(_model: &RobotModel, h: &HeldObject) -> f64 {
     let e = h.shape.half_extents();
     h.tool_from_object.translation.vector.norm() + e.norm()

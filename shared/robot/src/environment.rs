@@ -98,68 +98,61 @@ impl VoxelObstacles {
     /// The first blocked voxel whose cube intersects the sphere, if any.
     /// Uses the distance field to skip spheres far from every blocked voxel.
     pub fn sphere_hit(&self, c: &Point3<f64>, r: f64) -> Option<[u32; 3]> {
-        let half = self.grid.resolution * 0.5;
-        let half_diag = half * 3f64.sqrt();
+        let half_diag = self.grid.resolution * 0.5 * 3f64.sqrt();
         if self.field.lower_bound(c) - half_diag > r {
             return None;
         }
-        let (lo, hi) = self
-            .grid
-            .index_range([c.x - r, c.y - r, c.z - r], [c.x + r, c.y + r, c.z + r])?;
-        for k in lo[2]..hi[2] {
-            for j in lo[1]..hi[1] {
-                for i in lo[0]..hi[0] {
-                    let ijk = [i, j, k];
-                    if !self.blocked[self.grid.linear(ijk)] {
-                        continue;
-                    }
-                    let d = (c - self.grid.center(ijk)).map(|v| (v.abs() - half).max(0.0));
-                    if d.norm_squared() <= r * r {
-                        return Some(ijk);
-                    }
-                }
-            }
-        }
-        None
+        self.blocked_near(c, r)
+            .find(|&(_, d2)| d2 <= r * r)
+            .map(|(ijk, _)| ijk)
     }
-}
 
-impl VoxelObstacles {
     /// Clearance of the sphere (`c`, `r`) to the blocked voxel cubes,
     /// capped at `reach`: the distance from the sphere's surface to the
     /// nearest blocked cube when that is below `reach`, else `reach`;
     /// 0 when the sphere touches one.
     pub fn sphere_clearance(&self, c: &Point3<f64>, r: f64, reach: f64) -> f64 {
-        let half = self.grid.resolution * 0.5;
-        let half_diag = half * 3f64.sqrt();
-        let bound = self.field.lower_bound(c) - half_diag - r;
-        if bound >= reach {
+        let half_diag = self.grid.resolution * 0.5 * 3f64.sqrt();
+        if self.field.lower_bound(c) - half_diag - r >= reach {
             return reach;
         }
         let outer = r + reach;
-        let Some((lo, hi)) = self.grid.index_range(
-            [c.x - outer, c.y - outer, c.z - outer],
-            [c.x + outer, c.y + outer, c.z + outer],
-        ) else {
-            return reach;
-        };
         let mut best = outer * outer;
-        for k in lo[2]..hi[2] {
-            for j in lo[1]..hi[1] {
-                for i in lo[0]..hi[0] {
-                    let ijk = [i, j, k];
-                    if !self.blocked[self.grid.linear(ijk)] {
-                        continue;
-                    }
-                    let d = (c - self.grid.center(ijk)).map(|v| (v.abs() - half).max(0.0));
-                    best = best.min(d.norm_squared());
-                    if best <= r * r {
-                        return 0.0;
-                    }
-                }
+        for (_, d2) in self.blocked_near(c, outer) {
+            best = best.min(d2);
+            if best <= r * r {
+                return 0.0;
             }
         }
         (best.sqrt() - r).clamp(0.0, reach)
+    }
+
+    /// Blocked voxels whose index box meets the cube of half side `reach`
+    /// around `c`, with the squared distance from `c` to each voxel's cube.
+    fn blocked_near<'a>(
+        &'a self,
+        c: &'a Point3<f64>,
+        reach: f64,
+    ) -> impl Iterator<Item = ([u32; 3], f64)> + 'a {
+        let half = self.grid.resolution * 0.5;
+        let range = self.grid.index_range(
+            [c.x - reach, c.y - reach, c.z - reach],
+            [c.x + reach, c.y + reach, c.z + reach],
+        );
+        range.into_iter().flat_map(move |(lo, hi)| {
+            (lo[2]..hi[2]).flat_map(move |k| {
+                (lo[1]..hi[1]).flat_map(move |j| {
+                    (lo[0]..hi[0]).filter_map(move |i| {
+                        let ijk = [i, j, k];
+                        if !self.blocked[self.grid.linear(ijk)] {
+                            return None;
+                        }
+                        let d = (c - self.grid.center(ijk)).map(|v| (v.abs() - half).max(0.0));
+                        Some((ijk, d.norm_squared()))
+                    })
+                })
+            })
+        })
     }
 }
 

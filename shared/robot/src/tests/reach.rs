@@ -13,39 +13,47 @@ fn frame(approach: Vector3<f64>, closing: Vector3<f64>) -> UnitQuaternion<f64> {
     )))
 }
 
-/// Fraction of grid points reachable with top-down and side grasps.
-pub(crate) fn reachability(m: &RobotModel) -> (f64, f64, usize) {
-    let cfg = IkConfig::default();
+/// The workspace test points: a 5 × 5 grid over the table at heights `zs`.
+fn grid_points(zs: &[f64]) -> Vec<Translation3<f64>> {
     let xs = [0.67, 0.77, 0.87, 0.97, 1.07];
     let ys = [-0.35, -0.175, 0.0, 0.175, 0.35];
-    let zs = [0.93, 1.015, 1.10];
-    let (mut top, mut side, mut n) = (0, 0, 0);
+    let mut out = Vec::new();
     for &x in &xs {
         for &y in &ys {
-            for &z in &zs {
-                n += 1;
-                let t = Translation3::new(x, y, z);
-                // Top-down: approach −z, any rotation about the approach axis.
-                let down = Isometry3::from_parts(t, frame(-Vector3::z(), Vector3::y()));
-                match m.solve_ik(&IkTarget::free_z(down), Some(&START_CONFIG), &cfg) {
-                    Ok(_) => top += 1,
-                    Err(e) if std::env::var_os("RUMMAGE_REACH_DEBUG").is_some() => {
-                        eprintln!("top-down ({x}, {y}, {z}): {e}")
-                    }
-                    Err(_) => {}
-                }
-                // Side: approach +x (from the −x side), fingers closing horizontally.
-                let ok = [Vector3::y(), -Vector3::y()].iter().any(|c| {
-                    let side = Isometry3::from_parts(t, frame(Vector3::x(), *c));
-                    m.solve_ik(&IkTarget::pose(side), Some(&START_CONFIG), &cfg)
-                        .is_ok()
-                });
-                if ok {
-                    side += 1;
-                }
+            for &z in zs {
+                out.push(Translation3::new(x, y, z));
             }
         }
     }
+    out
+}
+
+/// Fraction of grid points reachable with top-down and side grasps.
+pub(crate) fn reachability(m: &RobotModel) -> (f64, f64, usize) {
+    let cfg = IkConfig::default();
+    let (mut top, mut side) = (0, 0);
+    let points = grid_points(&[0.93, 1.015, 1.10]);
+    for t in &points {
+        // Top-down: approach −z, any rotation about the approach axis.
+        let down = Isometry3::from_parts(*t, frame(-Vector3::z(), Vector3::y()));
+        match m.solve_ik(&IkTarget::free_z(down), Some(&START_CONFIG), &cfg) {
+            Ok(_) => top += 1,
+            Err(e) if std::env::var_os("RUMMAGE_REACH_DEBUG").is_some() => {
+                eprintln!("top-down {:?}: {e}", t.vector.as_slice())
+            }
+            Err(_) => {}
+        }
+        // Side: approach +x (from the −x side), fingers closing horizontally.
+        let ok = [Vector3::y(), -Vector3::y()].iter().any(|c| {
+            let side = Isometry3::from_parts(*t, frame(Vector3::x(), *c));
+            m.solve_ik(&IkTarget::pose(side), Some(&START_CONFIG), &cfg)
+                .is_ok()
+        });
+        if ok {
+            side += 1;
+        }
+    }
+    let n = points.len();
     (top as f64 / n as f64, side as f64 / n as f64, n)
 }
 
@@ -105,26 +113,19 @@ pub(crate) fn free_reachability(m: &RobotModel, seeds: usize) -> (f64, f64, usiz
                 .is_ok_and(|s| cm.exact_check_config(&env, &s.q, &opts).is_free())
         })
     };
-    let xs = [0.67, 0.77, 0.87, 0.97, 1.07];
-    let ys = [-0.35, -0.175, 0.0, 0.175, 0.35];
-    let zs = [0.95, 1.015, 1.10];
-    let (mut top, mut side, mut n) = (0, 0, 0);
-    for &x in &xs {
-        for &y in &ys {
-            for &z in &zs {
-                n += 1;
-                let t = Translation3::new(x, y, z);
-                let down = Isometry3::from_parts(t, frame(-Vector3::z(), Vector3::y()));
-                if free(IkTarget::free_z(down), &mut rng) {
-                    top += 1;
-                }
-                let s = Isometry3::from_parts(t, frame(Vector3::x(), Vector3::y()));
-                if free(IkTarget::pose(s), &mut rng) {
-                    side += 1;
-                }
-            }
+    let (mut top, mut side) = (0, 0);
+    let points = grid_points(&[0.95, 1.015, 1.10]);
+    for t in &points {
+        let down = Isometry3::from_parts(*t, frame(-Vector3::z(), Vector3::y()));
+        if free(IkTarget::free_z(down), &mut rng) {
+            top += 1;
+        }
+        let s = Isometry3::from_parts(*t, frame(Vector3::x(), Vector3::y()));
+        if free(IkTarget::pose(s), &mut rng) {
+            side += 1;
         }
     }
+    let n = points.len();
     (top as f64 / n as f64, side as f64 / n as f64, n)
 }
 
