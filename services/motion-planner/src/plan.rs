@@ -232,7 +232,10 @@ impl Planner {
             held: held.as_ref().map(|h| h.full()),
             ..Default::default()
         };
-        if view.exact_check_config(vox, &req.start, &opts).is_free() {
+        // The conservative fast check first: free there means free exactly.
+        if view.check_config(vox, &req.start, &opts).is_free()
+            || view.exact_check_config(vox, &req.start, &opts).is_free()
+        {
             return None;
         }
         let mut shapes = view.world_shapes(&req.start);
