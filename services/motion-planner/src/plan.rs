@@ -216,14 +216,7 @@ impl Planner {
         if req.start.len() != m.dof() || req.start.iter().any(|v| !v.is_finite()) {
             return None;
         }
-        let held = req.held.as_ref().and_then(|h| {
-            let shape = scene.object(h.object).map(|o| o.shape).or(h.shape)?;
-            (h.tool_to_object.is_valid() && shape.validate().is_ok()).then(|| HeldSpec {
-                id: h.object,
-                shape,
-                tool_to_object: h.tool_to_object.to_isometry(),
-            })
-        });
+        let held = req.held.as_ref().and_then(|h| held_spec(scene, h).ok());
         let view = self.cm.with_opening(
             held.as_ref()
                 .map(|h| finger_opening_for(&h.shape, &h.tool_to_object)),
@@ -250,6 +243,27 @@ impl Planner {
         );
         Some(out)
     }
+}
+
+/// The held object of a request: its shape from the scene (or, when
+/// perception no longer reports it, the request's own) and its grasp.
+fn held_spec(
+    scene: &PlanningScene,
+    h: &rummage_msgs::motion::HeldObject,
+) -> Result<HeldSpec, PlanFailure> {
+    if !h.tool_to_object.is_valid() {
+        return Err(bad("held.tool_to_object is not a valid pose"));
+    }
+    let shape = match (scene.object(h.object), h.shape) {
+        (Some(o), _) => o.shape,
+        (None, Some(s)) if s.validate().is_ok() => s,
+        _ => return Err(PlanFailure::UnknownObject { object: h.object }),
+    };
+    Ok(HeldSpec {
+        id: h.object,
+        shape,
+        tool_to_object: h.tool_to_object.to_isometry(),
+    })
 }
 
 struct Ctx<'a> {
@@ -382,19 +396,7 @@ impl<'a> Ctx<'a> {
         let Some(h) = &r.held else {
             return Ok(None);
         };
-        if !h.tool_to_object.is_valid() {
-            return Err(bad("held.tool_to_object is not a valid pose"));
-        }
-        let shape = match (self.scene.object(h.object), h.shape) {
-            (Some(o), _) => o.shape,
-            (None, Some(s)) if s.validate().is_ok() => s,
-            _ => return Err(PlanFailure::UnknownObject { object: h.object }),
-        };
-        Ok(Some(HeldSpec {
-            id: h.object,
-            shape,
-            tool_to_object: h.tool_to_object.to_isometry(),
-        }))
+        held_spec(self.scene, h).map(Some)
     }
 
     fn run(&mut self, held: Option<HeldSpec>) -> Result<PlanSuccess, PlanFailure> {

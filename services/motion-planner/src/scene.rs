@@ -418,10 +418,16 @@ impl PlanningScene {
 
     /// Voxels of `id`'s own-shadow shell (module docs).
     pub fn shell_voxels(&self, id: ObjectId) -> usize {
+        self.shell(id).len()
+    }
+
+    /// The voxel indices (sorted) of `id`'s own-shadow shell; empty when
+    /// it has none.
+    fn shell(&self, id: ObjectId) -> &[usize] {
         self.shells
             .iter()
             .find(|(o, _)| *o == id)
-            .map_or(0, |(_, c)| c.len())
+            .map_or(&[][..], |(_, c)| &c[..])
     }
 
     /// The environments of a plan that picks `id`: `id`'s own-shadow shell
@@ -429,7 +435,10 @@ impl PlanningScene {
     /// [`shell_id`]`(id)` that an exemption can let the fingers enter
     /// (module docs). `None` when `id` has no shell.
     pub fn pick_environment(&self, id: ObjectId) -> Option<PickEnvironment> {
-        let (_, cells) = self.shells.iter().find(|(o, _)| *o == id)?;
+        let cells = self.shell(id);
+        if cells.is_empty() {
+            return None;
+        }
         let g = self.grid?;
         let mut blocked = self.blocked.clone();
         let size = [g.resolution; 3];
@@ -593,12 +602,7 @@ impl PlanningScene {
         clearance: f64,
         id: ObjectId,
     ) -> Option<String> {
-        let shell = self
-            .shells
-            .iter()
-            .find(|(o, _)| *o == id)
-            .map_or(&[][..], |(_, c)| &c[..]);
-        self.volume_blocked_except(shape, pose, clearance, id, shell)
+        self.volume_blocked_except(shape, pose, clearance, id, self.shell(id))
     }
 
     /// [`PlanningScene::volume_blocked`] ignoring the voxels in `skip`
