@@ -58,6 +58,13 @@ pub struct PerceptionConfig {
     /// A track is dropped when at least this fraction of its silhouette is
     /// seen through (measured depth beyond the model); default 0.6.
     pub empty_fraction: f64,
+    /// What an invalid depth pixel means when deciding whether a track's
+    /// old place is seen through: "nothing nearer than this many metres"
+    /// (true of the simulator's camera, whose far plane is 1.2 m), so a
+    /// track nearer than that whose pixels return nothing is gone; `None`
+    /// (or 0) for real sensors whose dropouts say nothing. Default 1.2, as
+    /// the mapping's `invalid_depth_range`.
+    pub invalid_depth_range: Option<f64>,
 }
 
 impl Default for PerceptionConfig {
@@ -75,6 +82,7 @@ impl Default for PerceptionConfig {
             max_match_cost: 3.0,
             association_distance: 0.05,
             empty_fraction: 0.6,
+            invalid_depth_range: Some(1.2),
         }
     }
 }

@@ -104,8 +104,16 @@ impl Tracker {
     }
 
     /// Fraction of a track's silhouette through which the frame sees
-    /// farther than the track's surface (its old place is empty).
-    fn seen_through(track: &PerceivedObject, frame: &RgbdFrame, library: &ModelLibrary) -> f64 {
+    /// farther than the track's surface (its old place is empty). An
+    /// invalid depth counts as seen through when the surface is nearer than
+    /// `invalid_range` (the sensor would have returned it), and is ignored
+    /// otherwise.
+    fn seen_through(
+        track: &PerceivedObject,
+        frame: &RgbdFrame,
+        library: &ModelLibrary,
+        invalid_range: f64,
+    ) -> f64 {
         let k = &frame.intrinsics;
         let samples: Vec<(usize, f32)> = match track.model.and_then(|id| library.get(id)) {
             Some(m) if track.status == ObjectStatus::Recognised => {
@@ -128,11 +136,18 @@ impl Tracker {
         let mut valid = 0usize;
         let mut through = 0usize;
         for (px, z) in samples {
-            if let Some(d) = frame.depth.metres(px) {
-                valid += 1;
-                if d > z + 0.01 {
+            match frame.depth.metres(px) {
+                Some(d) => {
+                    valid += 1;
+                    if d > z + 0.01 {
+                        through += 1;
+                    }
+                }
+                None if (z as f64) < invalid_range => {
+                    valid += 1;
                     through += 1;
                 }
+                None => {}
             }
         }
         if valid == 0 {
@@ -227,7 +242,8 @@ impl Tracker {
         // Tracks not seen: keep when hidden, drop to missing when seen through.
         let mut keep = Vec::new();
         for (t, tr) in std::mem::take(&mut self.tracks).into_iter().enumerate() {
-            if taken[t] || Self::seen_through(&tr, frame, library) < cfg.empty_fraction {
+            let range = cfg.invalid_depth_range.unwrap_or(0.0);
+            if taken[t] || Self::seen_through(&tr, frame, library, range) < cfg.empty_fraction {
                 keep.push(tr);
             } else if tr.status == ObjectStatus::Recognised {
                 self.missing.push(tr);

@@ -111,3 +111,49 @@ fn ids_are_stable_and_removal_reveals_the_target() {
         assert!(!e.discovered.contains(&before));
     }
 }
+
+/// An object seen high above the table, with nothing behind it within the
+/// camera's range, then taken away: its pixels now return no depth. With
+/// the simulator's range (the default) its place counts as seen through and
+/// the track goes; when invalid depth says nothing, the track stays.
+#[test]
+fn a_track_whose_pixels_return_nothing_is_gone() {
+    let s = generate(&GenerateOptions {
+        objects: 6,
+        seed: 0,
+        ..Default::default()
+    })
+    .unwrap();
+    let lib = s.library();
+    let near = |o: &rummage_msgs::objects::PerceivedObject| {
+        let p = o.pose.position;
+        (p[0] - 0.9).abs() < 0.05 && (p[1] - 0.15).abs() < 0.05 && p[2] > 1.12
+    };
+    for (range, gone) in [(Some(1.2), true), (None, false)] {
+        let mut world = World::new(s.clone());
+        let cfg = PerceptionConfig {
+            invalid_depth_range: range,
+            ..Default::default()
+        };
+        let mut p = Perception::new(cfg, lib.clone()).unwrap();
+        let cube = world
+            .objects()
+            .find(|(id, _, _)| *id != s.target && world.supported_by(*id).is_empty())
+            .map(|(id, _, _)| id)
+            .unwrap();
+        world.attach(cube, Isometry3::identity()).unwrap();
+        world.move_held(&Isometry3::translation(0.9, 0.15, 1.17));
+        let a = p.process(&frame(&world, 1, true), None).unwrap().objects;
+        assert!(
+            a.objects.iter().any(near),
+            "range {range:?}: the raised object is seen: {:?}",
+            a.objects
+                .iter()
+                .map(|o| o.pose.position)
+                .collect::<Vec<_>>()
+        );
+        world.move_held(&Isometry3::translation(0.5, 0.0, 2.5));
+        let b = p.process(&frame(&world, 2, true), None).unwrap().objects;
+        assert_eq!(!b.objects.iter().any(near), gone, "range {range:?}");
+    }
+}
