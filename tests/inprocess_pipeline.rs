@@ -53,7 +53,8 @@ fn diag_scenes(seeds: u64, objects: usize) -> (Vec<u64>, usize) {
 }
 
 /// Diagnostics' planner (tracing filtered by `RUST_LOG`, to stderr) and
-/// its configuration (the in-process default).
+/// its configuration (the in-process default; `DIAG_GRIPPER` lets the
+/// whole gripper into own-shadow shells, `DIAG_IK_RETRIES` sets the IK retries).
 fn diag_planner() -> (
     rummage_motion_planner::Planner,
     rummage_motion_planner::config::PlannerConfig,
@@ -62,19 +63,27 @@ fn diag_planner() -> (
         .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
         .with_writer(std::io::stderr)
         .try_init();
-    let mcfg = rummage::inprocess::default_motion_config();
+    let mut mcfg = rummage::inprocess::default_motion_config();
+    mcfg.own_shadow_gripper = std::env::var("DIAG_GRIPPER").is_ok();
+    if let Some(n) = std::env::var("DIAG_IK_RETRIES").ok().and_then(|v| v.parse().ok()) {
+        mcfg.ik_retries = n;
+    }
     (rummage_motion_planner::Planner::new(mcfg.clone()), mcfg)
 }
 
-/// A generated scene in an in-process cell, sensed once.
+/// A generated scene (or the scene file `DIAG_SCENE`) in an in-process
+/// cell, sensed once.
 fn sensed(objects: usize, seed: u64) -> (InProcessCell, rummage_task_planner::cell::Observation) {
     use rummage_task_planner::cell::Cell;
-    let scene = generate(&GenerateOptions {
-        objects,
-        seed,
-        ..Default::default()
-    })
-    .unwrap();
+    let scene = match std::env::var("DIAG_SCENE") {
+        Ok(path) => rummage_sim::Scene::load(std::path::Path::new(&path)).unwrap(),
+        Err(_) => generate(&GenerateOptions {
+            objects,
+            seed,
+            ..Default::default()
+        })
+        .unwrap(),
+    };
     let mut cell = InProcessCell::new(scene, InProcessConfig::default()).unwrap();
     let obs = cell.sense().unwrap();
     (cell, obs)

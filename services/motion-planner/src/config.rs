@@ -93,6 +93,9 @@ pub struct PlannerConfig {
     /// the fingers of a grasp of that object may enter (see
     /// [`crate::scene::PlanningScene`]); negative turns the shell off.
     pub own_shadow_reach: f64,
+    /// Let the whole gripper (palm included), not only the fingers, enter
+    /// the own-shadow shell of the object being grasped. Default false.
+    pub own_shadow_gripper: bool,
     /// Bottom slab of a held object ignored while it leaves or reaches its
     /// support (lift and place descent; the slab only sweeps the object's own
     /// space or the checked placement volume). Default 0.02 m.
@@ -155,6 +158,7 @@ impl Default for PlannerConfig {
             grasp_depth: 0.02,
             shadow_margin: 0.003,
             own_shadow_reach: 0.04,
+            own_shadow_gripper: false,
             gripper_width: rummage_robot::sda10f::GRIPPER_USABLE_WIDTH,
             support_clearance: 0.02,
             place_clearance: 0.002,

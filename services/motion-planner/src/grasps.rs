@@ -8,7 +8,10 @@
 //!   are symmetric) measured from the object's x axis; a step is kept when
 //!   the object's width along the closing direction fits the usable gripper
 //!   width. The grasp centre lies `grasp_depth` below the top face (at most
-//!   half the height).
+//!   half the height), at `grasp_positions` positions along the axis across
+//!   the fingers: the centre, then pairs towards both ends (a long wall can
+//!   be taken near an end, where its far finger does not meet what stands
+//!   behind the wall's middle).
 //! - **Side** grasps: horizontal approach directions in `side_grasp_steps`
 //!   steps over 2π (direction φ points from the gripper towards the object,
 //!   in the object's frame); kept when the width along the closing direction
@@ -26,7 +29,7 @@
 //! - Each grasp has a pre-grasp `pre_grasp_offset` back along the approach
 //!   and a lift `lift_height` straight up (world z).
 //!
-//! Order: top-down grasps by yaw step, then pitched grasps by pitch
+//! Order: top-down grasps by yaw step and position, then pitched grasps by pitch
 //! (steepest first) and direction step, then side grasps by height
 //! (highest first) and direction step. It depends only on the shape, pose and
 //! resolution.
@@ -114,6 +117,35 @@ fn width_along(shape: &Shape, d: &Vector3<f64>) -> f64 {
     }
 }
 
+/// How far (m) the centre of a top-down grasp stays from the end of the
+/// object along the axis across the fingers (so the finger pads stay on it).
+pub const TOP_POSITION_END_MARGIN: f64 = 0.015;
+
+/// Smallest offset (m) of an off-centre top-down grasp position.
+const TOP_POSITION_MIN_OFFSET: f64 = 0.01;
+
+/// Offsets along the horizontal local direction `across` (perpendicular to
+/// the closing direction) of `positions` top-down grasp positions: `0`,
+/// then `±a·i/m` for `i = 1..=m` (`m = (positions − 1) / 2`), where `a` is
+/// the half extent minus [`TOP_POSITION_END_MARGIN`]; only the centre for
+/// cylinders and for boxes with `a` below 1 cm.
+fn top_positions(shape: &Shape, across: &Vector3<f64>, positions: u32) -> Vec<f64> {
+    let mut out = vec![0.0];
+    let pairs = positions.saturating_sub(1) / 2;
+    let a = match shape {
+        Shape::Box { .. } => 0.5 * width_along(shape, across) - TOP_POSITION_END_MARGIN,
+        Shape::Cylinder { .. } => 0.0,
+    };
+    if pairs == 0 || a < TOP_POSITION_MIN_OFFSET {
+        return out;
+    }
+    for i in 1..=pairs.min(32) {
+        let s = a * i as f64 / pairs as f64;
+        out.extend([s, -s]);
+    }
+    out
+}
+
 /// Enumerates the grasps of `shape` at `pose` (see the module docs).
 pub fn enumerate_grasps(
     shape: &Shape,
@@ -157,13 +189,16 @@ pub fn enumerate_grasps(
             continue;
         }
         let depth = geo.grasp_depth.min(h * 0.5);
-        push(
-            GraspKind::TopDown,
-            Vector3::new(0.0, 0.0, h * 0.5 - depth),
-            -Vector3::z(),
-            c,
-            w,
-        );
+        let across = Vector3::z().cross(&c);
+        for s in top_positions(shape, &across, res.grasp_positions) {
+            push(
+                GraspKind::TopDown,
+                across * s + Vector3::new(0.0, 0.0, h * 0.5 - depth),
+                -Vector3::z(),
+                c,
+                w,
+            );
+        }
     }
     // Horizontal directions (towards the object) whose closing width fits:
     // (direction, closing direction, width).
@@ -228,8 +263,46 @@ mod tests {
             top_grasp_steps: top,
             side_grasp_steps: side,
             grasp_heights: heights,
+            grasp_positions: 1,
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn top_down_positions_run_along_a_wall_but_not_a_cube() {
+        let p = Isometry3::translation(0.9, 0.0, 0.94);
+        let positions = |shape: &Shape, n: u32| {
+            let r = PlanResolution {
+                grasp_positions: n,
+                ..res(4, 8, 2)
+            };
+            enumerate_grasps(shape, &p, &r, &geo())
+                .into_iter()
+                .filter(|g| g.kind == GraspKind::TopDown)
+                .map(|g| g.grasp.translation.vector)
+                .collect::<Vec<_>>()
+        };
+        let wall = Shape::Box {
+            size: [0.03, 0.15, 0.15],
+        };
+        let w = positions(&wall, 3);
+        // Closing across the thin side (x), positions along y: 0, ±(7.5 − 1.5) cm.
+        assert_eq!(w.len(), 3);
+        let ys: Vec<f64> = w.iter().map(|v| v.y).collect();
+        assert!(ys[0].abs() < 1e-9 && (ys[1] - 0.06).abs() < 1e-9 && (ys[2] + 0.06).abs() < 1e-9);
+        assert!(w.iter().all(|v| (v.x - 0.9).abs() < 1e-9));
+        assert_eq!(positions(&wall, 5).len(), 5);
+        assert_eq!(positions(&wall, 1).len(), 1);
+        // A 3 cm cube is too short for off-centre positions; a cylinder never has them.
+        let cube = Shape::Box {
+            size: [0.03, 0.03, 0.08],
+        };
+        assert_eq!(positions(&cube, 3).len(), 4);
+        let cyl = Shape::Cylinder {
+            radius: 0.015,
+            height: 0.1,
+        };
+        assert_eq!(positions(&cyl, 3).len(), 4);
     }
 
     #[test]

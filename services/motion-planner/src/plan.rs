@@ -174,7 +174,7 @@ impl Planner {
             p: self,
             scene,
             env: pick_env.as_ref().map_or(scene.environment(), |p| &p.full),
-            shell: pick_env.as_ref().map(|p| p.shell_id),
+            shell: pick_env.as_ref().map(|p| (p.shell_id, p.scope)),
             pick_env: pick_env.as_ref(),
             req,
             rng: ChaCha8Rng::seed_from_u64(req.seed ^ 0x6D6F_7469_6F6E),
@@ -272,8 +272,9 @@ struct Ctx<'a> {
     /// The collision environment of this plan (the scene's, or its pick
     /// environment with the picked object's own-shadow shell).
     env: &'a Environment,
-    /// Environment id of the picked object's shell, when there is one.
-    shell: Option<u32>,
+    /// Environment id of the picked object's shell, when there is one, and
+    /// the links that may enter it.
+    shell: Option<(u32, ExemptScope)>,
     /// The pick environments (for the final check).
     pick_env: Option<&'a PickEnvironment>,
     req: &'a PlanRequest,
@@ -592,11 +593,8 @@ impl<'a> Ctx<'a> {
 
     /// `o` with the fingers let into the picked object's own-shadow shell.
     fn pick_opts(&self, mut o: CheckOptions) -> CheckOptions {
-        if let Some(id) = self.shell {
-            o.exemptions.push(Exemption {
-                object: id,
-                scope: ExemptScope::Fingers,
-            });
+        if let Some((id, scope)) = self.shell {
+            o.exemptions.push(Exemption { object: id, scope });
         }
         o
     }

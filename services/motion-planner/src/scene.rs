@@ -53,7 +53,7 @@ use rummage_msgs::map::{MapError, VoxelMap, VoxelState};
 use rummage_msgs::motion::PlanFailure;
 use rummage_msgs::objects::{ModelLibrary, ObjectStatus, PerceivedObjects};
 use rummage_msgs::{ModelId, ObjectId};
-use rummage_robot::collision::{Contact, Obstacle};
+use rummage_robot::collision::{Contact, ExemptScope, Obstacle};
 use rummage_robot::environment::{EnvObject, Environment, WorkspaceBox};
 
 /// Why a planning scene cannot be built.
@@ -112,6 +112,7 @@ pub struct PlanningScene {
     shadow_margin: f64,
     outline_cleared: usize,
     own_shadow_reach: f64,
+    own_shadow_gripper: bool,
     /// Own-shadow shells: object and voxel indices.
     shells: Vec<(ObjectId, Vec<usize>)>,
 }
@@ -128,6 +129,21 @@ pub struct PickEnvironment {
     pub shell: Vec<EnvObject>,
     /// Their environment id.
     pub shell_id: u32,
+    /// The links that may enter the shell at the grasp:
+    /// [`ExemptScope::Fingers`], or [`ExemptScope::Gripper`] with
+    /// [`PlannerConfig::own_shadow_gripper`].
+    pub scope: ExemptScope,
+}
+
+impl PickEnvironment {
+    /// The links (and the held object) that may enter the shell during the
+    /// lift after the grasp.
+    pub fn lift_scope(&self) -> ExemptScope {
+        match self.scope {
+            ExemptScope::Gripper => ExemptScope::GripperAndHeld,
+            _ => ExemptScope::FingersAndHeld,
+        }
+    }
 }
 
 /// Bit that marks the environment id of an own-shadow shell.
@@ -209,6 +225,7 @@ impl PlanningScene {
             shadow_margin: cfg.shadow_margin,
             outline_cleared: 0,
             own_shadow_reach: cfg.own_shadow_reach,
+            own_shadow_gripper: cfg.own_shadow_gripper,
             shells: Vec::new(),
         };
         if let Some(map) = map {
@@ -464,6 +481,11 @@ impl PlanningScene {
             voxels,
             shell,
             shell_id: shell_id(id),
+            scope: if self.own_shadow_gripper {
+                ExemptScope::Gripper
+            } else {
+                ExemptScope::Fingers
+            },
         })
     }
 

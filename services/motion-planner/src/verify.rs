@@ -239,11 +239,7 @@ pub fn verify_motion(
         if let (true, Some(p)) = (shell_open, pick) {
             // During the lift the held object rises through the column
             // above its old spot (see `PlanningScene::lift_blocked`).
-            let scope = if lifting {
-                ExemptScope::FingersAndHeld
-            } else {
-                ExemptScope::Fingers
-            };
+            let scope = if lifting { p.lift_scope() } else { p.scope };
             exemptions.push(Exemption {
                 object: p.shell_id,
                 scope,

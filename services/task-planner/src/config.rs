@@ -81,6 +81,10 @@ pub struct PlannerConfig {
     pub avoid_current_spot: bool,
     /// Resolution escalation levels after the first; default `2`.
     pub max_escalations: u32,
+    /// Iterations without a change in the dependency graph (while every
+    /// sink was moved) that count as a detected failure (see
+    /// [`crate::progress`]); `0` = never (the paper's behaviour); default `6`.
+    pub stall_iterations: u32,
     /// How each level refines; default [`Refinement::default`].
     pub refinement: Refinement,
     /// Budget of one plan request (ms); default `14000` (the paper's 14 s).
@@ -129,6 +133,7 @@ impl Default for PlannerConfig {
             allow_restacking: false,
             avoid_current_spot: true,
             max_escalations: 2,
+            stall_iterations: 6,
             refinement: Refinement::default(),
             plan_budget_ms: 14_000,
             max_iterations: 500,
@@ -186,6 +191,10 @@ impl PlannerConfig {
         res.grasp_heights = res
             .grasp_heights
             .saturating_add(r.grasp_heights_step.saturating_mul(index))
+            .max(1);
+        res.grasp_positions = res
+            .grasp_positions
+            .saturating_add(2 * r.grasp_heights_step.saturating_mul(index))
             .max(1);
         let div = r.stride_divisor.max(1).saturating_pow(index).max(1);
         Level {

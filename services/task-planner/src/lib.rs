@@ -15,6 +15,7 @@
 //! | [`rank`] | sink ranks (sums of path products) and biased sampling |
 //! | [`placement`] | placement sampling with the shadow cost |
 //! | [`pipeline`] | Algorithm 1: TryMoveOne, MoveOrPlaceback, failure detection |
+//! | [`progress`] | stall detection (the graph unchanged while every sink was moved) |
 //! | [`random`] | RAND-ACT |
 //! | [`runner`] | shared machinery and the [`run`] entry point |
 //! | [`state`] | the planner state and its observer |
@@ -32,6 +33,7 @@ pub mod graph;
 pub mod log;
 pub mod pipeline;
 pub mod placement;
+pub mod progress;
 pub mod random;
 pub mod rank;
 pub mod runner;

@@ -17,6 +17,12 @@
 //! }
 //! ```
 //!
+//! Beyond the paper, a **stall** (see [`crate::progress`]: the graph has
+//! not changed for `stall_iterations` iterations while every sink was
+//! moved) counts as a detected failure too, so a deadlock among the
+//! objects the target depends on ends in a refined resolution or a report
+//! instead of moving unrelated objects until the time limit.
+//!
 //! TryMoveOne plans the top-k sinks at once (k = live workers): a batch
 //! of picks, then a batch of places for the picks that succeeded, and
 //! executes the best-ranked candidate whose pick and place both planned.
@@ -27,6 +33,7 @@
 use crate::cell::Cell;
 use crate::graph::{self, ContactParams, GraphInput};
 use crate::log::{pose_text, ActionKind};
+use crate::progress::{Progress, Signature};
 use crate::rank::{sample_order, RankMode};
 use crate::runner::{Exec, Halt, Held, PickPlan, RetrieveResult, Runner, Scene};
 use crate::seeds::{self, Purpose};
@@ -40,7 +47,7 @@ use std::time::Instant;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum MoveResult {
     /// An object was picked and placed at a new spot.
-    Moved,
+    Moved(ObjectId),
     /// An execution broke off (or a place was refused while holding):
     /// re-sense before anything else.
     Disturbed,
@@ -231,7 +238,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                     match self.execute(place_rec, ActionKind::Place, Some(o), traj)? {
                         Exec::Done => {
                             self.held = None;
-                            MoveResult::Moved
+                            MoveResult::Moved(o)
                         }
                         Exec::Refused | Exec::Broken => MoveResult::Disturbed,
                     },
@@ -391,6 +398,7 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
     } else {
         RankMode::Heuristic
     };
+    let mut progress = Progress::default();
     loop {
         r.next_iteration()?;
         let scene = r.sense()?;
@@ -422,6 +430,7 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
                 .event("ranking hit its work cap: ranks are partial sums");
         }
         r.tracker.set_graph(built.graph.clone());
+        progress.observe(Signature::of(&built.graph, built.target_object.is_some()));
         let mut sinks = built.sinks.clone();
         if let Some(t) = built.target_object.filter(|t| sinks.contains(t)) {
             match r.retrieve(&scene, t)? {
@@ -434,10 +443,24 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             .iter()
             .map(|s| (*s, built.ranks.ranks.get(s).copied().unwrap_or(0.0)))
             .collect();
+        if progress.stalled(&sinks, r.cfg.stall_iterations) {
+            let reason = format!(
+                "no progress: the dependency graph stayed the same for {} iterations \
+                 while every pickable object was moved",
+                r.cfg.stall_iterations
+            );
+            fail_or_escalate(r, reason)?;
+            progress.reset();
+            continue;
+        }
         let mut rng = seeds::rng(r.seed, Purpose::SinkOrder, r.iteration, 0, 0);
         let order = sample_order(&ranks, mode, &mut rng);
         let mut any_pick = match r.try_move_one(&scene, &order, 0, false)? {
-            MoveResult::Moved | MoveResult::Disturbed => continue,
+            MoveResult::Moved(o) => {
+                progress.moved(o);
+                continue;
+            }
+            MoveResult::Disturbed => continue,
             MoveResult::NotMoved { picked } => picked,
         };
         let mut failure = true;
@@ -461,7 +484,12 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
                         seeds::rng(r.seed, Purpose::SinkOrder, r.iteration, 0, 1 + n as u64);
                     let uniform = sample_order(&present, RankMode::Uniform, &mut rng);
                     match r.try_move_one(&fresh, &uniform, 1 + n as u64, false)? {
-                        MoveResult::Moved | MoveResult::Disturbed => {
+                        MoveResult::Moved(o) => {
+                            progress.moved(o);
+                            failure = false;
+                            break;
+                        }
+                        MoveResult::Disturbed => {
                             failure = false;
                             break;
                         }
@@ -479,22 +507,29 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             if built.target_object.is_some() {
                 reason.push_str("; the target is discovered but cannot be picked");
             }
-            let level = r.level();
-            r.tracker.event(&format!(
-                "failure at resolution {}: {reason}",
-                level.describe()
-            ));
-            if r.level < r.cfg.max_escalations {
-                r.level += 1;
-                let next = r.level();
-                r.tracker
-                    .event(&format!("escalating to resolution {}", next.describe()));
-                continue;
-            }
-            return Err(Halt(format!(
-                "infeasible up to resolution {}: {reason}",
-                level.describe()
-            )));
+            fail_or_escalate(r, reason)?;
+            progress.reset();
         }
     }
+}
+
+/// A failure detected at the current resolution: refine it (`Ok`) or, at
+/// the last level, stop with "infeasible up to resolution …".
+fn fail_or_escalate<C: Cell + ?Sized>(r: &mut Runner<'_, C>, reason: String) -> Result<(), Halt> {
+    let level = r.level();
+    r.tracker.event(&format!(
+        "failure at resolution {}: {reason}",
+        level.describe()
+    ));
+    if r.level < r.cfg.max_escalations {
+        r.level += 1;
+        let next = r.level();
+        r.tracker
+            .event(&format!("escalating to resolution {}", next.describe()));
+        return Ok(());
+    }
+    Err(Halt(format!(
+        "infeasible up to resolution {}: {reason}",
+        level.describe()
+    )))
 }

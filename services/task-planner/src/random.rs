@@ -45,7 +45,7 @@ pub(crate) fn run_random<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), 
         let chosen = candidates[rng.random_range(0..candidates.len())];
         // One candidate: plan its pick, then a uniformly shuffled placement list.
         match r.try_move_one(&scene, &[chosen], 0, true)? {
-            MoveResult::Moved | MoveResult::Disturbed | MoveResult::NotMoved { .. } => {}
+            MoveResult::Moved(_) | MoveResult::Disturbed | MoveResult::NotMoved { .. } => {}
         }
     }
 }

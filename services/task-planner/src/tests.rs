@@ -190,6 +190,59 @@ fn mutual_grasp_blocking_fails_with_no_object_can_be_grasped() {
 }
 
 #[test]
+fn a_deadlock_beside_a_movable_object_is_detected_as_a_stall() {
+    // The wall (1) hides the target; it and the cube behind it (2) block
+    // each other's grasps; a free cube (3) can always be moved.
+    let scene = || {
+        let mut m = MockCell::new();
+        m.add(1, 2, 0.82, 0.0, TABLE_Z)
+            .add(9, 0, 0.92, 0.0, TABLE_Z)
+            .add(2, 1, 0.92, 0.12, TABLE_Z)
+            .add(3, 1, 0.75, -0.25, TABLE_Z);
+        m.blocks = vec![(ObjectId(1), ObjectId(2)), (ObjectId(2), ObjectId(1))];
+        m.regions.push(Region {
+            by: Some(ObjectId(1)),
+            min: [0.84, -0.09, 0.90],
+            max: [1.07, 0.09, 1.06],
+        });
+        m
+    };
+    let cfg = PlannerConfig::default();
+    for alg in [Algorithm::RcHeuristic, Algorithm::RcUniform] {
+        let mut c = scene();
+        let out = go(&mut c, &request(alg, 5), &cfg);
+        assert!(!out.success);
+        let f = out.failure.unwrap();
+        assert!(f.starts_with("infeasible up to resolution level 2"), "{f}");
+        assert!(f.contains("no progress"), "{f}");
+        assert_eq!(out.resolution_level, 2);
+        // Only the free cube was ever moved: stall_iterations moves per level.
+        assert!(
+            c.executed.iter().all(|(_, what)| what.contains("o3")),
+            "{:?}",
+            c.executed
+        );
+        let moves = c.executed.len() / 2;
+        let per_level = cfg.stall_iterations as usize;
+        assert!(
+            moves >= 3 * per_level && moves <= 3 * (per_level + 1),
+            "{moves} moves"
+        );
+    }
+    // Without stall detection (the paper's loop) the task runs into its
+    // iteration cap instead.
+    let mut c = scene();
+    let paper = PlannerConfig {
+        stall_iterations: 0,
+        max_iterations: 25,
+        ..PlannerConfig::default()
+    };
+    let out = go(&mut c, &request(Algorithm::RcHeuristic, 5), &paper);
+    assert!(!out.success);
+    assert!(!out.failure.unwrap().contains("no progress"));
+}
+
+#[test]
 fn no_free_placement_fails_with_no_object_can_be_placed() {
     let mut cell = MockCell::new();
     cell.unknown_space = true;

@@ -16,6 +16,11 @@ pub struct PlanResolution {
     pub side_grasp_steps: u32,
     /// Grasp heights tried along the object's z axis.
     pub grasp_heights: u32,
+    /// Top-down grasp positions along the horizontal axis across the
+    /// fingers (the centre, then pairs towards both ends; only where the
+    /// object is long enough that the fingers stay on it).
+    #[serde(default = "default_grasp_positions")]
+    pub grasp_positions: u32,
     /// Largest joint step between collision checks of a motion (rad).
     pub max_joint_step_rad: f64,
 }
@@ -26,9 +31,14 @@ impl Default for PlanResolution {
             top_grasp_steps: 8,
             side_grasp_steps: 16,
             grasp_heights: 3,
+            grasp_positions: default_grasp_positions(),
             max_joint_step_rad: 0.02,
         }
     }
+}
+
+fn default_grasp_positions() -> u32 {
+    3
 }
 
 /// An object held by the gripper.

@@ -87,6 +87,8 @@ pub enum ExemptScope {
     /// The finger links and the held object (a lift through the held
     /// object's own surroundings).
     FingersAndHeld,
+    /// All gripper links and the held object.
+    GripperAndHeld,
     /// The whole robot (and the held object).
     All,
 }
@@ -482,6 +484,8 @@ impl CollisionModel {
                     (ExemptScope::Gripper, Body::Link(l)) => self.model.is_gripper_link(l),
                     (ExemptScope::FingersAndHeld, Body::Link(l)) => self.model.is_finger_link(l),
                     (ExemptScope::FingersAndHeld, Body::Held(_)) => true,
+                    (ExemptScope::GripperAndHeld, Body::Link(l)) => self.model.is_gripper_link(l),
+                    (ExemptScope::GripperAndHeld, Body::Held(_)) => true,
                     (_, Body::Held(_)) => false,
                 }
         })

@@ -1,0 +1,164 @@
+//! Stall detection: the RC pipeline going round in circles.
+//!
+//! Algorithm 1 only detects failure when no sink can be moved. When the
+//! objects the target depends on are stuck (say a wall and the object
+//! behind it block each other's grasps) while other sinks stay movable,
+//! TryMoveOne keeps moving those other sinks and the pipeline never
+//! notices that nothing changes. [`Progress`] watches the dependency graph
+//! between iterations: its **signature** is the set of nodes, whether the
+//! target is discovered, and the below and grasp-blocked-by edges (without
+//! weights; hidden-by edges only say which objects stand on the table).
+//! The pipeline is **stalled** when the signature has not changed for
+//! `window` iterations and every current sink was moved at least once in
+//! that time. The pipeline then treats the stall like a detected failure:
+//! it refines the resolution (finer grasps and placements may break the
+//! deadlock) or reports "infeasible up to resolution r".
+
+use rummage_msgs::graph::{DependencyGraph, Relation};
+use rummage_msgs::ObjectId;
+use std::collections::BTreeSet;
+
+/// What the progress check compares between iterations.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Signature {
+    nodes: BTreeSet<ObjectId>,
+    target_discovered: bool,
+    edges: BTreeSet<(ObjectId, ObjectId, bool)>,
+}
+
+impl Signature {
+    /// The signature of `graph` (module docs).
+    pub fn of(graph: &DependencyGraph, target_discovered: bool) -> Self {
+        Signature {
+            nodes: graph.nodes.iter().map(|n| n.id).collect(),
+            target_discovered,
+            edges: graph
+                .edges
+                .iter()
+                .filter(|e| e.relation != Relation::HiddenBy)
+                .map(|e| (e.from, e.to, e.relation == Relation::Below))
+                .collect(),
+        }
+    }
+}
+
+/// Tracks the signature and the sinks moved since it last changed.
+#[derive(Clone, Debug, Default)]
+pub struct Progress {
+    last: Option<Signature>,
+    unchanged: u32,
+    moved: BTreeSet<ObjectId>,
+}
+
+impl Progress {
+    /// Records the graph of a new iteration; returns true when it differs
+    /// from the previous one (which restarts the count).
+    pub fn observe(&mut self, sig: Signature) -> bool {
+        let changed = self.last.as_ref() != Some(&sig);
+        if changed {
+            self.reset();
+            self.last = Some(sig);
+        } else {
+            self.unchanged += 1;
+        }
+        changed
+    }
+
+    /// Records that `object` was moved to a new spot.
+    pub fn moved(&mut self, object: ObjectId) {
+        self.moved.insert(object);
+    }
+
+    /// True when the signature stayed the same for `window` iterations
+    /// (0 disables the check) and every one of `sinks` was moved meanwhile.
+    pub fn stalled(&self, sinks: &[ObjectId], window: u32) -> bool {
+        window > 0 && self.unchanged >= window && sinks.iter().all(|s| self.moved.contains(s))
+    }
+
+    /// Forgets everything (after a resolution change).
+    pub fn reset(&mut self) {
+        self.last = None;
+        self.unchanged = 0;
+        self.moved.clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rummage_msgs::graph::{GraphEdge, GraphNode};
+
+    fn node(id: u32) -> GraphNode {
+        GraphNode {
+            id: ObjectId(id),
+            label: format!("o{id}"),
+            target: false,
+            virtual_node: false,
+            sink: false,
+            rank: None,
+        }
+    }
+
+    fn edge(from: u32, to: u32, relation: Relation, weight: f64) -> GraphEdge {
+        GraphEdge {
+            from: ObjectId(from),
+            to: ObjectId(to),
+            relation,
+            weight,
+        }
+    }
+
+    fn graph(edges: Vec<GraphEdge>) -> DependencyGraph {
+        DependencyGraph {
+            iteration: 0,
+            map_version: 0,
+            nodes: (1..=4).map(node).collect(),
+            edges,
+        }
+    }
+
+    #[test]
+    fn weights_and_hidden_edges_do_not_count_as_progress() {
+        let a = graph(vec![
+            edge(1, 2, Relation::GraspBlockedBy, 0.5),
+            edge(9, 3, Relation::HiddenBy, 0.2),
+        ]);
+        let b = graph(vec![
+            edge(1, 2, Relation::GraspBlockedBy, 0.25),
+            edge(9, 3, Relation::HiddenBy, 0.7),
+            edge(9, 4, Relation::HiddenBy, 0.1),
+        ]);
+        assert_eq!(Signature::of(&a, false), Signature::of(&b, false));
+        assert_ne!(Signature::of(&a, false), Signature::of(&a, true));
+        let c = graph(vec![edge(1, 3, Relation::GraspBlockedBy, 0.5)]);
+        assert_ne!(Signature::of(&a, false), Signature::of(&c, false));
+    }
+
+    #[test]
+    fn stalls_only_after_the_window_with_every_sink_moved() {
+        let g = graph(vec![edge(1, 2, Relation::GraspBlockedBy, 0.5)]);
+        let sinks = [ObjectId(3), ObjectId(4)];
+        let mut p = Progress::default();
+        assert!(p.observe(Signature::of(&g, false)));
+        for _ in 0..3 {
+            assert!(!p.observe(Signature::of(&g, false)));
+            p.moved(ObjectId(3));
+        }
+        // Window reached, but sink 4 never moved.
+        assert!(!p.stalled(&sinks, 3));
+        p.moved(ObjectId(4));
+        assert!(p.stalled(&sinks, 3));
+        assert!(!p.stalled(&sinks, 4));
+        assert!(!p.stalled(&sinks, 0), "0 disables the check");
+        // A change restarts the count.
+        let h = graph(vec![]);
+        assert!(p.observe(Signature::of(&h, false)));
+        assert!(!p.stalled(&sinks, 1));
+        p.moved(ObjectId(3));
+        p.moved(ObjectId(4));
+        p.observe(Signature::of(&h, false));
+        assert!(p.stalled(&sinks, 1));
+        p.reset();
+        assert!(!p.stalled(&sinks, 1));
+    }
+}
