@@ -28,6 +28,10 @@ pub struct UpArgs {
     /// Seed of the generated scene (and of the planner).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Seed of the planner's randomised choices, when it should differ from
+    /// `--seed` (or with `--scene`, where `--seed` is not allowed).
+    #[arg(long)]
+    pub planner_seed: Option<u64>,
     /// Retrieval algorithm: rc-heuristic, rc-uniform or random.
     #[arg(long, default_value = "rc-heuristic")]
     pub algorithm: Algorithm,
@@ -239,7 +243,7 @@ async fn drive(a: &UpArgs, client: &Bus, n_objects: usize, verbose: bool) -> Res
     let req = TaskRequest {
         target: TargetSpec::Name(rummage_msgs::objects::TARGET_MODEL_NAME.into()),
         algorithm: Some(a.algorithm),
-        seed: Some(a.seed),
+        seed: Some(a.planner_seed.unwrap_or(a.seed)),
         time_limit_s: Some(a.time_limit),
     };
     let start = Instant::now();
