@@ -6,6 +6,7 @@ use std::process::ExitCode;
 pub mod bench;
 pub mod bench_motion;
 pub mod bench_transport;
+pub mod experiment;
 pub mod retrieve;
 pub mod robot;
 pub mod scene;
@@ -37,6 +38,8 @@ pub enum Command {
     /// Inspect robot descriptions (URDF).
     #[command(subcommand)]
     Robot(robot::RobotCommand),
+    /// Run every algorithm on every scene of the paper's protocol; write results.csv, summary.md and plots (resumable).
+    Experiment(experiment::ExperimentArgs),
     /// Measure performance and print the figures.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -62,6 +65,7 @@ pub fn run() -> ExitCode {
         Command::Robot(c) => robot::run(c),
         Command::Serve(a) => crate::serve::serve(a),
         Command::Up(a) => up::up(a),
+        Command::Experiment(a) => experiment::experiment(a),
         Command::Retrieve(a) => retrieve::retrieve(a),
         Command::Router(a) => crate::serve::router(a),
     };

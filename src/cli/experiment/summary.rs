@@ -1,0 +1,467 @@
+//! The paper's table from `results.csv`: success rate and time-outs per
+//! object count and algorithm, then means on the commonly solved trials
+//! (the scenes every algorithm solved), and the safety totals.
+
+use super::results::TrialRow;
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::fmt::Write as _;
+
+/// Trial counts of one (object count, algorithm).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counts {
+    /// Trials recorded.
+    pub trials: usize,
+    /// Targets retrieved.
+    pub successes: usize,
+    /// Trials stopped at the time limit (or killed at the hard limit).
+    pub timeouts: usize,
+    /// Trials without a report (crashed or killed).
+    pub errors: usize,
+}
+
+impl Counts {
+    /// Success rate in percent (`None` without trials).
+    pub fn success_pct(&self) -> Option<f64> {
+        (self.trials > 0).then(|| 100.0 * self.successes as f64 / self.trials as f64)
+    }
+}
+
+/// Means over the commonly solved scenes of one (object count, algorithm).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Means {
+    /// Actions executed.
+    pub actions: f64,
+    /// Planning time (s).
+    pub planning_s: f64,
+    /// Simulated execution time (s).
+    pub execution_s: f64,
+    /// Wall-clock time (s).
+    pub wall_s: f64,
+}
+
+/// Safety totals of one algorithm over all its trials.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Safety {
+    /// Trials.
+    pub trials: usize,
+    /// Ground-truth collisions.
+    pub collisions: u64,
+    /// Refused trajectories.
+    pub refusals: u64,
+    /// Trials without a report.
+    pub errors: usize,
+}
+
+/// Everything `summary.md` and the plots show.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Summary {
+    /// Algorithms: rc-heuristic, rc-uniform, random (those present), then
+    /// any other name in order of first appearance.
+    pub algorithms: Vec<String>,
+    /// Object counts, ascending.
+    pub objects: Vec<usize>,
+    /// Counts per (object count, algorithm).
+    pub counts: HashMap<(usize, String), Counts>,
+    /// Distinct scenes per object count.
+    pub scenes: BTreeMap<usize, usize>,
+    /// Scenes that every algorithm solved, per object count.
+    pub common: BTreeMap<usize, usize>,
+    /// Means on those scenes per (object count, algorithm); absent where
+    /// no scene was commonly solved.
+    pub common_means: HashMap<(usize, String), Means>,
+    /// Safety totals per algorithm.
+    pub safety: BTreeMap<String, Safety>,
+    /// Trials without a report, for the list at the end.
+    pub errors: Vec<TrialRow>,
+}
+
+impl Summary {
+    /// The counts of (n, algorithm), zero when none.
+    pub fn counts_of(&self, n: usize, alg: &str) -> Counts {
+        self.counts
+            .get(&(n, alg.to_string()))
+            .copied()
+            .unwrap_or_default()
+    }
+
+    /// The commonly-solved means of (n, algorithm).
+    pub fn means_of(&self, n: usize, alg: &str) -> Option<Means> {
+        self.common_means.get(&(n, alg.to_string())).copied()
+    }
+}
+
+fn mean(xs: impl Iterator<Item = f64>) -> f64 {
+    let (s, k) = xs.fold((0.0, 0usize), |(s, k), x| (s + x, k + 1));
+    if k == 0 {
+        f64::NAN
+    } else {
+        s / k as f64
+    }
+}
+
+/// Computes the summary of a set of rows (one per trial; see
+/// [`super::results::read`], which keeps the last row of a repeated trial).
+///
+/// A scene is *commonly solved* when every algorithm of the results has a
+/// successful row on it; a scene an algorithm has not run yet is not.
+pub fn summarize(rows: &[TrialRow]) -> Summary {
+    let mut s = Summary::default();
+    for r in rows {
+        if !s.algorithms.contains(&r.algorithm) {
+            s.algorithms.push(r.algorithm.clone());
+        }
+    }
+    // The command line's default order whatever order trials finished in;
+    // other names after, as they appear.
+    const ORDER: [&str; 3] = ["rc-heuristic", "rc-uniform", "random"];
+    s.algorithms
+        .sort_by_key(|a| ORDER.iter().position(|o| o == a).unwrap_or(ORDER.len()));
+    let objects: BTreeSet<usize> = rows.iter().map(|r| r.objects).collect();
+    s.objects = objects.into_iter().collect();
+
+    // scene -> (objects, algorithms that solved it)
+    let mut solved: BTreeMap<&str, (usize, BTreeSet<&str>)> = BTreeMap::new();
+    for r in rows {
+        let c = s
+            .counts
+            .entry((r.objects, r.algorithm.clone()))
+            .or_default();
+        c.trials += 1;
+        c.successes += usize::from(r.success);
+        c.timeouts += usize::from(r.timed_out);
+        c.errors += usize::from(r.is_error());
+        let safety = s.safety.entry(r.algorithm.clone()).or_default();
+        safety.trials += 1;
+        safety.collisions += r.collisions.unwrap_or(0);
+        safety.refusals += r.refusals.unwrap_or(0);
+        safety.errors += usize::from(r.is_error());
+        if r.is_error() {
+            s.errors.push(r.clone());
+        }
+        let e = solved
+            .entry(r.scene.as_str())
+            .or_insert_with(|| (r.objects, BTreeSet::new()));
+        if r.success {
+            e.1.insert(r.algorithm.as_str());
+        }
+    }
+    for (n, _) in solved.values() {
+        *s.scenes.entry(*n).or_default() += 1;
+    }
+    let common: BTreeSet<&str> = solved
+        .iter()
+        .filter(|(_, (_, algs))| s.algorithms.iter().all(|a| algs.contains(a.as_str())))
+        .map(|(scene, _)| *scene)
+        .collect();
+    for &n in &s.objects {
+        let k = solved
+            .iter()
+            .filter(|(scene, (m, _))| *m == n && common.contains(*scene))
+            .count();
+        s.common.insert(n, k);
+        if k == 0 {
+            continue;
+        }
+        for alg in &s.algorithms {
+            let on: Vec<&TrialRow> = rows
+                .iter()
+                .filter(|r| {
+                    r.objects == n && &r.algorithm == alg && common.contains(r.scene.as_str())
+                })
+                .collect();
+            s.common_means.insert(
+                (n, alg.clone()),
+                Means {
+                    actions: mean(on.iter().filter_map(|r| r.actions).map(|a| a as f64)),
+                    planning_s: mean(on.iter().filter_map(|r| r.planning_s)),
+                    execution_s: mean(on.iter().filter_map(|r| r.execution_s)),
+                    wall_s: mean(on.iter().filter_map(|r| r.wall_s)),
+                },
+            );
+        }
+    }
+    s
+}
+
+fn table_header(out: &mut String, first: &str, algorithms: &[String]) {
+    let _ = writeln!(out, "| {first} | {} |", algorithms.join(" | "));
+    let _ = writeln!(out, "|---:|{}", "---:|".repeat(algorithms.len()));
+}
+
+/// `summary.md`: the tables, the trials without a report, how the seeds
+/// were chosen and the command lines that produced the results.
+pub fn to_markdown(s: &Summary, commands: &[String]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(out, "# Experiment results\n");
+    let total: usize = s.counts.values().map(|c| c.trials).sum();
+    let _ = writeln!(
+        out,
+        "{total} trials: {} algorithm(s) on {} scene(s) ({} object counts). \
+         Regenerated from `results.csv` by `rummage experiment`.\n",
+        s.algorithms.len(),
+        s.scenes.values().sum::<usize>(),
+        s.objects.len()
+    );
+
+    let _ = writeln!(out, "## Success rate\n");
+    table_header(&mut out, "objects", &s.algorithms);
+    for &n in &s.objects {
+        let cells: Vec<String> = s
+            .algorithms
+            .iter()
+            .map(|a| {
+                let c = s.counts_of(n, a);
+                match c.success_pct() {
+                    Some(p) => format!("{p:.0} % ({}/{})", c.successes, c.trials),
+                    None => "–".into(),
+                }
+            })
+            .collect();
+        let _ = writeln!(out, "| {n} | {} |", cells.join(" | "));
+    }
+
+    let _ = writeln!(out, "\n## Time-outs\n");
+    table_header(&mut out, "objects", &s.algorithms);
+    for &n in &s.objects {
+        let cells: Vec<String> = s
+            .algorithms
+            .iter()
+            .map(|a| {
+                let c = s.counts_of(n, a);
+                if c.trials == 0 {
+                    "–".into()
+                } else {
+                    format!("{}/{}", c.timeouts, c.trials)
+                }
+            })
+            .collect();
+        let _ = writeln!(out, "| {n} | {} |", cells.join(" | "));
+    }
+
+    let _ = writeln!(
+        out,
+        "\n## On the commonly solved scenes\n\n\
+         Means over the scenes that every algorithm solved (`scenes` of the \
+         object count's scenes).\n"
+    );
+    type Pick = fn(&Means) -> f64;
+    let metrics: [(&str, Pick, usize, &str); 4] = [
+        ("Actions", |m| m.actions, 1, ""),
+        ("Planning time", |m| m.planning_s, 2, " s"),
+        ("Wall time", |m| m.wall_s, 2, " s"),
+        ("Simulated execution time", |m| m.execution_s, 1, " s"),
+    ];
+    for (title, pick, digits, unit) in metrics {
+        let _ = writeln!(out, "### {title}\n");
+        let _ = writeln!(out, "| objects | scenes | {} |", s.algorithms.join(" | "));
+        let _ = writeln!(out, "|---:|---:|{}", "---:|".repeat(s.algorithms.len()));
+        for &n in &s.objects {
+            let cells: Vec<String> = s
+                .algorithms
+                .iter()
+                .map(|a| match s.means_of(n, a).map(|m| pick(&m)) {
+                    Some(v) if v.is_finite() => format!("{v:.digits$}{unit}"),
+                    _ => "–".into(),
+                })
+                .collect();
+            let _ = writeln!(
+                out,
+                "| {n} | {}/{} | {} |",
+                s.common.get(&n).copied().unwrap_or(0),
+                s.scenes.get(&n).copied().unwrap_or(0),
+                cells.join(" | ")
+            );
+        }
+        let _ = writeln!(out);
+    }
+
+    let _ = writeln!(out, "## Safety\n");
+    let _ = writeln!(
+        out,
+        "| algorithm | trials | collisions | refusals | trials without a report |"
+    );
+    let _ = writeln!(out, "|---|---:|---:|---:|---:|");
+    let mut all = Safety::default();
+    for a in &s.algorithms {
+        let x = s.safety.get(a).cloned().unwrap_or_default();
+        let _ = writeln!(
+            out,
+            "| {a} | {} | {} | {} | {} |",
+            x.trials, x.collisions, x.refusals, x.errors
+        );
+        all.trials += x.trials;
+        all.collisions += x.collisions;
+        all.refusals += x.refusals;
+        all.errors += x.errors;
+    }
+    let _ = writeln!(
+        out,
+        "| **all** | {} | {} | {} | {} |",
+        all.trials, all.collisions, all.refusals, all.errors
+    );
+
+    if !s.errors.is_empty() {
+        let _ = writeln!(
+            out,
+            "\n## Trials without a report\n\n\
+             Counted as failures above; their logs are in `logs/`. Rerun them \
+             with `--retry-errors`.\n"
+        );
+        for r in &s.errors {
+            let _ = writeln!(
+                out,
+                "- {} {}: {}",
+                r.scene,
+                r.algorithm,
+                r.failure.as_deref().unwrap_or("").replace('|', "\\|")
+            );
+        }
+    }
+
+    let _ = writeln!(
+        out,
+        "\n## How it was made\n\n\
+         Scene `n{{N}}_s{{S}}` (`scenes/n{{N}}_s{{S}}.json`) is the paper-protocol \
+         scene of N objects with generator seed S (`rummage scene generate \
+         --objects N --seed S`); the i-th scene of every object count has seed \
+         `--seed` + i, and every algorithm's planner on it uses seed S too. Each \
+         trial is one `rummage up --scene FILE --algorithm A --time-limit T \
+         --workers K --planner-seed S --json` process. A time-out is a trial \
+         whose planner stopped at the time limit (planning wall time plus \
+         simulated execution time) or that was killed at the hard wall-clock limit.\n"
+    );
+    if commands.is_empty() {
+        let _ = writeln!(out, "Command line: not recorded.");
+    } else {
+        let _ = writeln!(
+            out,
+            "Produced by (in order; a repeated line is a resumed run):\n\n```sh"
+        );
+        for c in commands {
+            let _ = writeln!(out, "{c}");
+        }
+        let _ = writeln!(out, "```");
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::experiment::results::CRASHED;
+
+    fn row(n: usize, seed: u64, alg: &str, success: bool, actions: u64, plan: f64) -> TrialRow {
+        TrialRow {
+            scene: format!("n{n}_s{seed}"),
+            objects: n,
+            seed,
+            algorithm: alg.into(),
+            success,
+            failure: (!success).then(|| "time limit".into()),
+            timed_out: !success,
+            actions: Some(actions),
+            planning_s: Some(plan),
+            execution_s: Some(10.0 * actions as f64),
+            wall_s: Some(plan + 1.0),
+            collisions: Some(0),
+            refusals: Some(u64::from(!success)),
+        }
+    }
+
+    /// Two 6-object scenes (s0 solved by both, s1 only by rc-heuristic),
+    /// one 8-object scene solved by neither, one 8-object scene where random
+    /// crashed.
+    fn rows() -> Vec<TrialRow> {
+        let mut crashed = row(8, 1, "random", false, 0, 0.0);
+        crashed.failure = Some(format!("{CRASHED} signal: 9 (SIGKILL), no report"));
+        crashed.timed_out = false;
+        crashed.actions = None;
+        crashed.planning_s = None;
+        crashed.collisions = None;
+        crashed.refusals = None;
+        vec![
+            row(6, 0, "rc-heuristic", true, 4, 2.0),
+            row(6, 0, "random", true, 10, 1.0),
+            row(6, 1, "rc-heuristic", true, 6, 3.0),
+            row(6, 1, "random", false, 50, 9.0),
+            row(8, 0, "rc-heuristic", false, 30, 9.0),
+            row(8, 0, "random", false, 40, 9.0),
+            row(8, 1, "rc-heuristic", true, 5, 2.5),
+            crashed,
+        ]
+    }
+
+    #[test]
+    fn success_rates_timeouts_and_errors_per_object_count_and_algorithm() {
+        let mut reversed = rows();
+        reversed.reverse();
+        assert_eq!(summarize(&reversed).algorithms, ["rc-heuristic", "random"]);
+        let s = summarize(&rows());
+        assert_eq!(s.algorithms, ["rc-heuristic", "random"]);
+        assert_eq!(s.objects, [6, 8]);
+        let c = s.counts_of(6, "rc-heuristic");
+        assert_eq!((c.trials, c.successes, c.timeouts, c.errors), (2, 2, 0, 0));
+        assert_eq!(c.success_pct(), Some(100.0));
+        let c = s.counts_of(6, "random");
+        assert_eq!((c.trials, c.successes, c.timeouts), (2, 1, 1));
+        assert_eq!(c.success_pct(), Some(50.0));
+        let c = s.counts_of(8, "random");
+        assert_eq!((c.trials, c.successes, c.timeouts, c.errors), (2, 0, 1, 1));
+        assert_eq!(s.counts_of(10, "random"), Counts::default());
+        assert_eq!(s.scenes, BTreeMap::from([(6, 2), (8, 2)]));
+        assert_eq!(s.errors.len(), 1);
+        assert_eq!(
+            s.safety["random"],
+            Safety {
+                trials: 4,
+                collisions: 0,
+                refusals: 2,
+                errors: 1
+            }
+        );
+    }
+
+    #[test]
+    fn means_only_on_scenes_every_algorithm_solved() {
+        let s = summarize(&rows());
+        assert_eq!(s.common, BTreeMap::from([(6, 1), (8, 0)]));
+        // Only n6_s0 counts: rc-heuristic's s1 success is not common.
+        let h = s.means_of(6, "rc-heuristic").unwrap();
+        assert_eq!(
+            (h.actions, h.planning_s, h.wall_s, h.execution_s),
+            (4.0, 2.0, 3.0, 40.0)
+        );
+        let r = s.means_of(6, "random").unwrap();
+        assert_eq!((r.actions, r.planning_s), (10.0, 1.0));
+        assert!(s.means_of(8, "rc-heuristic").is_none());
+
+        // A third algorithm that has not run a scene makes it not common.
+        let mut more = rows();
+        more.push(row(6, 0, "rc-uniform", true, 5, 2.0));
+        let s = summarize(&more);
+        assert_eq!(s.common[&6], 1);
+        more.retain(|r| !(r.scene == "n6_s0" && r.algorithm == "rc-uniform"));
+        more.push(row(6, 1, "rc-uniform", true, 5, 2.0));
+        assert_eq!(summarize(&more).common[&6], 0);
+    }
+
+    #[test]
+    fn markdown_tables() {
+        let md = to_markdown(&summarize(&rows()), &["rummage experiment --out x".into()]);
+        assert!(md.contains("| objects | rc-heuristic | random |"), "{md}");
+        assert!(md.contains("| 6 | 100 % (2/2) | 50 % (1/2) |"), "{md}");
+        assert!(md.contains("| 8 | 50 % (1/2) | 0 % (0/2) |"), "{md}");
+        assert!(md.contains("## Time-outs"));
+        assert!(md.contains("| 6 | 0/2 | 1/2 |"), "{md}");
+        assert!(md.contains("| 6 | 1/2 | 4.0 | 10.0 |"), "{md}");
+        assert!(md.contains("| 6 | 1/2 | 2.00 s | 1.00 s |"), "{md}");
+        assert!(md.contains("| 8 | 0/2 | – | – |"), "{md}");
+        assert!(md.contains("| random | 4 | 0 | 2 | 1 |"), "{md}");
+        assert!(md.contains("| **all** | 8 | 0 | 3 | 1 |"), "{md}");
+        assert!(md.contains("- n8_s1 random: crashed:"), "{md}");
+        assert!(
+            md.contains("```sh\nrummage experiment --out x\n```"),
+            "{md}"
+        );
+    }
+}
