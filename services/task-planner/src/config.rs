@@ -66,6 +66,13 @@ pub struct PlannerConfig {
     /// `exp(−cost / shadow_temperature)`, cost in newly shadowed columns;
     /// `0` sorts strictly by cost; default `8`.
     pub shadow_temperature: f64,
+    /// A new spot of a moved object within this distance (m, plus the
+    /// object's own footprint radius, centre to centre) of an object whose
+    /// grasps it has blocked, of the target, or of what stands on the
+    /// target is tried only after every other spot
+    /// (RC variants; the random baseline samples uniformly); `0` turns it
+    /// off; default `0.12`.
+    pub keep_clear_m: f64,
     /// Longest candidate list sent in one place request; default `64`.
     pub max_place_candidates: usize,
     /// Candidates whose shadow cost is evaluated (a uniformly shuffled pool
@@ -128,6 +135,7 @@ impl Default for PlannerConfig {
             footprint_padding: 4,
             placement_stride: 2,
             shadow_temperature: 8.0,
+            keep_clear_m: 0.12,
             max_place_candidates: 64,
             shadow_pool: 2048,
             allow_restacking: false,

@@ -43,6 +43,8 @@ pub struct PlacementParams {
     pub allow_restacking: bool,
     /// Table height (m).
     pub table_z: f64,
+    /// Radius (m) around [`PlacementScene::keep_clear`] positions.
+    pub keep_clear_radius: f64,
 }
 
 /// One candidate placement.
@@ -73,6 +75,9 @@ pub struct PlacementScene<'a> {
     pub library: &'a ModelLibrary,
     /// Camera position in the world.
     pub camera: [f64; 3],
+    /// Positions (xy) to keep clear of: a candidate whose centre lies
+    /// within `keep_clear_radius` of one is ordered after every other.
+    pub keep_clear: &'a [[f64; 2]],
 }
 
 /// World xy of the centre of column `(i, j)`.
@@ -361,6 +366,13 @@ pub fn sample<R: Rng + ?Sized>(
             } else {
                 -(cost as f64) + gumbel.tanh() * 0.49
             };
+            let r2 = p.keep_clear_radius * p.keep_clear_radius;
+            let near = scene
+                .keep_clear
+                .iter()
+                .any(|c| (c[0] - x).powi(2) + (c[1] - y).powi(2) < r2);
+            // Behind every other candidate, in the same relative order.
+            let key = if near { key - 1e12 } else { key };
             let placement = Placement {
                 pose: Pose::from_xyz_yaw([x, y, r.base_z + 0.5 * shape.height()], yaw),
                 cell: r.cell,
@@ -429,6 +441,7 @@ mod tests {
             pool: 100_000,
             allow_restacking: false,
             table_z: 0.9,
+            keep_clear_radius: 0.0,
         }
     }
 
@@ -494,6 +507,7 @@ mod tests {
             objects: &objects,
             library: &lib,
             camera: [0.3, 0.0, 1.25],
+            keep_clear: &[],
         };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let out = sample(&scene, ObjectId(7), &[], &BOX, &params(), &mut rng);
@@ -518,6 +532,58 @@ mod tests {
     }
 
     #[test]
+    fn keep_clear_orders_nearby_candidates_last_and_drops_none() {
+        let g = grid();
+        let states = vec![VoxelState::Free; g.len()];
+        let objects = empty_objects();
+        let lib = ModelLibrary::default();
+        let c = g.center([20, 20, 0]);
+        let keep = [[c.x, c.y]];
+        let plain = PlacementScene {
+            grid: &g,
+            states: &states,
+            objects: &objects,
+            library: &lib,
+            camera: [0.3, 0.0, 1.25],
+            keep_clear: &[],
+        };
+        let guarded = PlacementScene {
+            keep_clear: &keep,
+            ..plain
+        };
+        let p = PlacementParams {
+            keep_clear_radius: 0.1,
+            temperature: 8.0,
+            max_candidates: 1_000_000,
+            ..params()
+        };
+        let run = |s: &PlacementScene<'_>| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+            sample(s, ObjectId(1), &[], &BOX, &p, &mut rng)
+        };
+        let (a, b) = (run(&plain), run(&guarded));
+        assert_eq!(a.len(), b.len());
+        let near =
+            |pl: &Placement| (pl.pose.position[0] - c.x).hypot(pl.pose.position[1] - c.y) < 0.1;
+        let first_plain = a.iter().position(near).expect("near spots exist");
+        assert!(
+            !a[first_plain..].iter().all(near),
+            "without it, near and far spots interleave"
+        );
+        let first_near = b.iter().position(near).expect("near spots are kept");
+        assert!(
+            b[first_near..].iter().all(near),
+            "every far spot comes first"
+        );
+        let key = |v: &[Placement]| {
+            let mut k: Vec<_> = v.iter().map(|p| (p.cell, (p.yaw * 1e6) as i64)).collect();
+            k.sort();
+            k
+        };
+        assert!(key(&a) == key(&b), "the same candidates");
+    }
+
+    #[test]
     fn blocked_workspace_yields_none() {
         let g = grid();
         let states = vec![VoxelState::Unknown; g.len()];
@@ -529,6 +595,7 @@ mod tests {
             objects: &objects,
             library: &lib,
             camera: [0.3, 0.0, 1.25],
+            keep_clear: &[],
         };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         assert!(sample(&scene, ObjectId(1), &[], &BOX, &params(), &mut rng).is_empty());
@@ -554,6 +621,7 @@ mod tests {
             objects: &objects,
             library: &lib,
             camera: [0.3, 0.0, 1.25],
+            keep_clear: &[],
         };
         let p = PlacementParams {
             temperature: 0.0,
@@ -643,6 +711,7 @@ mod tests {
             objects: &objects,
             library: &lib,
             camera: [0.3, 0.0, 1.25],
+            keep_clear: &[],
         };
         let small = Shape::Box {
             size: [0.03, 0.03, 0.05],

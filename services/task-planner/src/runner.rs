@@ -10,6 +10,7 @@ use crate::log::{action_id, failure_text, pose_text, ActionKind};
 use crate::placement::{self, PlacementParams, PlacementScene};
 use crate::seeds::{self, Purpose};
 use crate::state::{Observer, Tracker};
+use rummage_msgs::graph::{DependencyGraph, Relation};
 use rummage_msgs::map::VoxelState;
 use rummage_msgs::motion::{
     GraspReport, HeldObject, PlanFailure, PlanGoal, PlanOutcome, PlanReply, PlanRequest,
@@ -20,7 +21,7 @@ use rummage_msgs::task::{
     ActionOutcome, Algorithm, Phase, PlannerState, TargetSpec, TargetStatus, TaskRequest,
 };
 use rummage_msgs::{ModelId, ObjectId, Pose};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
 
 /// How a task ended.
@@ -171,6 +172,11 @@ pub(crate) struct Runner<'a, C: Cell + ?Sized> {
     pub iteration: u64,
     pub held: Option<Held>,
     pub executed: u32,
+    /// Per object, the objects whose grasps it has blocked in some
+    /// iteration's graph (placements keep it clear of them).
+    pub blocked_by_it: BTreeMap<ObjectId, BTreeSet<ObjectId>>,
+    /// Objects the target is below (its stack), from the latest graph.
+    pub on_target: Vec<ObjectId>,
     request_seq: u64,
 }
 
@@ -200,8 +206,51 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             iteration: 0,
             held: None,
             executed: 0,
+            blocked_by_it: BTreeMap::new(),
+            on_target: Vec::new(),
             request_seq: 0,
         }
+    }
+
+    /// Remembers the grasp-blocked-by edges of `graph` and the target's
+    /// stack (see [`Runner::keep_clear_of`]).
+    pub fn note_graph(&mut self, graph: &DependencyGraph, target: Option<ObjectId>) {
+        for e in &graph.edges {
+            if e.relation == Relation::GraspBlockedBy {
+                self.blocked_by_it.entry(e.to).or_default().insert(e.from);
+            }
+        }
+        self.on_target = match target {
+            Some(t) => graph
+                .edges
+                .iter()
+                .filter(|e| e.relation == Relation::Below && e.from == t)
+                .map(|e| e.to)
+                .collect(),
+            None => Vec::new(),
+        };
+    }
+
+    /// Positions (xy) a new spot of `object` keeps clear of: the objects
+    /// whose grasps it has blocked, the target and what stands on it (RC
+    /// variants only; `keep_clear_m` 0 turns it off).
+    pub fn keep_clear_of(&self, scene: &Scene, object: ObjectId) -> Vec<[f64; 2]> {
+        if self.algorithm == Algorithm::Random || self.cfg.keep_clear_m <= 0.0 {
+            return Vec::new();
+        }
+        let mut ids: BTreeSet<ObjectId> =
+            self.blocked_by_it.get(&object).cloned().unwrap_or_default();
+        ids.extend(scene.target);
+        ids.extend(self.on_target.iter().copied());
+        ids.remove(&object);
+        scene
+            .obs
+            .objects
+            .objects
+            .iter()
+            .filter(|o| ids.contains(&o.id))
+            .map(|o| [o.pose.position[0], o.pose.position[1]])
+            .collect()
     }
 
     /// The current resolution level.
@@ -451,6 +500,17 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             pool: self.cfg.shadow_pool,
             allow_restacking: self.cfg.allow_restacking,
             table_z: self.cfg.table_z.unwrap_or(grid.origin[2]),
+            keep_clear_radius: self.cfg.keep_clear_m,
+        };
+        let keep_clear = self.keep_clear_of(scene, object);
+        // Centre to centre: the clearance plus the moved object's reach.
+        let reach = match shape {
+            rummage_msgs::Shape::Box { size } => 0.5 * size[0].hypot(size[1]),
+            rummage_msgs::Shape::Cylinder { radius, .. } => radius,
+        };
+        let params = PlacementParams {
+            keep_clear_radius: self.cfg.keep_clear_m + reach,
+            ..params
         };
         let ps = PlacementScene {
             grid,
@@ -458,6 +518,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             objects: &scene.obs.objects,
             library: &scene.obs.library,
             camera: scene.obs.camera.pose.position,
+            keep_clear: &keep_clear,
         };
         let no_support: Vec<ObjectId> = scene.target.into_iter().collect();
         let mut rng = seeds::rng(
