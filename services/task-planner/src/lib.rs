@@ -21,6 +21,9 @@
 //! | [`state`] | the planner state and its observer |
 //! | [`log`] | action kinds and ids |
 //! | [`seeds`] | deterministic seed derivation |
+//! | [`gridworld`] | a discrete grid world with full knowledge (a [`Cell`] for the completeness oracle) |
+//! | [`gridgen`] | seeded grid-world instances, some unsolvable by construction |
+//! | [`oracle`] | exhaustive BFS deciding solvability and the minimum action count |
 //!
 //! Determinism: every randomised choice derives its seed from (task seed,
 //! iteration, object, attempt, purpose), and parallel plan replies are
@@ -30,7 +33,10 @@
 pub mod cell;
 pub mod config;
 pub mod graph;
+pub mod gridgen;
+pub mod gridworld;
 pub mod log;
+pub mod oracle;
 pub mod pipeline;
 pub mod placement;
 pub mod progress;
