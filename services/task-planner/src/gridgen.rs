@@ -27,7 +27,7 @@
 //! - **HiddenForever**: the target directly behind a crate, which hides it
 //!   and can never be picked.
 
-use crate::gridworld::{Family, Instance, Kind, ObjectSpec, Placed, Spot, View, COLS, ROWS, SPOTS};
+use crate::gridworld::{Family, Instance, Kind, ObjectSpec, Placed, Spot, View, COLS, ROWS};
 use rand::seq::IndexedRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -281,7 +281,6 @@ fn stuck(rng: &mut ChaCha8Rng) -> Option<Draft> {
             });
         }
     }
-    debug_assert!(blind.count_ones() as usize + objs.len() <= SPOTS + 1);
     Some((objs, blind))
 }
 

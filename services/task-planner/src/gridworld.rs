@@ -1628,8 +1628,8 @@ mod tests {
         let v = View::new(&i, i.layout());
         assert!(v.hidden(1));
         assert!(!v.hidden(0));
-        // The cube at (2,3) is taller than the wall's shadow? No: 7 < 15 cm, but
-        // the wall shadows column 2 only.
+        // The cube at (2,3) is shorter than the wall, but the wall shadows
+        // its own column only.
         assert!(!v.hidden(2));
         let g = v.grasp(1);
         // Front: (1,2) is shadowed by the wall; left: blind; right: the cube.
