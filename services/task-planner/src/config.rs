@@ -88,6 +88,10 @@ pub struct PlannerConfig {
     pub avoid_current_spot: bool,
     /// Resolution escalation levels after the first; default `2`.
     pub max_escalations: u32,
+    /// Iterations after a failed place during which TryMoveOne tries that
+    /// object after every other sink (it is still tried); `0` = never;
+    /// default `2`.
+    pub place_failure_backoff: u32,
     /// Iterations without a change in the dependency graph (while every
     /// sink was moved) that count as a detected failure (see
     /// [`crate::progress`]); `0` = never (the paper's behaviour); default `6`.
@@ -142,6 +146,7 @@ impl Default for PlannerConfig {
             avoid_current_spot: true,
             max_escalations: 2,
             stall_iterations: 6,
+            place_failure_backoff: 2,
             refinement: Refinement::default(),
             plan_budget_ms: 14_000,
             max_iterations: 500,

@@ -194,6 +194,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                 let (traj, idx) = match Self::motion_plan(reply) {
                     Ok((t, i, _)) => (t, i),
                     Err(reason) => {
+                        self.place_failed_at.insert(o, self.iteration);
                         self.tracker.record(
                             ActionKind::Place,
                             Some(o),
@@ -455,7 +456,7 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             continue;
         }
         let mut rng = seeds::rng(r.seed, Purpose::SinkOrder, r.iteration, 0, 0);
-        let order = sample_order(&ranks, mode, &mut rng);
+        let order = r.after_recent_place_failures(sample_order(&ranks, mode, &mut rng));
         let mut any_pick = match r.try_move_one(&scene, &order, 0, false)? {
             MoveResult::Moved(o) => {
                 progress.moved(o);

@@ -158,6 +158,26 @@ impl Scene {
     }
 }
 
+/// `order` with the objects whose last failure (`failed_at`) lies within
+/// `back` iterations of `iteration` moved to the end, both parts keeping
+/// their order; `back` 0 changes nothing.
+pub fn demote_recent(
+    order: Vec<ObjectId>,
+    failed_at: &BTreeMap<ObjectId, u64>,
+    iteration: u64,
+    back: u64,
+) -> Vec<ObjectId> {
+    let recent = |o: &ObjectId| {
+        failed_at
+            .get(o)
+            .is_some_and(|&i| back > 0 && iteration <= i + back)
+    };
+    let (late, mut early): (Vec<ObjectId>, Vec<ObjectId>) =
+        order.into_iter().partition(|o| recent(o));
+    early.extend(late);
+    early
+}
+
 /// The running task.
 pub(crate) struct Runner<'a, C: Cell + ?Sized> {
     pub cell: &'a mut C,
@@ -177,6 +197,8 @@ pub(crate) struct Runner<'a, C: Cell + ?Sized> {
     pub blocked_by_it: BTreeMap<ObjectId, BTreeSet<ObjectId>>,
     /// Objects the target is below (its stack), from the latest graph.
     pub on_target: Vec<ObjectId>,
+    /// Per object, the last iteration in which planning its place failed.
+    pub place_failed_at: BTreeMap<ObjectId, u64>,
     request_seq: u64,
 }
 
@@ -208,6 +230,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             executed: 0,
             blocked_by_it: BTreeMap::new(),
             on_target: Vec::new(),
+            place_failed_at: BTreeMap::new(),
             request_seq: 0,
         }
     }
@@ -251,6 +274,20 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             .filter(|o| ids.contains(&o.id))
             .map(|o| [o.pose.position[0], o.pose.position[1]])
             .collect()
+    }
+
+    /// `order` with the sinks whose place failed within the last
+    /// `place_failure_backoff` iterations moved to the end (in their
+    /// order): a place that exhausted its budget is likely to again, and
+    /// TryMoveOne waits for the slowest request of a batch. Nothing is
+    /// dropped.
+    pub fn after_recent_place_failures(&self, order: Vec<ObjectId>) -> Vec<ObjectId> {
+        demote_recent(
+            order,
+            &self.place_failed_at,
+            self.iteration,
+            self.cfg.place_failure_backoff as u64,
+        )
     }
 
     /// The current resolution level.
@@ -777,5 +814,28 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
                 Ok(RetrieveResult::NotPossible)
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod demote_tests {
+    use super::*;
+
+    #[test]
+    fn recent_place_failures_go_last_in_order_and_expire() {
+        let ids = |v: &[u32]| v.iter().map(|&i| ObjectId(i)).collect::<Vec<_>>();
+        let failed: BTreeMap<ObjectId, u64> = [(ObjectId(2), 5), (ObjectId(4), 3)].into();
+        let order = ids(&[1, 2, 3, 4, 5]);
+        // Iteration 6: 2 failed 1 ago, 4 failed 3 ago (past a backoff of 2).
+        assert_eq!(
+            demote_recent(order.clone(), &failed, 6, 2),
+            ids(&[1, 3, 4, 5, 2])
+        );
+        assert_eq!(
+            demote_recent(order.clone(), &failed, 6, 3),
+            ids(&[1, 3, 5, 2, 4])
+        );
+        assert_eq!(demote_recent(order.clone(), &failed, 8, 2), order);
+        assert_eq!(demote_recent(order.clone(), &failed, 6, 0), order);
     }
 }
