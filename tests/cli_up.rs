@@ -3,18 +3,24 @@
 use std::process::Command;
 
 fn up(extra: &[&str]) -> (bool, serde_json::Value, String) {
+    up_scene(6, 4, extra)
+}
+
+/// `rummage up` on the generated scene (`objects`, `seed`) with a report.
+fn up_scene(objects: u32, seed: u32, extra: &[&str]) -> (bool, serde_json::Value, String) {
     let dir = std::env::temp_dir().join(format!(
-        "rummage-up-test-{}-{}",
+        "rummage-up-test-{}-{objects}-{seed}-{}",
         std::process::id(),
         extra.join("_")
     ));
+    let (objects, seed) = (objects.to_string(), seed.to_string());
     let out = Command::new(env!("CARGO_BIN_EXE_rummage"))
         .args([
             "up",
             "--objects",
-            "6",
+            &objects,
             "--seed",
-            "4",
+            &seed,
             "--time-limit",
             "240",
             "--json",
@@ -80,4 +86,23 @@ fn up_in_one_process() {
 fn up_with_every_service_its_own_process() {
     let (ok, v, err) = up(&["--processes"]);
     check(ok, &v, &err);
+}
+
+/// Every algorithm retrieves the target of a fixed six-object and a fixed
+/// ten-object scene (scenes every algorithm solved in the measured runs),
+/// with no collision and no refusal.
+#[test]
+fn every_algorithm_retrieves_on_fixed_6_and_10_object_scenes() {
+    for (objects, seed) in [(6, 4), (10, 6)] {
+        for alg in ["rc-heuristic", "rc-uniform", "random"] {
+            let (ok, v, err) = up_scene(objects, seed, &["--algorithm", alg]);
+            let what = format!("{objects} objects, seed {seed}, {alg}");
+            assert_eq!(v["algorithm"], alg, "{what}");
+            assert_eq!(v["objects"], objects, "{what}");
+            assert_eq!(v["collisions"], 0, "{what}: {err}");
+            assert_eq!(v["refusals"], 0, "{what}: {err}");
+            assert_eq!(v["success"], true, "{what}: not retrieved: {v}");
+            assert!(ok, "{what}: exit status");
+        }
+    }
 }
