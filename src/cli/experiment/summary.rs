@@ -188,6 +188,20 @@ fn table_header(out: &mut String, first: &str, algorithms: &[String]) {
     let _ = writeln!(out, "|---:|{}", "---:|".repeat(algorithms.len()));
 }
 
+/// A table of one cell per (object count, algorithm), made by `cell` from
+/// that pair's [`Counts`].
+fn counts_table(out: &mut String, s: &Summary, cell: impl Fn(Counts) -> String) {
+    table_header(out, "objects", &s.algorithms);
+    for &n in &s.objects {
+        let cells: Vec<String> = s
+            .algorithms
+            .iter()
+            .map(|a| cell(s.counts_of(n, a)))
+            .collect();
+        let _ = writeln!(out, "| {n} | {} |", cells.join(" | "));
+    }
+}
+
 /// `summary.md`: the tables, the trials without a report, how the seeds
 /// were chosen and the command lines that produced the results.
 pub fn to_markdown(s: &Summary, commands: &[String]) -> String {
@@ -204,39 +218,19 @@ pub fn to_markdown(s: &Summary, commands: &[String]) -> String {
     );
 
     let _ = writeln!(out, "## Success rate\n");
-    table_header(&mut out, "objects", &s.algorithms);
-    for &n in &s.objects {
-        let cells: Vec<String> = s
-            .algorithms
-            .iter()
-            .map(|a| {
-                let c = s.counts_of(n, a);
-                match c.success_pct() {
-                    Some(p) => format!("{p:.0} % ({}/{})", c.successes, c.trials),
-                    None => "–".into(),
-                }
-            })
-            .collect();
-        let _ = writeln!(out, "| {n} | {} |", cells.join(" | "));
-    }
+    counts_table(&mut out, s, |c| match c.success_pct() {
+        Some(p) => format!("{p:.0} % ({}/{})", c.successes, c.trials),
+        None => "–".into(),
+    });
 
     let _ = writeln!(out, "\n## Time-outs\n");
-    table_header(&mut out, "objects", &s.algorithms);
-    for &n in &s.objects {
-        let cells: Vec<String> = s
-            .algorithms
-            .iter()
-            .map(|a| {
-                let c = s.counts_of(n, a);
-                if c.trials == 0 {
-                    "–".into()
-                } else {
-                    format!("{}/{}", c.timeouts, c.trials)
-                }
-            })
-            .collect();
-        let _ = writeln!(out, "| {n} | {} |", cells.join(" | "));
-    }
+    counts_table(&mut out, s, |c| {
+        if c.trials == 0 {
+            "–".into()
+        } else {
+            format!("{}/{}", c.timeouts, c.trials)
+        }
+    });
 
     let _ = writeln!(
         out,
