@@ -65,7 +65,10 @@ fn diag_planner() -> (
         .try_init();
     let mut mcfg = rummage::inprocess::default_motion_config();
     mcfg.own_shadow_gripper = std::env::var("DIAG_GRIPPER").is_ok();
-    if let Some(n) = std::env::var("DIAG_IK_RETRIES").ok().and_then(|v| v.parse().ok()) {
+    if let Some(n) = std::env::var("DIAG_IK_RETRIES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
         mcfg.ik_retries = n;
     }
     (rummage_motion_planner::Planner::new(mcfg.clone()), mcfg)
