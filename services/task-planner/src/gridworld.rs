@@ -896,6 +896,110 @@ enum Effect {
     MoveOut(usize),
 }
 
+/// The grasp of every scripted pick: the object 10 cm below the tool.
+pub(crate) fn scripted_grasp() -> Pose {
+    Pose::from_xyz_yaw([0.0, 0.0, 0.1], 0.0)
+}
+
+/// The world-frame bounding box of `shape` at `pose`, as (min, max).
+pub(crate) fn aabb(shape: &Shape, pose: &Pose) -> ([f64; 3], [f64; 3]) {
+    let a = shape.world_aabb(&pose.to_isometry());
+    (
+        [a.mins.x, a.mins.y, a.mins.z],
+        [a.maxs.x, a.maxs.y, a.maxs.z],
+    )
+}
+
+/// Sets every voxel of `grid` within the box `min`..`max` to `s`.
+pub(crate) fn fill_box(
+    grid: &GridSpec,
+    states: &mut [VoxelState],
+    min: [f64; 3],
+    max: [f64; 3],
+    s: VoxelState,
+) {
+    if let Some((lo, hi)) = grid.index_range(min, max) {
+        for k in lo[2]..hi[2] {
+            for j in lo[1]..hi[1] {
+                for i in lo[0]..hi[0] {
+                    states[grid.linear([i, j, k])] = s;
+                }
+            }
+        }
+    }
+}
+
+/// The joint state of a scripted six-joint arm at rest.
+pub(crate) fn scripted_joints(version: u64, held: Option<ObjectId>) -> JointState {
+    JointState {
+        stamp_ns: version,
+        names: (0..6).map(|i| format!("j{i}")).collect(),
+        positions: vec![0.0; 6],
+        velocities: vec![],
+        held,
+    }
+}
+
+/// A scripted two-point trajectory from `first` whose end point carries
+/// `token` in its first joint (how a scripted world finds the plan an
+/// execute request runs), attaching and detaching objects at the end.
+pub(crate) fn token_trajectory(
+    first: Vec<f64>,
+    token: u64,
+    attach: Option<ObjectId>,
+    detach: Option<ObjectId>,
+) -> JointTrajectory {
+    let mut end = vec![0.0; 6];
+    end[0] = token as f64;
+    let mut events = vec![];
+    if let Some(object) = attach {
+        events.push(GripperEvent {
+            at_point: 1,
+            action: GripperAction::Attach {
+                object,
+                tool_to_object: scripted_grasp(),
+            },
+        });
+    }
+    if let Some(object) = detach {
+        events.push(GripperEvent {
+            at_point: 1,
+            action: GripperAction::Detach { object },
+        });
+    }
+    JointTrajectory {
+        joint_names: (0..6).map(|i| format!("j{i}")).collect(),
+        points: vec![
+            TrajectoryPoint {
+                positions: first,
+                velocities: vec![0.0; 6],
+                time_from_start_s: 0.0,
+            },
+            TrajectoryPoint {
+                positions: end,
+                velocities: vec![0.0; 6],
+                time_from_start_s: 1.0,
+            },
+        ],
+        events,
+    }
+}
+
+/// A successful plan outcome.
+pub(crate) fn planned(
+    trajectory: JointTrajectory,
+    grasp: Option<Pose>,
+    idx: Option<u32>,
+    report: Option<GraspReport>,
+) -> PlanOutcome {
+    PlanOutcome::Planned(PlanSuccess {
+        trajectory,
+        grasp,
+        placement_index: idx,
+        grasp_report: report,
+    })
+}
+
 /// The grid world as a [`Cell`]: the pipeline senses, plans and executes
 /// against it; it records safety violations instead of failing.
 pub struct GridWorld {
@@ -985,11 +1089,7 @@ impl GridWorld {
         let shape = Shape::Box {
             size: self.instance.objects[k].kind.size(),
         };
-        let a = shape.world_aabb(&pose.to_isometry());
-        (
-            [a.mins.x, a.mins.y, a.mins.z],
-            [a.maxs.x, a.maxs.y, a.maxs.z],
-        )
+        aabb(&shape, pose)
     }
 
     /// The voxel states the camera would report for `layout` with
@@ -999,15 +1099,7 @@ impl GridWorld {
         let v = View::new(&self.instance, *layout);
         let mut states = vec![VoxelState::Free; g.len()];
         let fill = |min: [f64; 3], max: [f64; 3], s: VoxelState, states: &mut Vec<VoxelState>| {
-            if let Some((lo, hi)) = g.index_range(min, max) {
-                for k in lo[2]..hi[2] {
-                    for j in lo[1]..hi[1] {
-                        for i in lo[0]..hi[0] {
-                            states[g.linear([i, j, k])] = s;
-                        }
-                    }
-                }
-            }
+            fill_box(&g, states, min, max, s)
         };
         let mut sets: Vec<Vec<ObjectId>> = Vec::new();
         let mut set_of = [u32::MAX; SPOTS];
@@ -1104,13 +1196,7 @@ impl GridWorld {
     }
 
     fn joints(&self) -> JointState {
-        JointState {
-            stamp_ns: self.version,
-            names: (0..6).map(|i| format!("j{i}")).collect(),
-            positions: vec![0.0; 6],
-            velocities: vec![],
-            held: self.held.map(object_id),
-        }
+        scripted_joints(self.version, self.held.map(object_id))
     }
 
     fn traj(
@@ -1122,58 +1208,14 @@ impl GridWorld {
     ) -> JointTrajectory {
         self.token += 1;
         self.pending.insert(self.token, (self.version, effect));
-        let mut end = vec![0.0; 6];
-        end[0] = self.token as f64;
-        let mut events = vec![];
-        if let Some(o) = attach {
-            events.push(GripperEvent {
-                at_point: 1,
-                action: GripperAction::Attach {
-                    object: object_id(o),
-                    tool_to_object: Pose::from_xyz_yaw([0.0, 0.0, 0.1], 0.0),
-                },
-            });
-        }
-        if let Some(o) = detach {
-            events.push(GripperEvent {
-                at_point: 1,
-                action: GripperAction::Detach {
-                    object: object_id(o),
-                },
-            });
-        }
         let mut first = start.to_vec();
         first.resize(6, 0.0);
-        JointTrajectory {
-            joint_names: (0..6).map(|i| format!("j{i}")).collect(),
-            points: vec![
-                TrajectoryPoint {
-                    positions: first,
-                    velocities: vec![0.0; 6],
-                    time_from_start_s: 0.0,
-                },
-                TrajectoryPoint {
-                    positions: end,
-                    velocities: vec![0.0; 6],
-                    time_from_start_s: 1.0,
-                },
-            ],
-            events,
-        }
-    }
-
-    fn success(
-        trajectory: JointTrajectory,
-        grasp: Option<Pose>,
-        idx: Option<u32>,
-        report: Option<GraspReport>,
-    ) -> PlanOutcome {
-        PlanOutcome::Planned(PlanSuccess {
-            trajectory,
-            grasp,
-            placement_index: idx,
-            grasp_report: report,
-        })
+        token_trajectory(
+            first,
+            self.token,
+            attach.map(object_id),
+            detach.map(object_id),
+        )
     }
 
     /// Where a place candidate for `k` would land, or `None` when the world
@@ -1281,7 +1323,7 @@ impl GridWorld {
                 }
                 let rep = g.report(*object, n);
                 if g.pickable() {
-                    Self::success(JointTrajectory::default(), None, None, Some(rep))
+                    planned(JointTrajectory::default(), None, None, Some(rep))
                 } else {
                     PlanOutcome::Failed(PlanFailure::AllGraspsInCollision { report: rep })
                 }
@@ -1310,12 +1352,7 @@ impl GridWorld {
                     Effect::Pick(k)
                 };
                 let t = self.traj(&r.start, effect, Some(k), None);
-                Self::success(
-                    t,
-                    Some(Pose::from_xyz_yaw([0.0, 0.0, 0.1], 0.0)),
-                    None,
-                    Some(g.report(*object, n)),
-                )
+                planned(t, Some(scripted_grasp()), None, Some(g.report(*object, n)))
             }
             PlanGoal::Place { object, candidates } => {
                 let Some(k) = self.index(*object) else {
@@ -1352,7 +1389,7 @@ impl GridWorld {
                             None,
                             Some(k),
                         );
-                        return Self::success(t, None, Some(i as u32), None);
+                        return planned(t, None, Some(i as u32), None);
                     }
                 }
                 PlanOutcome::Failed(PlanFailure::PlacementInfeasible {
@@ -1362,7 +1399,7 @@ impl GridWorld {
             PlanGoal::MoveOutOfView { object } => match self.index(*object) {
                 Some(k) => {
                     let t = self.traj(&r.start, Effect::MoveOut(k), None, None);
-                    Self::success(t, None, None, None)
+                    planned(t, None, None, None)
                 }
                 None => PlanOutcome::Failed(PlanFailure::UnknownObject { object: *object }),
             },
@@ -1574,34 +1611,41 @@ impl Cell for GridWorld {
     }
 }
 
+/// A valid test instance named "t" of [`Family::Open`]: objects as
+/// `(kind, row, col, level)`, the first [`Kind::Target`] the target, blind
+/// spots as `(row, col)`. Panics when the instance is invalid.
+#[cfg(test)]
+pub(crate) fn test_instance(
+    objects: Vec<(Kind, usize, usize, u8)>,
+    blind: &[(usize, usize)],
+) -> Instance {
+    let objects: Vec<ObjectSpec> = objects
+        .into_iter()
+        .map(|(kind, row, col, level)| ObjectSpec {
+            kind,
+            at: Placed {
+                spot: Spot::new(row, col),
+                level,
+            },
+        })
+        .collect();
+    let target = objects.iter().position(|o| o.kind == Kind::Target).unwrap();
+    let i = Instance {
+        name: "t".into(),
+        family: Family::Open,
+        objects,
+        target,
+        blind: blind
+            .iter()
+            .fold(0, |m, &(r, c)| m | (1 << Spot::new(r, c).0)),
+    };
+    i.validate().unwrap();
+    i
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn inst(objects: Vec<(Kind, usize, usize, u8)>, blind: &[(usize, usize)]) -> Instance {
-        let objects: Vec<ObjectSpec> = objects
-            .into_iter()
-            .map(|(kind, row, col, level)| ObjectSpec {
-                kind,
-                at: Placed {
-                    spot: Spot::new(row, col),
-                    level,
-                },
-            })
-            .collect();
-        let target = objects.iter().position(|o| o.kind == Kind::Target).unwrap();
-        let i = Instance {
-            name: "t".into(),
-            family: Family::Open,
-            objects,
-            target,
-            blind: blind
-                .iter()
-                .fold(0, |m, &(r, c)| m | (1 << Spot::new(r, c).0)),
-        };
-        i.validate().unwrap();
-        i
-    }
 
     #[test]
     fn shadows_lengthen_with_height_and_distance() {
@@ -1617,7 +1661,7 @@ mod tests {
 
     #[test]
     fn a_wall_hides_the_target_and_blocks_its_front_grasp() {
-        let i = inst(
+        let i = test_instance(
             vec![
                 (Kind::Wall, 0, 2, 0),
                 (Kind::Target, 2, 2, 0),
@@ -1652,7 +1696,7 @@ mod tests {
 
     #[test]
     fn stacked_objects_block_from_below_and_only_tall_neighbours_block_them() {
-        let i = inst(
+        let i = test_instance(
             vec![
                 (Kind::Cube, 1, 1, 0),
                 (Kind::Block, 1, 1, 1),
@@ -1676,7 +1720,7 @@ mod tests {
 
     #[test]
     fn layouts_pack_round_trip() {
-        let i = inst(
+        let i = test_instance(
             vec![
                 (Kind::Cube, 1, 1, 0),
                 (Kind::Block, 1, 1, 1),
@@ -1691,7 +1735,7 @@ mod tests {
 
     #[test]
     fn map_reports_shadows_blind_spots_and_hidden_objects_as_not_free() {
-        let i = inst(
+        let i = test_instance(
             vec![
                 (Kind::Wall, 0, 2, 0),
                 (Kind::Target, 2, 2, 0),

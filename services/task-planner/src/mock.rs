@@ -9,18 +9,19 @@
 //! are recorded, and every test asserts there are none.
 
 use crate::cell::{CameraModel, Cell, CellError, Observation};
+use crate::gridworld::{
+    aabb, fill_box, planned, scripted_grasp, scripted_joints, token_trajectory,
+};
 use rummage_geom::{CameraIntrinsics, GridSpec, Pose, Shape};
 use rummage_msgs::map::{StackVolume, VoxelMap, VoxelState};
 use rummage_msgs::motion::{
     BlockCount, GraspReport, PlanFailure, PlanGoal, PlanOutcome, PlanReply, PlanRequest,
-    PlanSuccess,
 };
 use rummage_msgs::objects::{
     ModelLibrary, ObjectModel, ObjectStatus, PerceivedObject, PerceivedObjects, TARGET_MODEL_NAME,
 };
 use rummage_msgs::robot::{
-    ExecuteOutcome, ExecuteReply, ExecuteRequest, GripperAction, GripperEvent, JointState,
-    JointTrajectory, TrajectoryPoint,
+    ExecuteOutcome, ExecuteReply, ExecuteRequest, JointState, JointTrajectory,
 };
 use rummage_msgs::{ModelId, ObjectId};
 use std::collections::{BTreeMap, BTreeSet};
@@ -153,11 +154,7 @@ impl MockCell {
     }
 
     fn aabb(&self, o: &MockObject) -> ([f64; 3], [f64; 3]) {
-        let a = self.shape(o.model).world_aabb(&o.pose.to_isometry());
-        (
-            [a.mins.x, a.mins.y, a.mins.z],
-            [a.maxs.x, a.maxs.y, a.maxs.z],
-        )
+        aabb(&self.shape(o.model), &o.pose)
     }
 
     fn at_initial(&self, id: ObjectId) -> bool {
@@ -243,54 +240,7 @@ impl MockCell {
     ) -> JointTrajectory {
         self.token += 1;
         self.pending.insert(self.token, (self.version, effect));
-        let mut end = vec![0.0; 6];
-        end[0] = self.token as f64;
-        let mut events = vec![];
-        if let Some(o) = attach {
-            events.push(GripperEvent {
-                at_point: 1,
-                action: GripperAction::Attach {
-                    object: o,
-                    tool_to_object: Pose::from_xyz_yaw([0.0, 0.0, 0.1], 0.0),
-                },
-            });
-        }
-        if let Some(o) = detach {
-            events.push(GripperEvent {
-                at_point: 1,
-                action: GripperAction::Detach { object: o },
-            });
-        }
-        JointTrajectory {
-            joint_names: (0..6).map(|i| format!("j{i}")).collect(),
-            points: vec![
-                TrajectoryPoint {
-                    positions: start.to_vec(),
-                    velocities: vec![0.0; 6],
-                    time_from_start_s: 0.0,
-                },
-                TrajectoryPoint {
-                    positions: end,
-                    velocities: vec![0.0; 6],
-                    time_from_start_s: 1.0,
-                },
-            ],
-            events,
-        }
-    }
-
-    fn success(
-        trajectory: JointTrajectory,
-        grasp: Option<Pose>,
-        idx: Option<u32>,
-        report: Option<GraspReport>,
-    ) -> PlanOutcome {
-        PlanOutcome::Planned(PlanSuccess {
-            trajectory,
-            grasp,
-            placement_index: idx,
-            grasp_report: report,
-        })
+        token_trajectory(start.to_vec(), self.token, attach, detach)
     }
 
     fn place_ok(&self, object: ObjectId, pose: &Pose) -> bool {
@@ -326,7 +276,7 @@ impl MockCell {
             PlanGoal::GraspCheck { object } => {
                 let rep = self.report(*object);
                 if rep.feasible > 0 {
-                    Self::success(JointTrajectory::default(), None, None, Some(rep))
+                    planned(JointTrajectory::default(), None, None, Some(rep))
                 } else {
                     PlanOutcome::Failed(PlanFailure::AllGraspsInCollision { report: rep })
                 }
@@ -351,12 +301,7 @@ impl MockCell {
                     Effect::Pick(*object)
                 };
                 let t = self.traj(&r.start, effect, Some(*object), None);
-                Self::success(
-                    t,
-                    Some(Pose::from_xyz_yaw([0.0, 0.0, 0.1], 0.0)),
-                    None,
-                    Some(rep),
-                )
+                planned(t, Some(scripted_grasp()), None, Some(rep))
             }
             PlanGoal::Place { object, candidates } => {
                 if r.held.map(|h| h.object) != Some(*object) {
@@ -377,7 +322,7 @@ impl MockCell {
                             None,
                             Some(*object),
                         );
-                        Self::success(t, None, Some(i as u32), None)
+                        planned(t, None, Some(i as u32), None)
                     }
                     None => PlanOutcome::Failed(PlanFailure::PlacementInfeasible {
                         tried: candidates.len() as u32,
@@ -386,7 +331,7 @@ impl MockCell {
             }
             PlanGoal::MoveOutOfView { object } => {
                 let t = self.traj(&r.start, Effect::MoveOut(*object), None, None);
-                Self::success(t, None, None, None)
+                planned(t, None, None, None)
             }
             PlanGoal::Home => PlanOutcome::Failed(PlanFailure::BadRequest {
                 reason: "home not scripted".into(),
@@ -403,15 +348,7 @@ impl MockCell {
         };
         let mut states = vec![base; g.len()];
         let fill = |min: [f64; 3], max: [f64; 3], s: VoxelState, states: &mut Vec<VoxelState>| {
-            if let Some((lo, hi)) = g.index_range(min, max) {
-                for k in lo[2]..hi[2] {
-                    for j in lo[1]..hi[1] {
-                        for i in lo[0]..hi[0] {
-                            states[g.linear([i, j, k])] = s;
-                        }
-                    }
-                }
-            }
+            fill_box(&g, states, min, max, s)
         };
         for (n, r) in self.regions.iter().enumerate() {
             if self.region_active(r) {
@@ -480,13 +417,7 @@ impl MockCell {
     }
 
     fn joints(&self) -> JointState {
-        JointState {
-            stamp_ns: self.version,
-            names: (0..6).map(|i| format!("j{i}")).collect(),
-            positions: vec![0.0; 6],
-            velocities: vec![],
-            held: self.held,
-        }
+        scripted_joints(self.version, self.held)
     }
 }
 

@@ -194,42 +194,17 @@ pub fn solve_from(inst: &Instance, layout: &Layout, known: u16, budget: usize) -
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gridworld::{Family, Kind, ObjectSpec};
-
-    fn inst(objects: Vec<(Kind, usize, usize, u8)>, blind: &[(usize, usize)]) -> Instance {
-        let objects: Vec<ObjectSpec> = objects
-            .into_iter()
-            .map(|(kind, row, col, level)| ObjectSpec {
-                kind,
-                at: Placed {
-                    spot: Spot::new(row, col),
-                    level,
-                },
-            })
-            .collect();
-        let target = objects.iter().position(|o| o.kind == Kind::Target).unwrap();
-        let i = Instance {
-            name: "t".into(),
-            family: Family::Open,
-            objects,
-            target,
-            blind: blind
-                .iter()
-                .fold(0, |m, &(r, c)| m | (1 << Spot::new(r, c).0)),
-        };
-        i.validate().unwrap();
-        i
-    }
+    use crate::gridworld::{test_instance, Kind};
 
     #[test]
     fn visible_free_target_takes_one_action() {
-        let i = inst(vec![(Kind::Target, 0, 0, 0), (Kind::Cube, 2, 3, 0)], &[]);
+        let i = test_instance(vec![(Kind::Target, 0, 0, 0), (Kind::Cube, 2, 3, 0)], &[]);
         assert_eq!(solve(&i, 1000).min_actions(), Some(1));
     }
 
     #[test]
     fn hidden_target_behind_a_wall_takes_two() {
-        let i = inst(vec![(Kind::Wall, 0, 2, 0), (Kind::Target, 1, 2, 0)], &[]);
+        let i = test_instance(vec![(Kind::Wall, 0, 2, 0), (Kind::Target, 1, 2, 0)], &[]);
         let v = solve(&i, 10_000);
         assert_eq!(v.min_actions(), Some(2), "{v:?}");
         let Verdict::Solvable { plan, .. } = v else {
@@ -240,7 +215,7 @@ mod tests {
 
     #[test]
     fn a_block_on_the_target_adds_a_move() {
-        let i = inst(
+        let i = test_instance(
             vec![
                 (Kind::Wall, 0, 2, 0),
                 (Kind::Target, 1, 2, 0),
@@ -261,13 +236,13 @@ mod tests {
                 }
             }
         }
-        let i = inst(vec![(Kind::Wall, 0, 2, 0), (Kind::Target, 1, 2, 0)], &blind);
+        let i = test_instance(vec![(Kind::Wall, 0, 2, 0), (Kind::Target, 1, 2, 0)], &blind);
         assert!(matches!(solve(&i, 10_000), Verdict::Unsolvable { .. }));
     }
 
     #[test]
     fn target_behind_a_crate_is_unsolvable_and_budget_gives_undecided() {
-        let i = inst(
+        let i = test_instance(
             vec![
                 (Kind::Crate, 0, 2, 0),
                 (Kind::Target, 1, 2, 0),
