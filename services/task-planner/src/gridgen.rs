@@ -87,8 +87,11 @@ pub fn generate(seed: u64, index: u64) -> Instance {
 /// Objects under construction and the blind mask.
 type Draft = (Vec<ObjectSpec>, u32);
 
-fn on(spot: Spot, level: u8) -> Placed {
-    Placed { spot, level }
+fn spec(kind: Kind, spot: Spot, level: u8) -> ObjectSpec {
+    ObjectSpec {
+        kind,
+        at: Placed { spot, level },
+    }
 }
 
 fn occupied(objs: &[ObjectSpec], s: Spot) -> bool {
@@ -121,10 +124,7 @@ fn on_top(rng: &mut ChaCha8Rng, objs: &mut Vec<ObjectSpec>) -> bool {
     };
     match pick {
         Some(s) => {
-            objs.push(ObjectSpec {
-                kind: Kind::Block,
-                at: on(s, 1),
-            });
+            objs.push(spec(Kind::Block, s, 1));
             true
         }
         None => false,
@@ -146,10 +146,7 @@ fn fill_up(rng: &mut ChaCha8Rng, objs: &mut Vec<ObjectSpec>, blind: u32, n: usiz
             continue;
         }
         let s = free_spot(rng, objs, blind)?;
-        objs.push(ObjectSpec {
-            kind: kind.unwrap_or(Kind::Cube),
-            at: on(s, 0),
-        });
+        objs.push(spec(kind.unwrap_or(Kind::Cube), s, 0));
     }
     Some(())
 }
@@ -157,10 +154,7 @@ fn fill_up(rng: &mut ChaCha8Rng, objs: &mut Vec<ObjectSpec>, blind: u32, n: usiz
 fn open(rng: &mut ChaCha8Rng, tight: bool) -> Option<Draft> {
     let n = rng.random_range(3..=6);
     let t = Spot::new(rng.random_range(1..ROWS), rng.random_range(0..COLS));
-    let mut objs = vec![ObjectSpec {
-        kind: Kind::Target,
-        at: on(t, 0),
-    }];
+    let mut objs = vec![spec(Kind::Target, t, 0)];
     let hider_row = rng.random_range(0..t.row());
     let hider = Spot::new(hider_row, t.col());
     let kind = if rng.random_bool(0.7) {
@@ -168,16 +162,10 @@ fn open(rng: &mut ChaCha8Rng, tight: bool) -> Option<Draft> {
     } else {
         Kind::Cube
     };
-    objs.push(ObjectSpec {
-        kind,
-        at: on(hider, 0),
-    });
+    objs.push(spec(kind, hider, 0));
     if kind == Kind::Cube && rng.random_bool(0.5) {
         // A cube with a block on it: a taller stack.
-        objs.push(ObjectSpec {
-            kind: Kind::Block,
-            at: on(hider, 1),
-        });
+        objs.push(spec(Kind::Block, hider, 1));
     }
     let mut blind = 0u32;
     if tight {
@@ -214,14 +202,8 @@ fn no_space(rng: &mut ChaCha8Rng) -> Option<Draft> {
     let n = rng.random_range(3..=6);
     let t = Spot::new(rng.random_range(1..ROWS), rng.random_range(1..COLS - 1));
     let mut objs = vec![
-        ObjectSpec {
-            kind: Kind::Target,
-            at: on(t, 0),
-        },
-        ObjectSpec {
-            kind: Kind::Wall,
-            at: on(Spot::new(t.row() - 1, t.col()), 0),
-        },
+        spec(Kind::Target, t, 0),
+        spec(Kind::Wall, Spot::new(t.row() - 1, t.col()), 0),
     ];
     fill_up(rng, &mut objs, 0, n)?;
     let blind = Spot::all()
@@ -253,32 +235,17 @@ fn stuck(rng: &mut ChaCha8Rng) -> Option<Draft> {
     ];
     let blind = blind_spots.iter().fold(0u32, |m, s| m | (1 << s.0));
     let mut objs = vec![
-        ObjectSpec {
-            kind: Kind::Target,
-            at: on(t, 0),
-        },
-        ObjectSpec {
-            kind: Kind::Wall,
-            at: on(wall, 0),
-        },
-        ObjectSpec {
-            kind: Kind::Cube,
-            at: on(cube, 0),
-        },
+        spec(Kind::Target, t, 0),
+        spec(Kind::Wall, wall, 0),
+        spec(Kind::Cube, cube, 0),
     ];
     // Extras on free spots only (never on the three above).
     while objs.len() < n {
         let sp = free_spot(rng, &objs, blind)?;
         let kind = *[Kind::Cube, Kind::Wall, Kind::Cube].choose(rng)?;
-        objs.push(ObjectSpec {
-            kind,
-            at: on(sp, 0),
-        });
+        objs.push(spec(kind, sp, 0));
         if objs.len() < n && kind == Kind::Cube && rng.random_bool(0.3) {
-            objs.push(ObjectSpec {
-                kind: Kind::Block,
-                at: on(sp, 1),
-            });
+            objs.push(spec(Kind::Block, sp, 1));
         }
     }
     Some((objs, blind))
@@ -288,14 +255,8 @@ fn hidden_forever(rng: &mut ChaCha8Rng) -> Option<Draft> {
     let n = rng.random_range(3..=6);
     let t = Spot::new(rng.random_range(1..ROWS), rng.random_range(0..COLS));
     let mut objs = vec![
-        ObjectSpec {
-            kind: Kind::Target,
-            at: on(t, 0),
-        },
-        ObjectSpec {
-            kind: Kind::Crate,
-            at: on(Spot::new(t.row() - 1, t.col()), 0),
-        },
+        spec(Kind::Target, t, 0),
+        spec(Kind::Crate, Spot::new(t.row() - 1, t.col()), 0),
     ];
     fill_up(rng, &mut objs, 0, n)?;
     Some((objs, 0))
