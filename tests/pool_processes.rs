@@ -65,6 +65,7 @@ async fn killed_worker_loses_no_request() {
                 resolution: PlanResolution::default(),
                 seed: i as u64,
                 budget_ms: 2000,
+                strict_unseen: false,
             }
         })
         .collect();

@@ -174,6 +174,7 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
                         resolution: PlanResolution::default(),
                         seed: i as u64,
                         budget_ms: 2000,
+                        strict_unseen: false,
                     })
                     .collect();
                 requests += if workers == 1 { reqs.len() } else { 0 };

@@ -54,6 +54,7 @@ pub fn transport_bench(a: &TransportBenchArgs) -> Result<TransportFigures> {
             resolution: Default::default(),
             seed: 0,
             budget_ms: 100,
+            strict_unseen: false,
         };
         let plan_request_bytes = rummage_msgs::encode(&req)?.len();
         // Typed queryable answering immediately.

@@ -114,6 +114,7 @@ pub fn bench_motion(
             resolution,
             seed: seed.wrapping_add(s),
             budget_ms: 0,
+            strict_unseen: false,
         };
         for (oi, o) in scene.objects().iter().enumerate() {
             let s = (pi * 1000 + oi) as u64;

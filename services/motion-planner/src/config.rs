@@ -133,6 +133,16 @@ pub struct PlannerConfig {
     /// Attach the full grasp report to successful picks (costs an IK per
     /// grasp). Default false (failed picks always carry it).
     pub report_on_pick: bool,
+    /// Grasp reports check the lift of the grasps with a free approach
+    /// (until one is free): an object whose every such grasp has a blocked
+    /// lift is not pickable, and what blocks the lifts becomes its "grasp
+    /// blocked by" blockers. Default true.
+    pub lift_in_grasp_check: bool,
+    /// Picks try the grasps that could put the object down on the table
+    /// (the arm clears the table with the object on it) before those that
+    /// could only put it back where it stands (side grasps of an object
+    /// resting high). Default true.
+    pub prefer_table_placeable: bool,
     /// Run the dense exact verification of every trajectory. Default true;
     /// only benchmarks that isolate planning time switch it off.
     pub verify: bool,
@@ -173,6 +183,8 @@ impl Default for PlannerConfig {
             velocity_scale: 0.5,
             fallback_velocity: 1.0,
             report_on_pick: false,
+            lift_in_grasp_check: true,
+            prefer_table_placeable: true,
             verify: true,
         }
     }

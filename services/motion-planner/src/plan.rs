@@ -169,7 +169,9 @@ impl Planner {
             PlanGoal::Retrieve { object } if req.held.is_none() => Some(object),
             _ => None,
         };
-        let pick_env = picked.and_then(|o| scene.pick_environment(o));
+        let pick_env = picked
+            .filter(|_| !req.strict_unseen)
+            .and_then(|o| scene.pick_environment(o));
         let mut ctx = Ctx {
             p: self,
             scene,
@@ -708,14 +710,16 @@ impl<'a> Ctx<'a> {
         ev
     }
 
-    /// The lift (robot, swept held volume, held object against the arm).
-    fn lift_free(
+    /// What blocks the lift (robot, swept held volume, held object against
+    /// the arm): `None` when it is free, else the blockers found (empty or
+    /// [`Blocker::Environment`] when nothing movable is to blame).
+    fn lift_blockers(
         &mut self,
         obj: &SceneObject,
         held: &HeldSpec,
         lift: &[Vec<f64>],
         height: f64,
-    ) -> bool {
+    ) -> Option<Vec<Blocker>> {
         let env = self.env;
         let cfg = &self.p.cfg;
         if !is_upright(&obj.pose) {
@@ -723,15 +727,18 @@ impl<'a> Ctx<'a> {
                 held: Some(held.trimmed(cfg.support_clearance)),
                 ..Default::default()
             };
-            return self.path_free(env, lift, &o);
+            if self.path_free(env, lift, &o) {
+                return None;
+            }
+            return Some(self.path_blockers(env, lift, &o));
         }
         let (shape, pose) = extruded(&obj.shape, &obj.pose, height);
-        if let Some(why) = self
-            .scene
-            .lift_blocked(&shape, &pose, cfg.support_clearance, obj.id)
+        if let Some((blocker, why)) =
+            self.scene
+                .lift_blocked(&shape, &pose, cfg.support_clearance, obj.id)
         {
             tracing::trace!("lift of {}: swept volume meets {why}", obj.id);
-            return false;
+            return Some(vec![blocker]);
         }
         let robot = self.pick_opts(CheckOptions {
             exemptions: vec![Exemption {
@@ -746,7 +753,7 @@ impl<'a> Ctx<'a> {
         };
         if !self.config_free(&Environment::new(), &lift[0], &links) {
             tracing::trace!("lift of {}: the held object meets the arm", obj.id);
-            return false;
+            return Some(vec![Blocker::Environment]);
         }
         if !self.path_free_near(env, lift, &robot) {
             if tracing::enabled!(tracing::Level::TRACE) {
@@ -766,9 +773,88 @@ impl<'a> Ctx<'a> {
                     }
                 }
             }
-            return false;
+            return Some(self.path_blockers(env, lift, &robot));
         }
-        true
+        None
+    }
+
+    /// What the exact checker finds along the waypoints of `path`, each
+    /// contact attributed (duplicates dropped, order of discovery).
+    fn path_blockers(
+        &mut self,
+        env: &Environment,
+        path: &[Vec<f64>],
+        o: &CheckOptions,
+    ) -> Vec<Blocker> {
+        let o = CheckOptions {
+            all_contacts: true,
+            ..o.clone()
+        };
+        let mut out = Vec::new();
+        for q in path {
+            self.stats.exact_checks += 1;
+            for c in self.view().exact_check_config(env, q, &o).contacts {
+                let b = self.scene.attribute(&c);
+                if !out.contains(&b) {
+                    out.push(b);
+                }
+            }
+        }
+        out
+    }
+
+    /// The straight lift from the grasp configuration `qg` of `obj` (held
+    /// as `held`): the usual height, or higher by the hover height when the
+    /// held object's cover does not clear the neighbours there. `Err` holds
+    /// what blocks both (see [`Ctx::lift_blockers`]).
+    fn lift_from(
+        &mut self,
+        obj: &SceneObject,
+        held: &HeldSpec,
+        qg: &[f64],
+    ) -> Result<Vec<Vec<f64>>, Vec<Blocker>> {
+        let env = self.env;
+        let tool = self.model().tool_pose(qg);
+        let full = CheckOptions {
+            held: Some(held.full()),
+            ..Default::default()
+        };
+        let mut blockers = Vec::new();
+        for extra in [0.0, self.p.cfg.hover_height] {
+            // High enough that the object leaves its old place (and the
+            // unseen space around it in this map) entirely.
+            let height = self.p.cfg.lift_height.max(obj.shape.height() + 0.04) + extra;
+            let lift_pose = Isometry3::from_parts(
+                Translation3::from(tool.translation.vector + Vector3::z() * height),
+                tool.rotation,
+            );
+            let Some(lift) = self.line(qg, &lift_pose) else {
+                tracing::trace!("lift of {}: no straight lift line", obj.id);
+                continue;
+            };
+            let top = &lift[lift.len() - 1];
+            let found = match self.lift_blockers(obj, held, &lift, height) {
+                None if self.config_free_near(env, top, &full) => return Ok(lift),
+                None => {
+                    tracing::trace!(
+                        "lift of {}: lifted configuration: {}",
+                        obj.id,
+                        self.view()
+                            .check_config(env, top, &full)
+                            .describe(self.model())
+                            .join("; ")
+                    );
+                    self.path_blockers(env, std::slice::from_ref(top), &full)
+                }
+                Some(b) => b,
+            };
+            for b in found {
+                if !blockers.contains(&b) {
+                    blockers.push(b);
+                }
+            }
+        }
+        Err(blockers)
     }
 
     /// The place descent (robot, swept held volume, held object against the arm).
@@ -793,11 +879,11 @@ impl<'a> Ctx<'a> {
                 && self.path_free(env, descent, &o);
         }
         let (shape, pose) = extruded(&h.shape, obj_pose, height);
-        if self
+        if let Some(why) = self
             .scene
             .volume_blocked(&shape, &pose, cfg.place_clearance, h.id)
-            .is_some()
         {
+            tracing::trace!("descent of {}: swept volume meets {why}", h.id);
             return false;
         }
         // The held object's scene record is stale: ignore it for the arm.
@@ -813,8 +899,29 @@ impl<'a> Ctx<'a> {
             ..Default::default()
         };
         let last = descent.len() - 1;
-        self.config_free(&Environment::new(), &descent[last], &links)
-            && self.path_free(env, descent, &robot)
+        if !self.config_free(&Environment::new(), &descent[last], &links) {
+            tracing::trace!("descent of {}: the held object meets the arm", h.id);
+            return false;
+        }
+        if !self.path_free(env, descent, &robot) {
+            if tracing::enabled!(tracing::Level::TRACE) {
+                let o = CheckOptions {
+                    all_contacts: true,
+                    ..robot.clone()
+                };
+                let hit = descent.iter().enumerate().find_map(|(k, q)| {
+                    let r = self.view().exact_check_config(env, q, &o);
+                    (!r.is_free()).then(|| (k, r.describe(self.model()).join("; ")))
+                });
+                tracing::trace!(
+                    "descent of {} ({} waypoints): the arm meets {hit:?}",
+                    h.id,
+                    descent.len()
+                );
+            }
+            return false;
+        }
+        true
     }
 
     /// Approach, lift and transit of a feasible grasp.
@@ -824,55 +931,16 @@ impl<'a> Ctx<'a> {
         g: &Grasp,
         ev: &GraspEval,
     ) -> Result<(PlannedMotion, Isometry3<f64>), String> {
-        let env = self.env;
         let approach = ev.approach.clone().ok_or("no approach")?;
         let qg = ev.q_grasp.clone().ok_or("no grasp configuration")?;
         let free = CheckOptions::default();
-        let tool = self.model().tool_pose(&qg);
-        let t2o = tool.inverse() * obj.pose;
-        let held = HeldSpec {
-            id: obj.id,
-            shape: obj.shape,
-            tool_to_object: t2o,
-        };
-        // Lift straight up; higher when the held object's sphere cover does
-        // not clear the neighbours at the usual height (the vertical sweep is
-        // checked exactly, the next transit uses the cover).
-        let full = CheckOptions {
-            held: Some(held.full()),
-            ..Default::default()
-        };
-        let mut lifted = None;
-        for extra in [0.0, self.p.cfg.hover_height] {
-            // High enough that the object leaves its old place (and the
-            // unseen space around it in this map) entirely.
-            let height = self.p.cfg.lift_height.max(obj.shape.height() + 0.04) + extra;
-            let lift_pose = Isometry3::from_parts(
-                Translation3::from(tool.translation.vector + Vector3::z() * height),
-                tool.rotation,
-            );
-            let Some(lift) = self.line(&qg, &lift_pose) else {
-                tracing::trace!("grasp {} of {}: no straight lift line", g.index, obj.id);
-                continue;
-            };
-            let top = &lift[lift.len() - 1];
-            if self.lift_free(obj, &held, &lift, height) {
-                if self.config_free_near(env, top, &full) {
-                    lifted = Some(lift);
-                    break;
-                }
-                tracing::trace!(
-                    "grasp {} of {}: lifted configuration: {}",
-                    g.index,
-                    obj.id,
-                    self.view()
-                        .check_config(env, top, &full)
-                        .describe(self.model())
-                        .join("; ")
-                );
-            }
-        }
-        let lift = lifted.ok_or_else(|| format!("grasp {}: no free lift", g.index))?;
+        let held = held_at(obj, &self.model().tool_pose(&qg));
+        let t2o = held.tool_to_object;
+        // Lift straight up (the vertical sweep is checked exactly, the next
+        // transit uses the cover).
+        let lift = self
+            .lift_from(obj, &held, &qg)
+            .map_err(|_| format!("grasp {}: no free lift", g.index))?;
         tracing::trace!("grasp {} of {}: lifted", g.index, obj.id);
         let start = self.req.start.clone();
         // The transit ends at the stand-off, normally clear of the shell:
@@ -927,35 +995,40 @@ impl<'a> Ctx<'a> {
         }
         let mut evals = Vec::with_capacity(grasps.len());
         let mut last_failure = String::new();
-        for g in &grasps {
+        // Grasps that could not put the object down on the table (the
+        // wrist would meet it) come after every other: they can only put
+        // it back.
+        let mut deferred = Vec::new();
+        for (i, g) in grasps.iter().enumerate() {
             let ev = self.eval_grasp(&obj, g);
-            if ev.feasible() {
-                let mut tries = 0;
-                let mut alt: Option<GraspEval> = None;
-                loop {
-                    let cand = alt.as_ref().unwrap_or(&ev);
-                    self.open = cand.open;
-                    match self.complete_pick(&obj, g, cand) {
-                        Ok((m, t2o)) => {
-                            evals.push(ev);
-                            let report = if self.p.cfg.report_on_pick {
-                                Some(self.report(&obj, &grasps, &mut evals))
-                            } else {
-                                None
-                            };
-                            return Ok((m, t2o, report));
-                        }
-                        Err(e) => last_failure = e,
-                    }
-                    alt = self.alternative(&obj, g, &ev, &mut tries);
-                    if alt.is_none() {
-                        break;
-                    }
+            if ev.feasible()
+                && self.p.cfg.prefer_table_placeable
+                && !self.table_placeable(&obj, &ev)
+            {
+                tracing::trace!(
+                    "grasp {} of {}: deferred (not placeable on the table)",
+                    g.index,
+                    obj.id
+                );
+                deferred.push(i);
+            } else if ev.feasible() {
+                if let Some(done) = self.try_complete(&obj, g, &ev, &mut last_failure) {
+                    evals.push(ev);
+                    return Ok(self.picked(done, &obj, &grasps, &mut evals));
                 }
             }
             evals.push(ev);
             if Instant::now() >= self.deadline {
                 break;
+            }
+        }
+        for i in deferred {
+            if Instant::now() >= self.deadline {
+                break;
+            }
+            let ev = evals[i].clone();
+            if let Some(done) = self.try_complete(&obj, &grasps[i], &ev, &mut last_failure) {
+                return Ok(self.picked(done, &obj, &grasps, &mut evals));
             }
         }
         let report = self.report(&obj, &grasps, &mut evals);
@@ -974,6 +1047,78 @@ impl<'a> Ctx<'a> {
                 report.feasible
             )))
         }
+    }
+
+    /// Completes the feasible grasp `g` (its evaluation `ev`, then IK
+    /// alternatives): the motion and the object's pose in the tool frame,
+    /// or `None` (the reason in `last_failure`).
+    fn try_complete(
+        &mut self,
+        obj: &SceneObject,
+        g: &Grasp,
+        ev: &GraspEval,
+        last_failure: &mut String,
+    ) -> Option<(PlannedMotion, Isometry3<f64>)> {
+        let mut tries = 0;
+        let mut alt: Option<GraspEval> = None;
+        loop {
+            let cand = alt.as_ref().unwrap_or(ev);
+            self.open = cand.open;
+            match self.complete_pick(obj, g, cand) {
+                Ok(done) => return Some(done),
+                Err(e) => *last_failure = e,
+            }
+            alt = self.alternative(obj, g, ev, &mut tries);
+            alt.as_ref()?;
+        }
+    }
+
+    /// A completed pick with its report when configured.
+    fn picked(
+        &mut self,
+        (m, t2o): (PlannedMotion, Isometry3<f64>),
+        obj: &SceneObject,
+        grasps: &[Grasp],
+        evals: &mut Vec<GraspEval>,
+    ) -> (PlannedMotion, Isometry3<f64>, Option<GraspReport>) {
+        let report = if self.p.cfg.report_on_pick {
+            Some(self.report(obj, grasps, evals))
+        } else {
+            None
+        };
+        (m, t2o, report)
+    }
+
+    /// True unless the object stands above a static support box (another
+    /// object, say) and, lowered onto it in this grasp, the arm would meet
+    /// the box: such a grasp can put the object back but nowhere on the
+    /// table. Checked with the boxes raised by the object's height above
+    /// them instead (exact shapes, no self-collision).
+    fn table_placeable(&mut self, obj: &SceneObject, ev: &GraspEval) -> bool {
+        let Some(qg) = &ev.q_grasp else {
+            return true;
+        };
+        let bottom = obj.shape.world_aabb(&obj.pose).mins.z;
+        let mut raised = Environment::new();
+        for b in &self.scene.environment().boxes {
+            let top = b.pose.translation.z + b.half_extents.z;
+            let dz = bottom - top;
+            if dz > 0.01 && top <= bottom {
+                let mut up = b.clone();
+                up.pose = Isometry3::translation(0.0, 0.0, dz) * up.pose;
+                raised.boxes.push(up);
+            }
+        }
+        if raised.boxes.is_empty() {
+            return true;
+        }
+        let o = CheckOptions {
+            skip_self: true,
+            ..Default::default()
+        };
+        self.open = ev.open;
+        self.stats.exact_checks += 1;
+        self.view().exact_check_config(&raised, qg, &o).is_free()
     }
 
     /// The grasp report (evaluates the grasps `evals` lacks).
@@ -1071,11 +1216,52 @@ impl<'a> Ctx<'a> {
                 *counts.entry(b).or_default() += 1;
             }
         }
+        if rep.feasible > 0 && self.p.cfg.lift_in_grasp_check {
+            self.check_lifts(obj, evals, &mut rep, &mut counts);
+        }
         rep.blocked_by = counts
             .into_iter()
             .map(|(object, grasps)| BlockCount { object, grasps })
             .collect();
         rep
+    }
+
+    /// The lifts of the grasps with a free approach, in order, until one is
+    /// free. When none is, no grasp is feasible after all: each one counts
+    /// as blocked by what blocks its lift (the environment when that is
+    /// only the object itself, unseen space or the workspace).
+    fn check_lifts(
+        &mut self,
+        obj: &SceneObject,
+        evals: &[GraspEval],
+        rep: &mut GraspReport,
+        counts: &mut BTreeMap<ObjectId, u32>,
+    ) {
+        let mut blocked = Vec::new();
+        for ev in evals.iter().filter(|e| e.feasible()) {
+            let Some(qg) = &ev.q_grasp else { continue };
+            self.open = ev.open;
+            let held = held_at(obj, &self.model().tool_pose(qg));
+            match self.lift_from(obj, &held, qg) {
+                Ok(_) => return,
+                Err(b) => blocked.push(b),
+            }
+        }
+        rep.feasible = 0;
+        for found in blocked {
+            let mut any = false;
+            for b in found {
+                if let Blocker::Object(id) = b {
+                    if id != obj.id {
+                        *counts.entry(id).or_default() += 1;
+                        any = true;
+                    }
+                }
+            }
+            if !any {
+                rep.blocked_by_environment += 1;
+            }
+        }
     }
 
     /// Transit path (RRT-Connect + shortcutting), start and goal included.
@@ -1433,6 +1619,15 @@ impl<'a> Ctx<'a> {
             placement_index,
             grasp_report,
         })
+    }
+}
+
+/// `obj` held at the tool pose `tool` (its pose relative to the tool).
+fn held_at(obj: &SceneObject, tool: &Isometry3<f64>) -> HeldSpec {
+    HeldSpec {
+        id: obj.id,
+        shape: obj.shape,
+        tool_to_object: tool.inverse() * obj.pose,
     }
 }
 

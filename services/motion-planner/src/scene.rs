@@ -104,6 +104,9 @@ pub struct PlanningScene {
     grid: Option<GridSpec>,
     /// Per voxel: the object it is attributed to (partially seen objects).
     owner: Vec<Option<ObjectId>>,
+    /// Per voxel: the known object whose shadow it is (occluded voxels,
+    /// the direct occluder): moving that object reveals the voxel.
+    shadow: Vec<Option<ObjectId>>,
     blocked: Vec<bool>,
     /// Summed-volume table of `blocked` ((nx+1)(ny+1)(nz+1)).
     blocked_sum: Vec<u32>,
@@ -218,6 +221,7 @@ impl PlanningScene {
             box_names,
             grid: None,
             owner: Vec::new(),
+            shadow: Vec::new(),
             blocked: Vec::new(),
             blocked_sum: Vec::new(),
             env,
@@ -242,6 +246,14 @@ impl PlanningScene {
         let is_rec = |id: ObjectId| recognised.binary_search(&id.0).is_ok();
         let mut blocked = Vec::with_capacity(states.len());
         let mut owner = vec![None; states.len()];
+        let known = |id: ObjectId| is_rec(id) || objects.objects.iter().any(|o| o.id == id);
+        let shadow = states
+            .iter()
+            .map(|s| match *s {
+                VoxelState::Occluded { direct, .. } if known(direct) => Some(direct),
+                _ => None,
+            })
+            .collect();
         for (i, s) in states.iter().enumerate() {
             let b = match *s {
                 VoxelState::Free => false,
@@ -296,6 +308,7 @@ impl PlanningScene {
             self.collect_shells(map, &states, &blocked);
         }
         self.owner = owner;
+        self.shadow = shadow;
         self.grid = Some(g);
         self.set_blocked(blocked);
         Ok(())
@@ -584,17 +597,30 @@ impl PlanningScene {
         box_sum(g, &self.blocked_sum, lo, hi) > 0
     }
 
-    /// What a contact is attributed to.
+    /// What a contact is attributed to: an object's body, the voxels of a
+    /// partially seen object, or unseen space that a known object hides
+    /// (its own-shadow shell, or an occluded voxel whose nearest occluder
+    /// it is) count as that object, since moving it frees or reveals the
+    /// space; the workspace, unknown space and the robot are the
+    /// environment's.
     pub fn attribute(&self, c: &Contact) -> Blocker {
         match c.obstacle {
-            Obstacle::Object(id) if id & SHELL_BIT != 0 => Blocker::Environment,
-            Obstacle::Object(id) => Blocker::Object(ObjectId(id)),
-            Obstacle::Voxel(ijk) => match &self.grid {
-                Some(g) => self.owner[g.linear(ijk)].map_or(Blocker::Environment, Blocker::Object),
-                None => Blocker::Environment,
-            },
+            Obstacle::Object(id) => Blocker::Object(ObjectId(id & !SHELL_BIT)),
+            Obstacle::Voxel(ijk) => self.voxel_blocker(ijk),
             _ => Blocker::Environment,
         }
+    }
+
+    /// What the blocked voxel `ijk` is attributed to (see
+    /// [`PlanningScene::attribute`]).
+    fn voxel_blocker(&self, ijk: [u32; 3]) -> Blocker {
+        let Some(g) = &self.grid else {
+            return Blocker::Environment;
+        };
+        let i = g.linear(ijk);
+        self.owner[i]
+            .or(self.shadow[i])
+            .map_or(Blocker::Environment, Blocker::Object)
     }
 
     /// Why the object `shape` at `pose` (raised by `clearance`) would
@@ -607,7 +633,8 @@ impl PlanningScene {
         clearance: f64,
         ignore: ObjectId,
     ) -> Option<String> {
-        self.volume_blocked_except(shape, pose, clearance, ignore, &[])
+        self.volume_blocker_except(shape, pose, clearance, ignore, &[])
+            .map(|(_, why)| why)
     }
 
     /// [`PlanningScene::volume_blocked`] for the straight lift of the
@@ -623,20 +650,21 @@ impl PlanningScene {
         pose: &Isometry3<f64>,
         clearance: f64,
         id: ObjectId,
-    ) -> Option<String> {
-        self.volume_blocked_except(shape, pose, clearance, id, self.shell(id))
+    ) -> Option<(Blocker, String)> {
+        self.volume_blocker_except(shape, pose, clearance, id, self.shell(id))
     }
 
     /// [`PlanningScene::volume_blocked`] ignoring the voxels in `skip`
-    /// (sorted indices).
-    fn volume_blocked_except(
+    /// (sorted indices), with what the first obstacle found is attributed
+    /// to.
+    fn volume_blocker_except(
         &self,
         shape: &Shape,
         pose: &Isometry3<f64>,
         clearance: f64,
         ignore: ObjectId,
         skip: &[usize],
-    ) -> Option<String> {
+    ) -> Option<(Blocker, String)> {
         let pose = Isometry3::translation(0.0, 0.0, clearance) * pose;
         let (s, local) = shape.to_parry();
         let sp = pose * local;
@@ -644,7 +672,10 @@ impl PlanningScene {
             if intersection_test(&sp, s.as_ref(), &b.pose, &Cuboid::new(b.half_extents))
                 .unwrap_or(true)
             {
-                return Some(format!("static box `{}`", self.box_names[i]));
+                return Some((
+                    Blocker::Environment,
+                    format!("static box `{}`", self.box_names[i]),
+                ));
             }
         }
         for o in &self.objects {
@@ -653,7 +684,7 @@ impl PlanningScene {
             }
             let (os, ol) = o.shape.to_parry();
             if intersection_test(&sp, s.as_ref(), &(o.pose * ol), os.as_ref()).unwrap_or(true) {
-                return Some(format!("object {}", o.id));
+                return Some((Blocker::Object(o.id), format!("object {}", o.id)));
             }
         }
         let g = self.grid.as_ref()?;
@@ -678,14 +709,16 @@ impl PlanningScene {
             .map(|idx| {
                 let [i, j, k] = g.ijk(idx);
                 let c = g.center([i, j, k]);
-                let owner = match self.owner[idx] {
-                    Some(o) => format!(", attributed to {o}"),
-                    None => String::new(),
+                let blocker = self.voxel_blocker([i, j, k]);
+                let owner = match blocker {
+                    Blocker::Object(o) => format!(", attributed to {o}"),
+                    Blocker::Environment => String::new(),
                 };
-                format!(
+                let why = format!(
                     "unseen or occupied voxel [{i}, {j}, {k}] at ({:.3}, {:.3}, {:.3}){owner}",
                     c.x, c.y, c.z
-                )
+                );
+                (blocker, why)
             })
     }
 
@@ -896,11 +929,18 @@ mod tests {
         let field = |env: &Environment| env.voxels.as_ref().unwrap().blocked()[g.linear(back)];
         assert!(!field(&pick.voxels) && !field(&pick.full));
         assert!(field(s.environment()));
-        // Contacts with the shell are the environment's, not an object's.
+        // Contacts with the shell are the object's that casts it: moving
+        // it reveals the space.
         let c = Contact {
             body: rummage_robot::collision::Body::Link(0),
             obstacle: Obstacle::Object(shell_id(X)),
         };
-        assert_eq!(s.attribute(&c), Blocker::Environment);
+        assert_eq!(s.attribute(&c), Blocker::Object(X));
+        // So is an occluded voxel behind it (X is its direct occluder).
+        let c = Contact {
+            body: rummage_robot::collision::Body::Link(0),
+            obstacle: Obstacle::Voxel(back),
+        };
+        assert_eq!(s.attribute(&c), Blocker::Object(X));
     }
 }

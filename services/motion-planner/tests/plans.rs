@@ -203,6 +203,84 @@ fn enclosed_object_reports_its_neighbours() {
     assert!(planned(s).grasp_report.unwrap().with_ik > 0);
 }
 
+/// A 3 cm × 3 cm × `h` m box under a 5 cm plate that hangs `gap` m above
+/// its top.
+fn under_a_plate(h: f64, gap: f64) -> (ModelLibrary, Vec<TruthObject>) {
+    let cube = Shape::Box {
+        size: [0.03, 0.03, h],
+    };
+    let plate = Shape::Box {
+        size: [0.05, 0.05, 0.02],
+    };
+    let model = |id: u32, name: &str, shape: Shape| ObjectModel {
+        id: ModelId(id),
+        name: name.into(),
+        shape,
+        color: [200, 30, 30],
+    };
+    let lib = ModelLibrary {
+        models: vec![model(1, "cube", cube), model(2, "plate", plate)],
+    };
+    let at = |id: u32, shape: Shape, z: f64| TruthObject {
+        id: ObjectId(id),
+        model: ModelId(id),
+        shape,
+        pose: Pose::from_xyz_yaw([0.85, -0.1, z], 0.0),
+    };
+    let top = 0.90 + h;
+    let objs = vec![at(1, cube, 0.90 + h / 2.0), at(2, plate, top + gap + 0.01)];
+    (lib, objs)
+}
+
+#[test]
+fn a_grasp_whose_lift_is_blocked_counts_as_blocked_by_what_blocks_the_lift() {
+    let (lib, objs) = under_a_plate(0.12, 0.09);
+    let check = |lift_in_grasp_check: bool| {
+        let cfg = PlannerConfig {
+            lift_in_grasp_check,
+            ..PlannerConfig::default()
+        };
+        let scene = PlanningScene::build(
+            &lib,
+            &perceived_objects(&objs, 1),
+            Some(&voxel_map(&objs, paper_grid(), PAPER_CAMERA, 1, 1)),
+            &cfg,
+        )
+        .unwrap();
+        let pl = rummage_motion_planner::Planner::with_collision_model(cm(), cfg);
+        let goal = PlanGoal::GraspCheck {
+            object: ObjectId(1),
+        };
+        let report = planned(pl.plan(&scene, &request(goal, 5)))
+            .grasp_report
+            .unwrap();
+        let pick = pl.plan(
+            &scene,
+            &request(
+                PlanGoal::Pick {
+                    object: ObjectId(1),
+                },
+                5,
+            ),
+        );
+        (report, pick)
+    };
+    // Without the lift in the check, some grasp looks feasible, but the
+    // pick cannot lift it.
+    let (loose, pick) = check(false);
+    assert!(loose.feasible > 0, "{loose:?}");
+    assert!(matches!(pick, PlanOutcome::Failed(_)), "{pick:?}");
+    // With it, no grasp is feasible and the plate is the blocker.
+    let (strict, _) = check(true);
+    assert_eq!(strict.feasible, 0, "{strict:?}");
+    let plate = strict
+        .blocked_by
+        .iter()
+        .find(|b| b.object == ObjectId(2))
+        .expect("the plate blocks the lifts");
+    assert!(plate.grasps >= loose.feasible, "{strict:?} vs {loose:?}");
+}
+
 #[test]
 fn pick_place_and_out_of_view_are_checked_and_timed() {
     let p = problem(11, 14);

@@ -112,6 +112,11 @@ pub struct PlanRequest {
     pub seed: u64,
     /// Planning budget in milliseconds.
     pub budget_ms: u32,
+    /// Plan a pick without the own-shadow allowance: the fingers may not
+    /// enter the unseen space next to the picked object either (the task
+    /// planner asks for it after the robot refused a pick of the object).
+    #[serde(default)]
+    pub strict_unseen: bool,
 }
 
 /// Count of grasps of an object blocked by another object.

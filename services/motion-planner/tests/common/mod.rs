@@ -84,6 +84,7 @@ pub fn request(goal: PlanGoal, seed: u64) -> PlanRequest {
         resolution: PlanResolution::default(),
         seed,
         budget_ms: 0,
+        strict_unseen: false,
     }
 }
 
