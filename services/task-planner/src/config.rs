@@ -73,6 +73,13 @@ pub struct PlannerConfig {
     /// (RC variants; the random baseline samples uniformly); `0` turns it
     /// off; default `0.12`.
     pub keep_clear_m: f64,
+    /// The kept-clear objects' discs extend into a corridor this long (m)
+    /// towards [`PlannerConfig::reach_origin_xy`], half as wide: the arm
+    /// reaches them through it; `0` turns it off; default `0.25`.
+    pub keep_clear_corridor_m: f64,
+    /// Where the arm comes from, top-down (world xy, m): the default
+    /// robot's right shoulder; default `[0.5, 0.0]`.
+    pub reach_origin_xy: [f64; 2],
     /// Longest candidate list sent in one place request; default `64`.
     pub max_place_candidates: usize,
     /// Candidates whose shadow cost is evaluated (a uniformly shuffled pool
@@ -140,6 +147,8 @@ impl Default for PlannerConfig {
             placement_stride: 2,
             shadow_temperature: 8.0,
             keep_clear_m: 0.12,
+            keep_clear_corridor_m: 0.25,
+            reach_origin_xy: [0.5, 0.0],
             max_place_candidates: 64,
             shadow_pool: 2048,
             allow_restacking: false,

@@ -67,6 +67,11 @@ pub struct MockCell {
     /// Place plans fail when `seed % m == 0`.
     pub place_fail_mod: Option<u64>,
     pub workers: usize,
+    /// Picks of these objects are refused at execution unless planned
+    /// with `strict_unseen` (a finger would enter a hidden object).
+    pub refuse_loose_picks: BTreeSet<ObjectId>,
+    /// Tokens of trajectories the robot refuses.
+    refused_tokens: BTreeSet<u64>,
     pub exec_time_s: f64,
     pub held: Option<ObjectId>,
     pub out_of_view: bool,
@@ -123,6 +128,8 @@ impl MockCell {
             token: 0,
             pending: BTreeMap::new(),
             results: BTreeMap::new(),
+            refuse_loose_picks: BTreeSet::new(),
+            refused_tokens: BTreeSet::new(),
         }
     }
 
@@ -301,6 +308,9 @@ impl MockCell {
                     Effect::Pick(*object)
                 };
                 let t = self.traj(&r.start, effect, Some(*object), None);
+                if self.refuse_loose_picks.contains(object) && !r.strict_unseen {
+                    self.refused_tokens.insert(self.token);
+                }
                 planned(t, Some(scripted_grasp()), None, Some(rep))
             }
             PlanGoal::Place { object, candidates } => {
@@ -516,6 +526,9 @@ impl Cell for MockCell {
         let outcome = match self.pending.get(&token).cloned() {
             None => ExecuteOutcome::Refused {
                 reason: "unknown trajectory".into(),
+            },
+            Some(_) if self.refused_tokens.contains(&token) => ExecuteOutcome::Refused {
+                reason: "a finger would enter a hidden object".into(),
             },
             Some((version, _)) if version != self.version => {
                 self.violations

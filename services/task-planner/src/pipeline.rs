@@ -432,7 +432,7 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
         }
         r.tracker.set_graph(built.graph.clone());
         progress.observe(Signature::of(&built.graph, built.target_object.is_some()));
-        r.note_graph(&built.graph, built.target_object);
+        r.note_graph(&scene, &built.graph, built.target_object);
         let mut sinks = built.sinks.clone();
         if let Some(t) = built.target_object.filter(|t| sinks.contains(t)) {
             match r.retrieve(&scene, t)? {

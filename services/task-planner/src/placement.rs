@@ -43,8 +43,38 @@ pub struct PlacementParams {
     pub allow_restacking: bool,
     /// Table height (m).
     pub table_z: f64,
-    /// Radius (m) around [`PlacementScene::keep_clear`] positions.
-    pub keep_clear_radius: f64,
+}
+
+/// A top-down region a new spot keeps clear of: the points within
+/// `radius` of the segment from `a` to `b` (a disc when they coincide).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KeepClear {
+    /// One end of the segment (world xy, m).
+    pub a: [f64; 2],
+    /// The other end.
+    pub b: [f64; 2],
+    /// Distance from the segment (m).
+    pub radius: f64,
+}
+
+impl KeepClear {
+    /// The disc of `radius` around `c`.
+    pub fn disc(c: [f64; 2], radius: f64) -> Self {
+        KeepClear { a: c, b: c, radius }
+    }
+
+    /// True when `(x, y)` lies strictly inside the region.
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        let (dx, dy) = (self.b[0] - self.a[0], self.b[1] - self.a[1]);
+        let len2 = dx * dx + dy * dy;
+        let t = if len2 > 0.0 {
+            (((x - self.a[0]) * dx + (y - self.a[1]) * dy) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let (px, py) = (self.a[0] + t * dx, self.a[1] + t * dy);
+        (x - px).powi(2) + (y - py).powi(2) < self.radius * self.radius
+    }
 }
 
 /// One candidate placement.
@@ -75,9 +105,9 @@ pub struct PlacementScene<'a> {
     pub library: &'a ModelLibrary,
     /// Camera position in the world.
     pub camera: [f64; 3],
-    /// Positions (xy) to keep clear of: a candidate whose centre lies
-    /// within `keep_clear_radius` of one is ordered after every other.
-    pub keep_clear: &'a [[f64; 2]],
+    /// Regions to keep clear of: a candidate whose centre lies in one is
+    /// ordered after every other (none is dropped).
+    pub keep_clear: &'a [KeepClear],
 }
 
 /// World xy of the centre of column `(i, j)`.
@@ -366,11 +396,7 @@ pub fn sample<R: Rng + ?Sized>(
             } else {
                 -(cost as f64) + gumbel.tanh() * 0.49
             };
-            let r2 = p.keep_clear_radius * p.keep_clear_radius;
-            let near = scene
-                .keep_clear
-                .iter()
-                .any(|c| (c[0] - x).powi(2) + (c[1] - y).powi(2) < r2);
+            let near = scene.keep_clear.iter().any(|k| k.contains(x, y));
             // Behind every other candidate, in the same relative order.
             let key = if near { key - 1e12 } else { key };
             let placement = Placement {
@@ -441,7 +467,6 @@ mod tests {
             pool: 100_000,
             allow_restacking: false,
             table_z: 0.9,
-            keep_clear_radius: 0.0,
         }
     }
 
@@ -538,7 +563,7 @@ mod tests {
         let objects = empty_objects();
         let lib = ModelLibrary::default();
         let c = g.center([20, 20, 0]);
-        let keep = [[c.x, c.y]];
+        let keep = [KeepClear::disc([c.x, c.y], 0.1)];
         let plain = PlacementScene {
             grid: &g,
             states: &states,
@@ -552,7 +577,6 @@ mod tests {
             ..plain
         };
         let p = PlacementParams {
-            keep_clear_radius: 0.1,
             temperature: 8.0,
             max_candidates: 1_000_000,
             ..params()
@@ -581,6 +605,24 @@ mod tests {
             k
         };
         assert!(key(&a) == key(&b), "the same candidates");
+    }
+
+    #[test]
+    fn a_keep_clear_corridor_holds_the_points_near_its_segment() {
+        let k = KeepClear {
+            a: [1.0, 0.0],
+            b: [0.6, 0.0],
+            radius: 0.1,
+        };
+        assert!(k.contains(0.8, 0.05), "beside the middle");
+        assert!(k.contains(1.05, 0.0) && k.contains(0.55, 0.0), "round ends");
+        assert!(!k.contains(0.8, 0.11), "too far to the side");
+        assert!(
+            !k.contains(1.11, 0.0) && !k.contains(0.49, 0.0),
+            "past the ends"
+        );
+        let d = KeepClear::disc([0.0, 0.0], 0.1);
+        assert!(d.contains(0.07, 0.07) && !d.contains(0.08, 0.08));
     }
 
     #[test]

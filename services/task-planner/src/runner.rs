@@ -7,7 +7,7 @@ use crate::cell::{Cell, CellError, Observation};
 use crate::config::{Level, PlannerConfig};
 use crate::graph::{self, find_target, shape_of};
 use crate::log::{action_id, failure_text, pose_text, ActionKind};
-use crate::placement::{self, PlacementParams, PlacementScene};
+use crate::placement::{self, KeepClear, PlacementParams, PlacementScene};
 use crate::seeds::{self, Purpose};
 use crate::state::{Observer, Tracker};
 use rummage_msgs::graph::{DependencyGraph, Relation};
@@ -156,7 +156,30 @@ impl Scene {
             found.map(|x| x.pose).unwrap_or_default(),
         )
     }
+
+    /// Perceived position (world xy) of object `o`.
+    pub fn xy_of(&self, o: ObjectId) -> Option<[f64; 2]> {
+        self.obs
+            .objects
+            .objects
+            .iter()
+            .find(|x| x.id == o)
+            .map(|x| [x.pose.position[0], x.pose.position[1]])
+    }
 }
+
+/// The object a pick-like goal is about (picks, grasp checks, retrieval).
+fn goal_object(goal: &PlanGoal) -> Option<ObjectId> {
+    match *goal {
+        PlanGoal::Pick { object }
+        | PlanGoal::GraspCheck { object }
+        | PlanGoal::Retrieve { object } => Some(object),
+        _ => None,
+    }
+}
+
+/// Most spots remembered per object in [`Runner::blocking_spots`].
+const MAX_BLOCKING_SPOTS: usize = 16;
 
 /// `order` with the objects whose last failure (`failed_at`) lies within
 /// `back` iterations of `iteration` moved to the end, both parts keeping
@@ -197,6 +220,12 @@ pub(crate) struct Runner<'a, C: Cell + ?Sized> {
     pub blocked_by_it: BTreeMap<ObjectId, BTreeSet<ObjectId>>,
     /// Objects the target is below (its stack), from the latest graph.
     pub on_target: Vec<ObjectId>,
+    /// Objects a pick of which the robot refused (their later plans ask
+    /// for [`PlanRequest::strict_unseen`]).
+    pub refused_picks: BTreeSet<ObjectId>,
+    /// Per object, the spots (xy) where it stood while it blocked another
+    /// object's grasps (its new spots keep clear of them).
+    pub blocking_spots: BTreeMap<ObjectId, Vec<[f64; 2]>>,
     /// Per object, the last iteration in which planning its place failed.
     pub place_failed_at: BTreeMap<ObjectId, u64>,
     request_seq: u64,
@@ -230,17 +259,28 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             executed: 0,
             blocked_by_it: BTreeMap::new(),
             on_target: Vec::new(),
+            blocking_spots: BTreeMap::new(),
+            refused_picks: BTreeSet::new(),
             place_failed_at: BTreeMap::new(),
             request_seq: 0,
         }
     }
 
-    /// Remembers the grasp-blocked-by edges of `graph` and the target's
-    /// stack (see [`Runner::keep_clear_of`]).
-    pub fn note_graph(&mut self, graph: &DependencyGraph, target: Option<ObjectId>) {
+    /// Remembers the grasp-blocked-by edges of `graph`, where each blocker
+    /// stands, and the target's stack (see [`Runner::keep_clear_of`]).
+    pub fn note_graph(&mut self, scene: &Scene, graph: &DependencyGraph, target: Option<ObjectId>) {
         for e in &graph.edges {
             if e.relation == Relation::GraspBlockedBy {
                 self.blocked_by_it.entry(e.to).or_default().insert(e.from);
+                if let Some(at) = scene.xy_of(e.to) {
+                    let spots = self.blocking_spots.entry(e.to).or_default();
+                    let seen = spots
+                        .iter()
+                        .any(|s| (s[0] - at[0]).hypot(s[1] - at[1]) < 0.01);
+                    if !seen && spots.len() < MAX_BLOCKING_SPOTS {
+                        spots.push(at);
+                    }
+                }
             }
         }
         self.on_target = match target {
@@ -254,11 +294,17 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
         };
     }
 
-    /// Positions (xy) a new spot of `object` keeps clear of: the objects
-    /// whose grasps it has blocked, the target and what stands on it (RC
-    /// variants only; `keep_clear_m` 0 turns it off).
-    pub fn keep_clear_of(&self, scene: &Scene, object: ObjectId) -> Vec<[f64; 2]> {
-        if self.algorithm == Algorithm::Random || self.cfg.keep_clear_m <= 0.0 {
+    /// Regions a new spot of `object` (footprint radius `reach`) keeps
+    /// clear of (RC variants only; `keep_clear_m` 0 turns it off):
+    /// - around the objects whose grasps it has blocked, the target and
+    ///   what stands on it: a disc of `keep_clear_m + reach`, and the
+    ///   corridor the arm reaches them through (`keep_clear_corridor_m`
+    ///   towards `reach_origin_xy`, half as wide);
+    /// - the spots where `object` itself stood while it blocked a grasp
+    ///   (`keep_clear_m`, centre to centre).
+    pub fn keep_clear_of(&self, scene: &Scene, object: ObjectId, reach: f64) -> Vec<KeepClear> {
+        let c = &self.cfg;
+        if self.algorithm == Algorithm::Random || c.keep_clear_m <= 0.0 {
             return Vec::new();
         }
         let mut ids: BTreeSet<ObjectId> =
@@ -266,14 +312,24 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
         ids.extend(scene.target);
         ids.extend(self.on_target.iter().copied());
         ids.remove(&object);
-        scene
-            .obs
-            .objects
-            .objects
-            .iter()
-            .filter(|o| ids.contains(&o.id))
-            .map(|o| [o.pose.position[0], o.pose.position[1]])
-            .collect()
+        let mut out = Vec::new();
+        for at in ids.iter().filter_map(|&id| scene.xy_of(id)) {
+            out.push(KeepClear::disc(at, c.keep_clear_m + reach));
+            let (dx, dy) = (c.reach_origin_xy[0] - at[0], c.reach_origin_xy[1] - at[1]);
+            let d = dx.hypot(dy);
+            if c.keep_clear_corridor_m > 0.0 && d > 1e-9 {
+                let t = c.keep_clear_corridor_m.min(d) / d;
+                out.push(KeepClear {
+                    a: at,
+                    b: [at[0] + t * dx, at[1] + t * dy],
+                    radius: 0.5 * c.keep_clear_m + reach,
+                });
+            }
+        }
+        if let Some(spots) = self.blocking_spots.get(&object) {
+            out.extend(spots.iter().map(|&s| KeepClear::disc(s, c.keep_clear_m)));
+        }
+        out
     }
 
     /// `order` with the sinks whose place failed within the last
@@ -400,10 +456,11 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             objects_version: obs.objects.version,
             start,
             held,
-            goal,
             resolution: self.level().resolution,
             seed,
             budget_ms: self.cfg.plan_budget_ms,
+            strict_unseen: goal_object(&goal).is_some_and(|o| self.refused_picks.contains(&o)),
+            goal,
         }
     }
 
@@ -537,18 +594,13 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             pool: self.cfg.shadow_pool,
             allow_restacking: self.cfg.allow_restacking,
             table_z: self.cfg.table_z.unwrap_or(grid.origin[2]),
-            keep_clear_radius: self.cfg.keep_clear_m,
         };
-        let keep_clear = self.keep_clear_of(scene, object);
         // Centre to centre: the clearance plus the moved object's reach.
         let reach = match shape {
             rummage_msgs::Shape::Box { size } => 0.5 * size[0].hypot(size[1]),
             rummage_msgs::Shape::Cylinder { radius, .. } => radius,
         };
-        let params = PlacementParams {
-            keep_clear_radius: self.cfg.keep_clear_m + reach,
-            ..params
-        };
+        let keep_clear = self.keep_clear_of(scene, object, reach);
         let ps = PlacementScene {
             grid,
             states: &scene.states,
@@ -569,6 +621,19 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
         if self.cfg.avoid_current_spot {
             let own = placement::own_columns(grid, &scene.states, object);
             out.retain(|p| !placement::overlaps(&own, &shape, p, grid.resolution));
+        }
+        if tracing::enabled!(tracing::Level::DEBUG) {
+            let kept = |p: &placement::Placement| {
+                keep_clear
+                    .iter()
+                    .any(|k| k.contains(p.pose.position[0], p.pose.position[1]))
+            };
+            tracing::debug!(
+                "placements of {object}: {} candidates, {} in kept-clear regions ({} regions)",
+                out.len(),
+                out.iter().filter(|p| kept(p)).count(),
+                keep_clear.len()
+            );
         }
         out.into_iter().map(|p| p.pose).collect()
     }
@@ -672,6 +737,11 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
                 Exec::Done
             }
             ExecuteOutcome::Refused { reason } => {
+                if let (ActionKind::Pick | ActionKind::Retrieve, Some(o)) = (kind, object) {
+                    // The true world disagrees with the plan: later plans
+                    // for it grant no allowance of unseen space.
+                    self.refused_picks.insert(o);
+                }
                 self.tracker
                     .update(index, ActionOutcome::Refused { reason }, reply.execution_s);
                 Exec::Refused

@@ -90,6 +90,28 @@ fn rc_variants_retrieve_the_hidden_target() {
 }
 
 #[test]
+fn a_refused_pick_is_planned_strictly_next_time() {
+    for alg in [
+        Algorithm::RcHeuristic,
+        Algorithm::RcUniform,
+        Algorithm::Random,
+    ] {
+        let mut cell = hidden_scene();
+        cell.refuse_loose_picks.insert(ObjectId(1));
+        let out = go(&mut cell, &request(alg, 1), &PlannerConfig::default());
+        assert!(out.success, "{alg}: {:?}", out.failure);
+        let refused: Vec<_> = out
+            .state
+            .actions
+            .iter()
+            .filter(|a| matches!(a.outcome, ActionOutcome::Refused { .. }))
+            .collect();
+        assert!(refused.len() <= 1, "{alg}: refused again: {refused:?}");
+        assert!(refused.iter().all(|a| a.object == Some(ObjectId(1))));
+    }
+}
+
+#[test]
 fn heuristic_moves_the_big_occluder_first() {
     let mut cell = hidden_scene();
     let out = go(
