@@ -146,6 +146,7 @@ fn grasp_report_diagnostic() {
                 resolution: PlanResolution::default(),
                 seed: 1,
                 budget_ms: 2000,
+                strict_unseen: false,
             })
             .collect();
         for r in cell.plan(reqs) {
@@ -357,6 +358,7 @@ fn pick_diagnostic() {
                 resolution: PlanResolution::default(),
                 seed: 1,
                 budget_ms: 14_000,
+                strict_unseen: false,
             };
             let (out, st) = planner.plan_with_stats(&ps, &req);
             let what = match out {
@@ -399,6 +401,7 @@ fn carry_diagnostic() {
                 resolution: PlanResolution::default(),
                 seed: 1,
                 budget_ms: 14_000,
+                strict_unseen: false,
             };
             let pick = planner.plan(
                 &ps,
@@ -456,4 +459,51 @@ fn below_diagnostic() {
         let e = rummage_task_planner::graph::below_edges(&obs.objects, &obs.library, c);
         eprintln!("seed {seed} below edges: {e:?}");
     }
+}
+
+/// The three algorithms on generated scenes of 6 to 10 objects: the RC
+/// variants retrieve the target on every scene where the random baseline
+/// does, with no contact and no refusal. The scenes are ones the random
+/// baseline solves (checked: the test fails when it solves none of them).
+#[test]
+fn rc_variants_retrieve_wherever_random_does() {
+    let scenes = [(6, 4), (6, 6), (8, 6), (10, 6)];
+    let mut random_solved = 0;
+    for (objects, seed) in scenes {
+        let (rand, rs) = run(objects, seed, Algorithm::Random);
+        eprintln!(
+            "{objects} objects, seed {seed}: random {} in {} actions",
+            rand.success, rand.actions_executed
+        );
+        assert_eq!(
+            (rs.collisions, rs.refusals),
+            (0, 0),
+            "random on {objects}/{seed}"
+        );
+        if !rand.success {
+            continue;
+        }
+        random_solved += 1;
+        for alg in [Algorithm::RcHeuristic, Algorithm::RcUniform] {
+            let (out, stats) = run(objects, seed, alg);
+            eprintln!(
+                "{objects} objects, seed {seed}: {alg} {} in {} actions",
+                out.success, out.actions_executed
+            );
+            assert_eq!(
+                (stats.collisions, stats.refusals),
+                (0, 0),
+                "{alg} on {objects}/{seed}"
+            );
+            assert!(
+                out.success,
+                "{alg} failed on {objects} objects, seed {seed}, where random succeeded: {:?}",
+                out.failure
+            );
+        }
+    }
+    assert!(
+        random_solved >= 2,
+        "random solved only {random_solved} scenes"
+    );
 }
