@@ -32,8 +32,10 @@ async fn frames_become_objects_and_maps_over_zenoh() {
     });
 
     let (stop_tx, stop) = watch::channel(false);
-    let mut cfg = Config::default();
-    cfg.bus = bus_cfg.clone();
+    let cfg = Config {
+        bus: bus_cfg.clone(),
+        ..Default::default()
+    };
     let mut handles = Vec::new();
     for s in [Service::Perception, Service::Mapping] {
         let bus = Bus::open(&bus_cfg).await.unwrap();

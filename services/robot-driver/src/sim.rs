@@ -113,15 +113,11 @@ impl SimBackend {
         let tool = self.model().tool_pose(q);
         let believed = tool * tool_to_object;
         let c = Point3::from(believed.translation.vector);
-        let (id, _, pose) = self
-            .world
-            .objects()
-            .map(|(id, s, p)| (id, s, p))
-            .min_by(|a, b| {
-                let da = (Point3::from(a.2.translation.vector) - c).norm();
-                let db = (Point3::from(b.2.translation.vector) - c).norm();
-                da.total_cmp(&db)
-            })?;
+        let (id, _, pose) = self.world.objects().min_by(|a, b| {
+            let da = (Point3::from(a.2.translation.vector) - c).norm();
+            let db = (Point3::from(b.2.translation.vector) - c).norm();
+            da.total_cmp(&db)
+        })?;
         let d = (Point3::from(pose.translation.vector) - c).norm();
         (d <= GRASP_MATCH_DISTANCE).then(|| (id, tool.inverse() * pose))
     }

@@ -172,7 +172,8 @@ impl GridSpec {
             let h = ((max[a] - self.origin[a]) / self.resolution)
                 .ceil()
                 .min(self.dims[a] as f64);
-            if !(l < h) {
+            // Also rejects NaN bounds.
+            if l.partial_cmp(&h) != Some(std::cmp::Ordering::Less) {
                 return None;
             }
             lo[a] = l as u32;

@@ -102,7 +102,7 @@ pub(crate) fn free_reachability(m: &RobotModel, seeds: usize) -> (f64, f64, usiz
     let cfg = IkConfig::default();
     let mut rng = SplitMix64::new(7);
     let opts = CheckOptions::default();
-    let mut free = |target: IkTarget, rng: &mut SplitMix64| {
+    let free = |target: IkTarget, rng: &mut SplitMix64| {
         (0..seeds).any(|k| {
             let seed = if k == 0 {
                 START_CONFIG.to_vec()
