@@ -753,7 +753,7 @@ impl<'a> Ctx<'a> {
         };
         if !self.config_free(&Environment::new(), &lift[0], &links) {
             tracing::trace!("lift of {}: the held object meets the arm", obj.id);
-            return Some(vec![Blocker::Environment]);
+            return Some(vec![Blocker::Static]);
         }
         if !self.path_free_near(env, lift, &robot) {
             if tracing::enabled!(tracing::Level::TRACE) {
@@ -1189,11 +1189,16 @@ impl<'a> Ctx<'a> {
                     rest.extend(self.view().exact_check_config(env, q, o).contacts);
                 }
             }
-            for c in r1.contacts.iter().chain(&r2.contacts).chain(&rest) {
-                if let Blocker::Object(id) = self.scene.attribute(c) {
-                    if id != obj.id && !blockers.contains(&id) {
-                        blockers.push(id);
-                    }
+            let found: Vec<Blocker> = r1
+                .contacts
+                .iter()
+                .chain(&r2.contacts)
+                .chain(&rest)
+                .map(|c| self.scene.attribute(c))
+                .collect();
+            for id in movable_blockers(&found, obj.id) {
+                if !blockers.contains(&id) {
+                    blockers.push(id);
                 }
             }
             if blockers.is_empty() {
@@ -1249,17 +1254,12 @@ impl<'a> Ctx<'a> {
         }
         rep.feasible = 0;
         for found in blocked {
-            let mut any = false;
-            for b in found {
-                if let Blocker::Object(id) = b {
-                    if id != obj.id {
-                        *counts.entry(id).or_default() += 1;
-                        any = true;
-                    }
-                }
-            }
-            if !any {
+            let ids = movable_blockers(&found, obj.id);
+            if ids.is_empty() {
                 rep.blocked_by_environment += 1;
+            }
+            for id in ids {
+                *counts.entry(id).or_default() += 1;
             }
         }
     }
@@ -1620,6 +1620,24 @@ impl<'a> Ctx<'a> {
             grasp_report,
         })
     }
+}
+
+/// The objects other than `own` among `found` (each once) — none when
+/// something static (the workspace, the robot itself) is among them too:
+/// moving objects would not free such a grasp.
+fn movable_blockers(found: &[Blocker], own: ObjectId) -> Vec<ObjectId> {
+    if found.contains(&Blocker::Static) {
+        return Vec::new();
+    }
+    let mut ids = Vec::new();
+    for b in found {
+        if let Blocker::Object(id) = *b {
+            if id != own && !ids.contains(&id) {
+                ids.push(id);
+            }
+        }
+    }
+    ids
 }
 
 /// `obj` held at the tool pose `tool` (its pose relative to the tool).

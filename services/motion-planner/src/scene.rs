@@ -88,8 +88,11 @@ pub struct SceneObject {
 pub enum Blocker {
     /// A known object (recognised or partially seen).
     Object(ObjectId),
-    /// The workspace, unseen space, or the robot itself.
+    /// Unseen space no known object hides.
     Environment,
+    /// The workspace's static boxes or the robot itself: nothing the task
+    /// planner can move.
+    Static,
 }
 
 /// The planner's world, built from messages.
@@ -601,13 +604,13 @@ impl PlanningScene {
     /// partially seen object, or unseen space that a known object hides
     /// (its own-shadow shell, or an occluded voxel whose nearest occluder
     /// it is) count as that object, since moving it frees or reveals the
-    /// space; the workspace, unknown space and the robot are the
-    /// environment's.
+    /// space; other unseen space is the environment's; the workspace and
+    /// the robot itself are static.
     pub fn attribute(&self, c: &Contact) -> Blocker {
         match c.obstacle {
             Obstacle::Object(id) => Blocker::Object(ObjectId(id & !SHELL_BIT)),
             Obstacle::Voxel(ijk) => self.voxel_blocker(ijk),
-            _ => Blocker::Environment,
+            _ => Blocker::Static,
         }
     }
 
@@ -673,7 +676,7 @@ impl PlanningScene {
                 .unwrap_or(true)
             {
                 return Some((
-                    Blocker::Environment,
+                    Blocker::Static,
                     format!("static box `{}`", self.box_names[i]),
                 ));
             }
@@ -712,7 +715,7 @@ impl PlanningScene {
                 let blocker = self.voxel_blocker([i, j, k]);
                 let owner = match blocker {
                     Blocker::Object(o) => format!(", attributed to {o}"),
-                    Blocker::Environment => String::new(),
+                    Blocker::Environment | Blocker::Static => String::new(),
                 };
                 let why = format!(
                     "unseen or occupied voxel [{i}, {j}, {k}] at ({:.3}, {:.3}, {:.3}){owner}",
