@@ -6,8 +6,12 @@
 //! TryMoveOne keeps moving those other sinks and the pipeline never
 //! notices that nothing changes. [`Progress`] watches the dependency graph
 //! between iterations: its **signature** is the set of nodes, whether the
-//! target is discovered, and the below and grasp-blocked-by edges (without
-//! weights; hidden-by edges only say which objects stand on the table).
+//! target is discovered, the **stuck** objects (those with a below or
+//! grasp-blocked-by edge: not pickable now), the below edges, and the
+//! grasp-blocked-by edges between stuck objects (without weights). Which
+//! sink blocks a stuck object is left out: moving sinks around changes it
+//! without freeing anything; hidden-by edges only say which objects stand
+//! on the table.
 //! The pipeline is **stalled** when the signature has not changed for
 //! `window` iterations and every current sink was moved at least once in
 //! that time. The pipeline then treats the stall like a detected failure:
@@ -23,21 +27,28 @@ use std::collections::BTreeSet;
 pub struct Signature {
     nodes: BTreeSet<ObjectId>,
     target_discovered: bool,
+    stuck: BTreeSet<ObjectId>,
     edges: BTreeSet<(ObjectId, ObjectId, bool)>,
 }
 
 impl Signature {
     /// The signature of `graph` (module docs).
     pub fn of(graph: &DependencyGraph, target_discovered: bool) -> Self {
-        Signature {
-            nodes: graph.nodes.iter().map(|n| n.id).collect(),
-            target_discovered,
-            edges: graph
+        let deps = || {
+            graph
                 .edges
                 .iter()
                 .filter(|e| e.relation != Relation::HiddenBy)
+        };
+        let stuck: BTreeSet<ObjectId> = deps().map(|e| e.from).collect();
+        Signature {
+            nodes: graph.nodes.iter().map(|n| n.id).collect(),
+            target_discovered,
+            edges: deps()
+                .filter(|e| e.relation == Relation::Below || stuck.contains(&e.to))
                 .map(|e| (e.from, e.to, e.relation == Relation::Below))
                 .collect(),
+            stuck,
         }
     }
 }
@@ -130,8 +141,36 @@ mod tests {
         ]);
         assert_eq!(Signature::of(&a, false), Signature::of(&b, false));
         assert_ne!(Signature::of(&a, false), Signature::of(&a, true));
+        // Another sink blocking the stuck object is no progress...
         let c = graph(vec![edge(1, 3, Relation::GraspBlockedBy, 0.5)]);
-        assert_ne!(Signature::of(&a, false), Signature::of(&c, false));
+        assert_eq!(Signature::of(&a, false), Signature::of(&c, false));
+        // ...another object getting stuck, or one getting free, is.
+        let d = graph(vec![
+            edge(1, 2, Relation::GraspBlockedBy, 0.5),
+            edge(3, 4, Relation::GraspBlockedBy, 0.5),
+        ]);
+        assert_ne!(Signature::of(&a, false), Signature::of(&d, false));
+        assert_ne!(
+            Signature::of(&a, false),
+            Signature::of(&graph(vec![]), false)
+        );
+        // Edges between stuck objects and below edges count.
+        let e = graph(vec![
+            edge(1, 2, Relation::GraspBlockedBy, 0.5),
+            edge(2, 1, Relation::GraspBlockedBy, 0.5),
+        ]);
+        let f = graph(vec![
+            edge(1, 2, Relation::GraspBlockedBy, 0.5),
+            edge(2, 1, Relation::GraspBlockedBy, 0.5),
+            edge(1, 3, Relation::GraspBlockedBy, 0.5),
+        ]);
+        assert_eq!(Signature::of(&e, false), Signature::of(&f, false));
+        let g = graph(vec![
+            edge(1, 2, Relation::GraspBlockedBy, 0.5),
+            edge(2, 1, Relation::GraspBlockedBy, 0.5),
+            edge(1, 3, Relation::Below, 1.0),
+        ]);
+        assert_ne!(Signature::of(&e, false), Signature::of(&g, false));
     }
 
     #[test]
