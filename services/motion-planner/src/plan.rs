@@ -775,6 +775,28 @@ impl<'a> Ctx<'a> {
             }
             return Some(self.path_blockers(env, lift, &robot));
         }
+        // The held object itself (its bottom trimmed, its own shell open),
+        // as the final exact check sees it.
+        if let Some(p) = self.pick_env {
+            let o = CheckOptions {
+                held: Some(held.trimmed(cfg.support_clearance)),
+                exemptions: vec![
+                    Exemption {
+                        object: obj.id.0,
+                        scope: ExemptScope::All,
+                    },
+                    Exemption {
+                        object: p.shell_id,
+                        scope: p.lift_scope(),
+                    },
+                ],
+                ..Default::default()
+            };
+            if !self.path_free_near(env, lift, &o) {
+                tracing::trace!("lift of {}: the held object meets the scene", obj.id);
+                return Some(self.path_blockers(env, lift, &o));
+            }
+        }
         None
     }
 
