@@ -909,3 +909,62 @@ mod demote_tests {
         assert_eq!(demote_recent(order.clone(), &failed, 6, 0), order);
     }
 }
+
+#[cfg(test)]
+mod keep_clear_tests {
+    use super::*;
+    use crate::mock::{MockCell, TABLE_Z};
+    use rummage_msgs::graph::GraphEdge;
+    use rummage_msgs::task::TargetSpec;
+
+    #[test]
+    fn a_moved_blocker_keeps_clear_of_what_it_blocked_its_corridor_and_its_old_spots() {
+        let mut cell = MockCell::new();
+        cell.add(1, 1, 0.95, 0.10, TABLE_Z)
+            .add(2, 1, 0.80, 0.20, TABLE_Z);
+        let request = TaskRequest {
+            target: TargetSpec::Name("target".into()),
+            algorithm: Some(Algorithm::RcHeuristic),
+            seed: Some(1),
+            time_limit_s: None,
+        };
+        let cfg = PlannerConfig::default();
+        let mut noop = |_: &rummage_msgs::task::PlannerState, _: &str| {};
+        let mut r = Runner::new(&mut cell, &request, &cfg, Algorithm::RcHeuristic, &mut noop);
+        let scene = r.sense().unwrap();
+        // o1's grasps are blocked by o2.
+        let graph = DependencyGraph {
+            edges: vec![GraphEdge {
+                from: ObjectId(1),
+                to: ObjectId(2),
+                relation: Relation::GraspBlockedBy,
+                weight: 0.5,
+            }],
+            ..Default::default()
+        };
+        r.note_graph(&scene, &graph, None);
+        let reach = 0.02;
+        let zones = r.keep_clear_of(&scene, ObjectId(2), reach);
+        let inside = |x: f64, y: f64| zones.iter().any(|k| k.contains(x, y));
+        let (kc, corridor) = (cfg.keep_clear_m, cfg.keep_clear_corridor_m);
+        // Around o1, and along the way from o1 towards the arm.
+        assert!(inside(0.95, 0.10 + kc + reach - 0.005));
+        let toward = [cfg.reach_origin_xy[0] - 0.95, cfg.reach_origin_xy[1] - 0.10];
+        let d = toward[0].hypot(toward[1]);
+        let along = |t: f64| (0.95 + toward[0] / d * t, 0.10 + toward[1] / d * t);
+        let (x, y) = along(corridor - 0.01);
+        assert!(inside(x, y), "the corridor");
+        let (x, y) = along(corridor + 0.5 * kc + reach + 0.05);
+        assert!(!inside(x, y), "past the corridor");
+        // Around o2's own spot, where it blocked.
+        assert!(inside(0.80 + kc - 0.005, 0.20));
+        // Far from all of it: free.
+        assert!(!inside(0.70, -0.30));
+        // o1 itself keeps clear of nothing it blocked (it blocked nothing).
+        let zones = r.keep_clear_of(&scene, ObjectId(1), reach);
+        assert!(zones.iter().all(|k| !k.contains(0.80, 0.20)));
+        // The random baseline keeps clear of nothing.
+        r.algorithm = Algorithm::Random;
+        assert!(r.keep_clear_of(&scene, ObjectId(2), reach).is_empty());
+    }
+}
