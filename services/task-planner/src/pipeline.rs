@@ -445,10 +445,20 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             .iter()
             .map(|s| (*s, built.ranks.ranks.get(s).copied().unwrap_or(0.0)))
             .collect();
-        if progress.stalled(&sinks, r.cfg.stall_iterations) {
+        // The sinks a path from the target reaches (all, when none does):
+        // moving the others cannot free it.
+        let mut relevant: Vec<ObjectId> = sinks
+            .iter()
+            .copied()
+            .filter(|s| ranks.get(s).is_some_and(|&x| x > 0.0))
+            .collect();
+        if relevant.is_empty() {
+            relevant = sinks.clone();
+        }
+        if progress.stalled(&relevant, r.cfg.stall_iterations) {
             let reason = format!(
                 "no progress: the dependency graph stayed the same for {} iterations \
-                 while every pickable object was moved",
+                 while every pickable object it depends on was moved",
                 r.cfg.stall_iterations
             );
             fail_or_escalate(r, reason)?;

@@ -13,8 +13,9 @@
 //! without freeing anything; hidden-by edges only say which objects stand
 //! on the table.
 //! The pipeline is **stalled** when the signature has not changed for
-//! `window` iterations and every current sink was moved at least once in
-//! that time. The pipeline then treats the stall like a detected failure:
+//! `window` iterations and every current sink that a path from the target
+//! reaches (every sink, when none does) was moved at least once in that
+//! time. The pipeline then treats the stall like a detected failure:
 //! it refines the resolution (finer grasps and placements may break the
 //! deadlock) or reports "infeasible up to resolution r".
 
