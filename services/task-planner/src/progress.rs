@@ -156,21 +156,18 @@ mod tests {
             Signature::of(&graph(vec![]), false)
         );
         // Edges between stuck objects and below edges count.
-        let e = graph(vec![
-            edge(1, 2, Relation::GraspBlockedBy, 0.5),
-            edge(2, 1, Relation::GraspBlockedBy, 0.5),
-        ]);
-        let f = graph(vec![
-            edge(1, 2, Relation::GraspBlockedBy, 0.5),
-            edge(2, 1, Relation::GraspBlockedBy, 0.5),
-            edge(1, 3, Relation::GraspBlockedBy, 0.5),
-        ]);
+        let mutual = |extra: Option<GraphEdge>| {
+            let mut v = vec![
+                edge(1, 2, Relation::GraspBlockedBy, 0.5),
+                edge(2, 1, Relation::GraspBlockedBy, 0.5),
+            ];
+            v.extend(extra);
+            graph(v)
+        };
+        let e = mutual(None);
+        let f = mutual(Some(edge(1, 3, Relation::GraspBlockedBy, 0.5)));
         assert_eq!(Signature::of(&e, false), Signature::of(&f, false));
-        let g = graph(vec![
-            edge(1, 2, Relation::GraspBlockedBy, 0.5),
-            edge(2, 1, Relation::GraspBlockedBy, 0.5),
-            edge(1, 3, Relation::Below, 1.0),
-        ]);
+        let g = mutual(Some(edge(1, 3, Relation::Below, 1.0)));
         assert_ne!(Signature::of(&e, false), Signature::of(&g, false));
     }
 
