@@ -104,16 +104,18 @@ async fn typed_query_and_errors() {
     assert!(matches!(t, Err(BusError::Timeout { .. })), "{t:?}");
 }
 
-/// A worker answering on its own key with a liveliness token.
+/// A worker answering on its own key with a liveliness token, declared
+/// after the queryable as the real worker does (a token seen before the
+/// queryable reaches the router would draw a request nobody answers).
 async fn spawn_worker(bus: Bus, id: &str, delay: Duration) -> zenoh::liveliness::LivelinessToken {
+    let q = bus
+        .queryable(&bus.keys().motion_worker(id).unwrap())
+        .await
+        .unwrap();
     let token = bus
         .session()
         .liveliness()
         .declare_token(bus.keys().motion_alive(id).unwrap())
-        .await
-        .unwrap();
-    let q = bus
-        .queryable(&bus.keys().motion_worker(id).unwrap())
         .await
         .unwrap();
     let id = id.to_string();
