@@ -711,8 +711,8 @@ impl<'a> Ctx<'a> {
     }
 
     /// What blocks the lift (robot, swept held volume, held object against
-    /// the arm): `None` when it is free, else the blockers found (empty or
-    /// [`Blocker::Environment`] when nothing movable is to blame).
+    /// the arm and against the scene): `None` when it is free, else the
+    /// blockers found (see [`movable_blockers`] for which of them count).
     fn lift_blockers(
         &mut self,
         obj: &SceneObject,
@@ -1125,7 +1125,7 @@ impl<'a> Ctx<'a> {
         for b in &self.scene.environment().boxes {
             let top = b.pose.translation.z + b.half_extents.z;
             let dz = bottom - top;
-            if dz > 0.01 && top <= bottom {
+            if dz > 0.01 {
                 let mut up = b.clone();
                 up.pose = Isometry3::translation(0.0, 0.0, dz) * up.pose;
                 raised.boxes.push(up);
@@ -1186,7 +1186,6 @@ impl<'a> Ctx<'a> {
                 rep.feasible += 1;
                 continue;
             }
-            let mut blockers: Vec<ObjectId> = Vec::new();
             let all = self.pick_opts(CheckOptions {
                 all_contacts: true,
                 ..Default::default()
@@ -1218,11 +1217,7 @@ impl<'a> Ctx<'a> {
                 .chain(&rest)
                 .map(|c| self.scene.attribute(c))
                 .collect();
-            for id in movable_blockers(&found, obj.id) {
-                if !blockers.contains(&id) {
-                    blockers.push(id);
-                }
-            }
+            let blockers = movable_blockers(&found, obj.id);
             if blockers.is_empty() {
                 rep.blocked_by_environment += 1;
             }
