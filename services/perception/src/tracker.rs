@@ -8,6 +8,12 @@
 //!   recognised track (90 % within 1 cm) confirms that track (occluded now,
 //!   its pose kept); otherwise it is associated with the nearest partially
 //!   seen track within `association_distance`.
+//! - A recognised detection with no track of its model takes over the
+//!   partially seen track whose points lie on its surface (90 % within
+//!   1 cm): the object was seen only in part before, whole now; it keeps
+//!   its id (listed as discovered). A partially seen track not seen in a frame whose points lie
+//!   on an object recognised in that frame is a stale partial view of that
+//!   object and is dropped.
 //! - Unmatched detections become new tracks, listed in
 //!   `PerceivedObjects::discovered` — unless a *missing* track of the same
 //!   model exists: then that track is revived with its old id (an object
@@ -54,6 +60,36 @@ fn position(o: &PerceivedObject) -> [f64; 3] {
     c
 }
 
+/// The points of a partially seen track.
+fn track_points(t: &PerceivedObject) -> impl Iterator<Item = Point3<f64>> + Clone + '_ {
+    t.points
+        .iter()
+        .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+}
+
+/// True when at least 90 % of `points` (and at least one) lie inside the
+/// shape of `model` at `pose` or within 1 cm of its surface.
+fn points_on_model(
+    model: Option<rummage_msgs::ModelId>,
+    pose: &rummage_geom::Pose,
+    points: impl Iterator<Item = Point3<f64>>,
+    library: &ModelLibrary,
+) -> bool {
+    let Some(m) = model.and_then(|id| library.get(id)) else {
+        return false;
+    };
+    let inv = pose.to_isometry().inverse();
+    let (mut n, mut near) = (0usize, 0usize);
+    for p in points {
+        n += 1;
+        let q = inv * p;
+        if m.shape.contains_local(&q) || surface_distance(&m.shape, &q) < 0.01 {
+            near += 1;
+        }
+    }
+    n > 0 && near as f64 >= 0.9 * n as f64
+}
+
 fn to_f32(points: &[Point3<f64>]) -> Vec<[f32; 3]> {
     points
         .iter()
@@ -84,23 +120,28 @@ impl Tracker {
     }
 
     fn on_surface(track: &PerceivedObject, det: &Detection, library: &ModelLibrary) -> bool {
-        let Some(m) = track.model.and_then(|id| library.get(id)) else {
-            return false;
-        };
-        if det.points.is_empty() {
-            return false;
-        }
-        let inv = track.pose.to_isometry().inverse();
-        let near = det
-            .points
-            .iter()
-            .filter(|p| {
-                let q = inv * **p;
-                let inside = m.shape.contains_local(&q);
-                inside || surface_distance(&m.shape, &q) < 0.01
-            })
-            .count();
-        near as f64 >= 0.9 * det.points.len() as f64
+        points_on_model(
+            track.model,
+            &track.pose,
+            det.points.iter().copied(),
+            library,
+        )
+    }
+
+    /// True when the points of the partially seen `track` lie on the
+    /// surface of the recognised detection `det`: the same object, seen
+    /// whole now.
+    fn partial_is(track: &PerceivedObject, det: &Detection, library: &ModelLibrary) -> bool {
+        track.status == ObjectStatus::PartiallySeen
+            && points_on_model(det.model, &det.pose, track_points(track), library)
+    }
+
+    /// True when the points of the partially seen `track` lie on the
+    /// surface of the recognised track `of`.
+    fn partial_on(track: &PerceivedObject, of: &PerceivedObject, library: &ModelLibrary) -> bool {
+        track.status == ObjectStatus::PartiallySeen
+            && of.status == ObjectStatus::Recognised
+            && points_on_model(of.model, &of.pose, track_points(track), library)
     }
 
     /// Fraction of a track's silhouette through which the frame sees
@@ -191,6 +232,28 @@ impl Tracker {
                 }
             }
         }
+        // Recognised detections without a track of their model: a partially
+        // seen track whose points lie on the detection is that object,
+        // seen whole now (it keeps its id, and is listed as discovered: its
+        // identity is new).
+        let mut recognised_now = Vec::new();
+        for &i in &order {
+            if assigned[i].is_some() {
+                continue;
+            }
+            let d = &detections[i];
+            let t = (0..self.tracks.len())
+                .filter(|&t| !taken[t] && Self::partial_is(&self.tracks[t], d, library))
+                .min_by(|&a, &b| {
+                    dist(position(&self.tracks[a]), d.pose.position)
+                        .total_cmp(&dist(position(&self.tracks[b]), d.pose.position))
+                });
+            if let Some(t) = t {
+                assigned[i] = Some(t);
+                taken[t] = true;
+                recognised_now.push(self.tracks[t].id);
+            }
+        }
         // Partially seen detections.
         for (i, d) in detections.iter().enumerate() {
             if d.status == ObjectStatus::Recognised {
@@ -239,10 +302,35 @@ impl Tracker {
                 tr.visible_fraction = d.visible_fraction.min(tr.visible_fraction);
             }
         }
-        // Tracks not seen: keep when hidden, drop to missing when seen through.
+        // Tracks not seen: keep when hidden, drop to missing when seen
+        // through; a partially seen track whose points lie on an object
+        // recognised in this frame is a stale view of that object: dropped.
+        let seen_whole: Vec<PerceivedObject> = (0..self.tracks.len())
+            .filter(|&t| taken[t] && self.tracks[t].status == ObjectStatus::Recognised)
+            .map(|t| self.tracks[t].clone())
+            .chain(
+                detections
+                    .iter()
+                    .zip(&assigned)
+                    .filter(|(d, a)| a.is_none() && d.status == ObjectStatus::Recognised)
+                    .map(|(d, _)| PerceivedObject {
+                        id: ObjectId(0),
+                        model: d.model,
+                        pose: d.pose,
+                        confidence: d.confidence,
+                        visible_fraction: d.visible_fraction,
+                        status: d.status,
+                        points: Vec::new(),
+                        last_seen_seq: seq,
+                    }),
+            )
+            .collect();
         let mut keep = Vec::new();
         for (t, tr) in std::mem::take(&mut self.tracks).into_iter().enumerate() {
             let range = cfg.invalid_depth_range.unwrap_or(0.0);
+            if !taken[t] && seen_whole.iter().any(|w| Self::partial_on(&tr, w, library)) {
+                continue;
+            }
             if taken[t] || Self::seen_through(&tr, frame, library, range) < cfg.empty_fraction {
                 keep.push(tr);
             } else if tr.status == ObjectStatus::Recognised {
@@ -251,7 +339,7 @@ impl Tracker {
         }
         self.tracks = keep;
         // New detections: revive a missing track of the model, or discover.
-        let mut discovered = Vec::new();
+        let mut discovered = recognised_now;
         for (i, d) in detections.iter().enumerate() {
             if assigned[i].is_some() {
                 continue;

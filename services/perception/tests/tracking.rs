@@ -157,3 +157,67 @@ fn a_track_whose_pixels_return_nothing_is_gone() {
         assert_eq!(!b.objects.iter().any(near), gone, "range {range:?}");
     }
 }
+
+/// An object seen only in part (its top behind the object standing on the
+/// wall in front of it), then whole once that object is taken away: it
+/// keeps the partial track's id, is listed as discovered, and no stale
+/// partial track is left on it (generated scene: 10 objects, seed 0, where
+/// object 3 stands on the wall and hides most of object 8).
+#[test]
+fn a_partly_seen_object_seen_whole_keeps_its_track_and_leaves_no_ghost() {
+    let s = generate(&GenerateOptions {
+        objects: 10,
+        seed: 0,
+        ..Default::default()
+    })
+    .unwrap();
+    let mut world = World::new(s.clone());
+    let lib = s.library();
+    let hidden = s.object(ObjectId(8)).unwrap();
+    let top = hidden.pose.to_isometry() * nalgebra::Point3::origin();
+    let mut p = Perception::new(PerceptionConfig::default(), lib.clone()).unwrap();
+    let a = p.process(&frame(&world, 1, true), None).unwrap().objects;
+    let centre = |o: &rummage_msgs::objects::PerceivedObject| match o.status {
+        ObjectStatus::Recognised => o.pose.position,
+        _ => {
+            let n = o.points.len() as f64;
+            let mut c = [0.0; 3];
+            for q in &o.points {
+                for k in 0..3 {
+                    c[k] += q[k] as f64 / n;
+                }
+            }
+            c
+        }
+    };
+    let near = |o: &rummage_msgs::objects::PerceivedObject| {
+        let c = centre(o);
+        ((c[0] - top.x).powi(2) + (c[1] - top.y).powi(2)).sqrt() < 0.03
+    };
+    let partial: Vec<_> = a
+        .objects
+        .iter()
+        .filter(|o| o.status == ObjectStatus::PartiallySeen && near(o))
+        .collect();
+    assert_eq!(partial.len(), 1, "one partial view of object 8: {a:?}");
+    let partial_id = partial[0].id;
+    world.attach(ObjectId(3), Isometry3::identity()).unwrap();
+    world.remove_held();
+    let b = p.process(&frame(&world, 2, true), None).unwrap().objects;
+    let on_it: Vec<_> = b.objects.iter().filter(|o| near(o)).collect();
+    assert!(
+        on_it.iter().any(|o| o.status == ObjectStatus::Recognised
+            && o.model == Some(hidden.model)
+            && o.id == partial_id),
+        "object 8 recognised under the partial track's id {partial_id}: {on_it:?}"
+    );
+    // (The object under it, partly seen, stays: its points lie below.)
+    let bottom = top.z - lib.get(hidden.model).unwrap().shape.height() * 0.5;
+    assert!(
+        on_it
+            .iter()
+            .all(|o| o.status == ObjectStatus::Recognised || centre(o)[2] < bottom),
+        "no stale partial view on it: {on_it:?}"
+    );
+    assert!(b.discovered.contains(&partial_id), "{:?}", b.discovered);
+}
