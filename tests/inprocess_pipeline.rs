@@ -347,7 +347,24 @@ fn pick_diagnostic() {
             states.len(),
             g.dims
         );
+        if let Ok(v) = std::env::var("DIAG_VOXELS") {
+            for ijk in v.split(';') {
+                let ijk: Vec<u32> = ijk.split(',').map(|x| x.parse().unwrap()).collect();
+                let idx = g.linear([ijk[0], ijk[1], ijk[2]]);
+                eprintln!(
+                    "voxel {ijk:?} at {:?}: {:?}",
+                    g.center([ijk[0], ijk[1], ijk[2]]),
+                    states[idx]
+                );
+            }
+        }
         for o in ps.objects() {
+            eprintln!(
+                "object {} model {:?} at {:?}",
+                o.id,
+                o.model,
+                o.pose.translation.vector.as_slice()
+            );
             let req = PlanRequest {
                 request_id: o.id.0 as u64,
                 map_version: obs.map.version,
@@ -506,4 +523,182 @@ fn rc_variants_retrieve_wherever_random_does() {
         random_solved >= 2,
         "random solved only {random_solved} scenes"
     );
+}
+
+/// Diagnostic: for each robot base in `DIAG_BASES` ("x,y,z;x,y,z", world
+/// translation of `base_link`), the grasp checks of every perceived object
+/// of the sensed scenes (`DIAG_OBJECTS`, `DIAG_SEEDS`): objects with a
+/// feasible grasp, grasps with IK, grasps blocked by the environment only.
+#[test]
+#[ignore]
+fn base_diagnostic() {
+    use rummage_motion_planner::PlanningScene;
+    use rummage_msgs::motion::{PlanGoal, PlanOutcome, PlanRequest, PlanResolution};
+    use rummage_robot::{CollisionConfig, CollisionModel, RobotModel};
+    let (seeds, objects) = diag_scenes(1, 10);
+    let (_, mcfg) = diag_planner();
+    let bases: Vec<[f64; 3]> = std::env::var("DIAG_BASES")
+        .unwrap_or("0.4,0.265,0.25".into())
+        .split(';')
+        .map(|b| {
+            let v: Vec<f64> = b.split(',').map(|x| x.parse().unwrap()).collect();
+            [v[0], v[1], v[2]]
+        })
+        .collect();
+    let scenes: Vec<_> = seeds.iter().map(|&s| sensed(objects, s).1).collect();
+    for b in bases {
+        let model = RobotModel::sda10f_with_base(
+            rummage_geom::Pose {
+                position: b,
+                orientation: [0.0, 0.0, 0.0, 1.0],
+            }
+            .to_isometry(),
+        )
+        .unwrap();
+        let cm = CollisionModel::new(model, CollisionConfig::default());
+        let planner = rummage_motion_planner::Planner::with_collision_model(
+            std::sync::Arc::new(cm),
+            mcfg.clone(),
+        );
+        let (mut objs, mut feasible, mut total, mut with_ik, mut env, mut blocked) =
+            (0, 0, 0, 0, 0, 0);
+        for obs in &scenes {
+            let ps =
+                PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
+            for o in ps.objects() {
+                let req = PlanRequest {
+                    request_id: o.id.0 as u64,
+                    map_version: obs.map.version,
+                    objects_version: obs.objects.version,
+                    start: obs.joints.positions.clone(),
+                    held: None,
+                    goal: PlanGoal::GraspCheck { object: o.id },
+                    resolution: PlanResolution::default(),
+                    seed: 1,
+                    budget_ms: 14_000,
+                    strict_unseen: false,
+                };
+                objs += 1;
+                if let PlanOutcome::Planned(r) = planner.plan(&ps, &req) {
+                    if let Some(r) = r.grasp_report {
+                        if std::env::var("DIAG_VERBOSE").is_ok() {
+                            eprintln!("  {}: {r:?}", o.id);
+                        }
+                        feasible += (r.feasible > 0) as usize;
+                        total += r.total as usize;
+                        with_ik += r.with_ik as usize;
+                        env += r.blocked_by_environment as usize;
+                        blocked += r
+                            .blocked_by
+                            .iter()
+                            .map(|c| c.grasps as usize)
+                            .sum::<usize>();
+                    }
+                }
+            }
+        }
+        eprintln!(
+            "base {b:?}: {feasible}/{objs} objects feasible; grasps {total}, with IK {with_ik}, blocked by the environment {env}, object blocks {blocked}"
+        );
+    }
+}
+
+/// Diagnostic: runs rc-heuristic on a generated scene (`DIAG_OBJECTS`,
+/// `DIAG_SEEDS`, time limit `DIAG_TIME`, default 120 s), then senses the
+/// final state and prints the grasp checks of every perceived object and
+/// the state (with occluder sets) of the voxels in `DIAG_VOXELS`.
+#[test]
+#[ignore]
+fn final_state_diagnostic() {
+    use rummage_motion_planner::PlanningScene;
+    use rummage_msgs::motion::{PlanGoal, PlanOutcome, PlanRequest, PlanResolution};
+    use rummage_task_planner::cell::Cell;
+    let (seeds, objects) = diag_scenes(0, 10);
+    let (planner, mcfg) = diag_planner();
+    let limit: f64 = std::env::var("DIAG_TIME")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(120.0);
+    for seed in seeds {
+        let scene = generate(&GenerateOptions {
+            objects,
+            seed,
+            ..Default::default()
+        })
+        .unwrap();
+        let mut cell = InProcessCell::new(
+            scene,
+            InProcessConfig {
+                workers: 2,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let req = TaskRequest {
+            target: TargetSpec::Name("target".into()),
+            algorithm: Some(Algorithm::RcHeuristic),
+            seed: Some(seed),
+            time_limit_s: Some(limit),
+        };
+        let out =
+            rummage_task_planner::run(&mut cell, &req, &PlannerConfig::default(), &mut |_, _| {});
+        eprintln!(
+            "seed {seed}: success {} after {} actions ({:?})",
+            out.success, out.actions_executed, out.failure
+        );
+        let obs = cell.sense().unwrap();
+        for o in &obs.objects.objects {
+            eprintln!(
+                "perceived {} {:?} model {:?} at {:.3?}, {} points, visible {:.2}, last seen {} (frame {})",
+                o.id,
+                o.status,
+                o.model,
+                o.pose.position,
+                o.points.len(),
+                o.visible_fraction,
+                o.last_seen_seq,
+                obs.objects.frame_seq
+            );
+        }
+        let states = obs.map.expand().unwrap();
+        let g = obs.map.grid;
+        if let Ok(v) = std::env::var("DIAG_VOXELS") {
+            for ijk in v.split(';') {
+                let ijk: Vec<u32> = ijk.split(',').map(|x| x.parse().unwrap()).collect();
+                let s = states[g.linear([ijk[0], ijk[1], ijk[2]])];
+                let set = match s {
+                    rummage_msgs::map::VoxelState::Occluded { set, .. } => {
+                        obs.map.occluder_sets.get(set as usize).cloned()
+                    }
+                    _ => None,
+                };
+                eprintln!("voxel {ijk:?}: {s:?} {set:?}");
+            }
+        }
+        let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
+        for o in ps.objects() {
+            let req = PlanRequest {
+                request_id: o.id.0 as u64,
+                map_version: obs.map.version,
+                objects_version: obs.objects.version,
+                start: obs.joints.positions.clone(),
+                held: None,
+                goal: PlanGoal::GraspCheck { object: o.id },
+                resolution: PlanResolution::default(),
+                seed: 1,
+                budget_ms: 14_000,
+                strict_unseen: false,
+            };
+            if let PlanOutcome::Planned(r) = planner.plan(&ps, &req) {
+                eprintln!(
+                    "object {} (model {:?}, shell {} voxels) at {:.3?}: {:?}",
+                    o.id,
+                    o.model,
+                    ps.shell_voxels(o.id),
+                    o.pose.translation.vector.as_slice(),
+                    r.grasp_report
+                );
+            }
+        }
+    }
 }
