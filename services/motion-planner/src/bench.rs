@@ -133,6 +133,20 @@ pub fn bench_motion(
             );
             let ms = t.elapsed().as_secs_f64() * 1e3;
             pick_ms.push(ms);
+            tracing::debug!(
+                "problem {pi} pick {}: feasible {feasible}, planned {}, {ms:.1} ms \
+                 (IK {:.1} ms, verify {:.1} ms), {} grasps, {} config / {} motion / {} exact \
+                 checks, {} RRT iterations",
+                o.id,
+                matches!(out, PlanOutcome::Planned(_)),
+                st.ik_s * 1e3,
+                st.verify_s * 1e3,
+                st.grasps_evaluated,
+                st.config_checks,
+                st.motion_checks,
+                st.exact_checks,
+                st.rrt_iterations
+            );
             ik_ms.push(st.ik_s * 1e3);
             add(&st);
             if feasible {

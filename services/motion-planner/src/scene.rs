@@ -48,7 +48,7 @@ use crate::config::PlannerConfig;
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::query::{intersection_test, Ray};
 use parry3d_f64::shape::Cuboid;
-use rummage_geom::{GridSpec, Pose, Shape};
+use rummage_geom::{GridSpec, Pose, Shape, VoxelCounts};
 use rummage_msgs::map::{MapError, VoxelMap, VoxelState};
 use rummage_msgs::motion::PlanFailure;
 use rummage_msgs::objects::{ModelLibrary, ObjectStatus, PerceivedObjects};
@@ -112,7 +112,7 @@ pub struct PlanningScene {
     shadow: Vec<Option<ObjectId>>,
     blocked: Vec<bool>,
     /// Summed-volume table of `blocked` ((nx+1)(ny+1)(nz+1)).
-    blocked_sum: Vec<u32>,
+    blocked_sum: VoxelCounts,
     env: Environment,
     env_voxels: Option<Environment>,
     shadow_margin: f64,
@@ -226,7 +226,7 @@ impl PlanningScene {
             owner: Vec::new(),
             shadow: Vec::new(),
             blocked: Vec::new(),
-            blocked_sum: Vec::new(),
+            blocked_sum: VoxelCounts::default(),
             env,
             env_voxels: None,
             shadow_margin: cfg.shadow_margin,
@@ -322,7 +322,7 @@ impl PlanningScene {
         let Some(g) = self.grid else {
             return;
         };
-        self.blocked_sum = summed_volume(&g, &blocked);
+        self.blocked_sum = VoxelCounts::new(&g, &blocked);
         let mut vox_env = Environment::new();
         vox_env.set_voxels(g, blocked.clone());
         self.env.voxels = vox_env.voxels.clone();
@@ -597,7 +597,7 @@ impl PlanningScene {
         let Some((lo, hi)) = g.index_range(min, max) else {
             return false;
         };
-        box_sum(g, &self.blocked_sum, lo, hi) > 0
+        self.blocked_sum.count(lo, hi) > 0
     }
 
     /// What a contact is attributed to: an object's body, the voxels of a
@@ -693,7 +693,7 @@ impl PlanningScene {
         let g = self.grid.as_ref()?;
         let aabb = shape.world_aabb(&pose);
         let (lo, hi) = g.index_range(aabb.mins.into(), aabb.maxs.into())?;
-        if box_sum(g, &self.blocked_sum, lo, hi) == 0 {
+        if self.blocked_sum.count(lo, hi) == 0 {
             return None;
         }
         let cube = Cuboid::new(Vector3::repeat(g.resolution * 0.5));
@@ -762,45 +762,6 @@ fn blocked_in<'a>(
         .flat_map(move |k| (lo[1]..hi[1]).flat_map(move |j| (lo[0]..hi[0]).map(move |i| [i, j, k])))
         .map(|ijk| g.linear(ijk))
         .filter(|&idx| blocked[idx])
-}
-
-fn summed_volume(g: &GridSpec, blocked: &[bool]) -> Vec<u32> {
-    let [nx, ny, nz] = g.dims.map(|d| d as usize);
-    let (sx, sy) = (nx + 1, ny + 1);
-    let mut s = vec![0u32; sx * sy * (nz + 1)];
-    let at = |i: usize, j: usize, k: usize| i + sx * (j + sy * k);
-    for k in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                let v = blocked[i + nx * (j + ny * k)] as u32;
-                s[at(i + 1, j + 1, k + 1)] = v
-                    .wrapping_add(s[at(i, j + 1, k + 1)])
-                    .wrapping_add(s[at(i + 1, j, k + 1)])
-                    .wrapping_add(s[at(i + 1, j + 1, k)])
-                    .wrapping_sub(s[at(i, j, k + 1)])
-                    .wrapping_sub(s[at(i, j + 1, k)])
-                    .wrapping_sub(s[at(i + 1, j, k)])
-                    .wrapping_add(s[at(i, j, k)]);
-            }
-        }
-    }
-    s
-}
-
-/// Blocked voxels in the index box `[lo, hi)`.
-fn box_sum(g: &GridSpec, s: &[u32], lo: [u32; 3], hi: [u32; 3]) -> u32 {
-    let (sx, sy) = (g.dims[0] as usize + 1, g.dims[1] as usize + 1);
-    let at = |i: u32, j: u32, k: u32| i as usize + sx * (j as usize + sy * k as usize);
-    let [a, b, c] = lo;
-    let [d, e, f] = hi;
-    s[at(d, e, f)]
-        .wrapping_sub(s[at(a, e, f)])
-        .wrapping_sub(s[at(d, b, f)])
-        .wrapping_sub(s[at(d, e, c)])
-        .wrapping_add(s[at(a, b, f)])
-        .wrapping_add(s[at(a, e, c)])
-        .wrapping_add(s[at(d, b, c)])
-        .wrapping_sub(s[at(a, b, c)])
 }
 
 #[cfg(test)]

@@ -183,10 +183,94 @@ impl GridSpec {
     }
 }
 
+/// A summed-volume table of a grid's flagged voxels: the number of flagged
+/// voxels in any index box in constant time.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct VoxelCounts {
+    /// `(nx + 1) · (ny + 1) · (nz + 1)` prefix sums.
+    sums: Vec<u32>,
+    /// `nx + 1`, `ny + 1`.
+    stride: [usize; 2],
+}
+
+impl VoxelCounts {
+    /// The table of `flags` (one per voxel of `grid`, linear order).
+    /// Panics when `flags.len() != grid.len()`.
+    pub fn new(grid: &GridSpec, flags: &[bool]) -> Self {
+        assert_eq!(flags.len(), grid.len(), "one flag per voxel");
+        let [nx, ny, nz] = grid.dims.map(|d| d as usize);
+        let (sx, sy) = (nx + 1, ny + 1);
+        let mut s = vec![0u32; sx * sy * (nz + 1)];
+        let at = |i: usize, j: usize, k: usize| i + sx * (j + sy * k);
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let v = flags[i + nx * (j + ny * k)] as u32;
+                    s[at(i + 1, j + 1, k + 1)] = v
+                        .wrapping_add(s[at(i, j + 1, k + 1)])
+                        .wrapping_add(s[at(i + 1, j, k + 1)])
+                        .wrapping_add(s[at(i + 1, j + 1, k)])
+                        .wrapping_sub(s[at(i, j, k + 1)])
+                        .wrapping_sub(s[at(i, j + 1, k)])
+                        .wrapping_sub(s[at(i + 1, j, k)])
+                        .wrapping_add(s[at(i, j, k)]);
+                }
+            }
+        }
+        VoxelCounts {
+            sums: s,
+            stride: [sx, sy],
+        }
+    }
+
+    /// Flagged voxels in the index box `[lo, hi)` (as returned by
+    /// [`GridSpec::index_range`] for the same grid); 0 for an empty table.
+    pub fn count(&self, lo: [u32; 3], hi: [u32; 3]) -> u32 {
+        if self.sums.is_empty() {
+            return 0;
+        }
+        let [sx, sy] = self.stride;
+        let at = |i: u32, j: u32, k: u32| i as usize + sx * (j as usize + sy * k as usize);
+        let [a, b, c] = lo;
+        let [d, e, f] = hi;
+        self.sums[at(d, e, f)]
+            .wrapping_sub(self.sums[at(a, e, f)])
+            .wrapping_sub(self.sums[at(d, b, f)])
+            .wrapping_sub(self.sums[at(d, e, c)])
+            .wrapping_add(self.sums[at(a, b, f)])
+            .wrapping_add(self.sums[at(a, e, c)])
+            .wrapping_add(self.sums[at(d, b, c)])
+            .wrapping_sub(self.sums[at(a, b, c)])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn voxel_counts_match_a_direct_count(
+            bits in proptest::collection::vec(any::<bool>(), 60),
+            lo in proptest::array::uniform3(0u32..5),
+            hi in proptest::array::uniform3(0u32..5),
+        ) {
+            let g = GridSpec { origin: [0.0; 3], resolution: 0.1, dims: [3, 4, 5] };
+            let c = VoxelCounts::new(&g, &bits);
+            let hi = [hi[0].min(3).max(lo[0].min(3)), hi[1].min(4).max(lo[1].min(4)), hi[2].max(lo[2])];
+            let lo = [lo[0].min(hi[0]), lo[1].min(hi[1]), lo[2].min(hi[2])];
+            let mut n = 0;
+            for k in lo[2]..hi[2] {
+                for j in lo[1]..hi[1] {
+                    for i in lo[0]..hi[0] {
+                        n += bits[g.linear([i, j, k])] as u32;
+                    }
+                }
+            }
+            prop_assert_eq!(c.count(lo, hi), n);
+        }
+    }
 
     fn paper_grid() -> GridSpec {
         GridSpec::covering([0.67, -0.35, 0.90], [1.07, 0.35, 1.20], 0.01).unwrap()

@@ -18,7 +18,7 @@ pub mod shape;
 
 pub use camera::CameraIntrinsics;
 pub use footprint::Mask2;
-pub use grid::{GridError, GridSpec, VoxelIndex};
+pub use grid::{GridError, GridSpec, VoxelCounts, VoxelIndex};
 pub use pose::Pose;
 pub use shape::{Shape, ShapeError};
 

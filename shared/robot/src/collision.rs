@@ -262,6 +262,10 @@ struct Prepared {
     /// Per environment object: world bounding sphere (centre, radius);
     /// radius < 0 for objects the query ignores entirely (the held one).
     objects: Vec<(Point3<f64>, f64)>,
+    /// Runs of consecutive objects with one id (an own-shadow shell is
+    /// hundreds of voxel boxes): index range and a bounding sphere of the
+    /// run (radius < 0 when the query ignores the id).
+    groups: Vec<(std::ops::Range<usize>, Point3<f64>, f64)>,
     /// The held object's cover in its own frame and its bounding sphere.
     cover: Vec<(Point3<f64>, f64)>,
     cover_bound: (Point3<f64>, f64),
@@ -271,6 +275,8 @@ struct Prepared {
 struct ExactPrepared {
     boxes: Vec<(Isometry3<f64>, Cuboid, Aabb)>,
     objects: Vec<(u32, SharedShape, Isometry3<f64>, Aabb)>,
+    /// Runs of consecutive objects with one id and the union of their boxes.
+    groups: Vec<(std::ops::Range<usize>, Aabb)>,
 }
 
 /// Checks with the fingers at a given opening (see
@@ -493,9 +499,11 @@ impl CollisionModel {
 
     /// Sphere against the environment; pushes contacts; returns true when
     /// the check may stop.
+    #[allow(clippy::too_many_arguments)]
     fn sphere_env(
         &self,
         env: &Environment,
+        prep: &Prepared,
         opts: &CheckOptions,
         body: Body,
         c: &Point3<f64>,
@@ -513,21 +521,30 @@ impl CollisionModel {
                 }
             }
         }
-        for o in &env.objects {
-            if matches!(body, Body::Held(id) if id == o.id)
-                || opts.held.as_ref().is_some_and(|h| h.id == o.id)
+        for (range, gc, gr) in &prep.groups {
+            let id = env.objects[range.start].id;
+            if *gr < 0.0
+                || matches!(body, Body::Held(h) if h == id)
+                || (c - gc).norm() > r + gr
+                || self.exempt(opts, id, body)
             {
                 continue;
             }
-            if shape_distance(&o.shape, &o.pose.inverse_transform_point(c)) <= r
-                && !self.exempt(opts, o.id, body)
-            {
-                rep.push(Contact {
-                    body,
-                    obstacle: Obstacle::Object(o.id),
-                });
-                if !opts.all_contacts {
-                    return true;
+            for k in range.clone() {
+                let (o, (oc, or)) = (&env.objects[k], prep.objects[k]);
+                if (c - oc).norm() > r + or {
+                    continue;
+                }
+                if shape_distance(&o.shape, &o.pose.inverse_transform_point(c)) <= r {
+                    rep.push(Contact {
+                        body,
+                        obstacle: Obstacle::Object(id),
+                    });
+                    if !opts.all_contacts {
+                        return true;
+                    }
+                    // One contact per run: its members share the id.
+                    break;
                 }
             }
         }
@@ -547,7 +564,7 @@ impl CollisionModel {
 
     fn prepare(&self, env: &Environment, opts: &CheckOptions) -> Prepared {
         let held_id = opts.held.as_ref().map(|h| h.id);
-        let objects = env
+        let objects: Vec<(Point3<f64>, f64)> = env
             .objects
             .iter()
             .map(|o| {
@@ -559,6 +576,7 @@ impl CollisionModel {
                 (Point3::from(o.pose.translation.vector), r)
             })
             .collect();
+        let groups = object_groups(env, &objects);
         let (cover, cover_bound) = match &opts.held {
             Some(h) => {
                 let cover = cover_shape(&shape_as_link_shape(&h.shape), &Isometry3::identity());
@@ -572,6 +590,7 @@ impl CollisionModel {
         };
         Prepared {
             objects,
+            groups,
             cover,
             cover_bound,
         }
@@ -607,24 +626,33 @@ impl CollisionModel {
                 min = min.min(d);
             }
         }
-        for (o, &(oc, or)) in env.objects.iter().zip(&prep.objects) {
-            if or < 0.0 || matches!(body, Body::Held(id) if id == o.id) {
+        for (range, gc, gr) in &prep.groups {
+            let id = env.objects[range.start].id;
+            if *gr < 0.0 || matches!(body, Body::Held(h) if h == id) {
                 continue;
             }
-            let g = (bc - oc).norm() - br - or;
+            let g = (bc - gc).norm() - br - gr;
             if g > margin {
                 min = min.min(g);
                 continue;
             }
-            if self.exempt(opts, o.id, body) {
+            if self.exempt(opts, id, body) {
                 continue;
             }
-            for (c, r) in sph.clone() {
-                let d = shape_distance(&o.shape, &o.pose.inverse_transform_point(&c)) - r;
-                if d <= margin {
-                    return None;
+            for k in range.clone() {
+                let (o, (oc, or)) = (&env.objects[k], prep.objects[k]);
+                let g = (bc - oc).norm() - br - or;
+                if g > margin {
+                    min = min.min(g);
+                    continue;
                 }
-                min = min.min(d);
+                for (c, r) in sph.clone() {
+                    let d = shape_distance(&o.shape, &o.pose.inverse_transform_point(&c)) - r;
+                    if d <= margin {
+                        return None;
+                    }
+                    min = min.min(d);
+                }
             }
         }
         if let Some(v) = &env.voxels {
@@ -876,6 +904,7 @@ impl CollisionModel {
         poses: &[Isometry3<f64>],
         rep: &mut CollisionReport,
     ) {
+        let prep = self.prepare(env, opts);
         // Links against the environment.
         for l in 0..self.model.link_count() {
             let sph = self.spheres.link_spheres(l);
@@ -884,7 +913,7 @@ impl CollisionModel {
             }
             for s in sph {
                 let c = poses[l] * s.center;
-                if self.sphere_env(env, opts, Body::Link(l), &c, s.radius + inflate, rep) {
+                if self.sphere_env(env, &prep, opts, Body::Link(l), &c, s.radius + inflate, rep) {
                     return;
                 }
             }
@@ -911,7 +940,7 @@ impl CollisionModel {
             let cover = cover_shape(&shape_as_link_shape(&h.shape), &pose);
             let body = Body::Held(h.id);
             for (c, r) in &cover {
-                if self.sphere_env(env, opts, body, c, r + inflate, rep) {
+                if self.sphere_env(env, &prep, opts, body, c, r + inflate, rep) {
                     return;
                 }
             }
@@ -1182,7 +1211,8 @@ impl CollisionModel {
     }
 
     fn exact_prepare(env: &Environment) -> ExactPrepared {
-        ExactPrepared {
+        let mut p = ExactPrepared {
+            groups: Vec::new(),
             boxes: env
                 .boxes
                 .iter()
@@ -1202,7 +1232,20 @@ impl CollisionModel {
                     (o.id, s, p, a)
                 })
                 .collect(),
+        };
+        let mut start = 0;
+        while start < p.objects.len() {
+            let id = p.objects[start].0;
+            let mut a = p.objects[start].3;
+            let mut end = start + 1;
+            while end < p.objects.len() && p.objects[end].0 == id {
+                a.merge(&p.objects[end].3);
+                end += 1;
+            }
+            p.groups.push((start..end, a));
+            start = end;
         }
+        p
     }
 
     fn exact_at(
@@ -1314,22 +1357,24 @@ impl CollisionModel {
                 }
             }
         }
-        for (id, os, op, oa) in &prep.objects {
-            let id = *id;
-            if !aabb.intersects(oa)
+        for (range, ga) in &prep.groups {
+            let id = prep.objects[range.start].0;
+            if !aabb.intersects(ga)
                 || matches!(body, Body::Held(h) if h == id)
                 || opts.held.as_ref().is_some_and(|h| h.id == id)
                 || self.exempt(opts, id, body)
             {
                 continue;
             }
-            if intersection_test(p, s, op, os.as_ref()).unwrap_or(true) {
-                rep.push(Contact {
-                    body,
-                    obstacle: Obstacle::Object(id),
-                });
-                if stop(rep) {
-                    return;
+            for (_, os, op, oa) in &prep.objects[range.clone()] {
+                if aabb.intersects(oa) && intersection_test(p, s, op, os.as_ref()).unwrap_or(true) {
+                    rep.push(Contact {
+                        body,
+                        obstacle: Obstacle::Object(id),
+                    });
+                    if stop(rep) {
+                        return;
+                    }
                 }
             }
         }
@@ -1338,6 +1383,9 @@ impl CollisionModel {
             let Some((lo, hi)) = g.index_range(aabb.mins.into(), aabb.maxs.into()) else {
                 return;
             };
+            if v.count_in(lo, hi) == 0 {
+                return;
+            }
             let cube = Cuboid::new(nalgebra::Vector3::repeat(g.resolution * 0.5));
             for k in lo[2]..hi[2] {
                 for j in lo[1]..hi[1] {
@@ -1363,6 +1411,46 @@ impl CollisionModel {
             }
         }
     }
+}
+
+/// Runs of consecutive objects of `env` with one id, each with a sphere
+/// bounding the members' spheres `bounds` (radius −1 when a member's
+/// radius is negative: the query ignores that id).
+fn object_groups(
+    env: &Environment,
+    bounds: &[(Point3<f64>, f64)],
+) -> Vec<(std::ops::Range<usize>, Point3<f64>, f64)> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    while start < env.objects.len() {
+        let id = env.objects[start].id;
+        let mut end = start + 1;
+        while end < env.objects.len() && env.objects[end].id == id {
+            end += 1;
+        }
+        let members = &bounds[start..end];
+        let r = if members.iter().any(|(_, r)| *r < 0.0) {
+            (Point3::origin(), -1.0)
+        } else if members.len() == 1 {
+            members[0]
+        } else {
+            let n = members.len() as f64;
+            let c = Point3::from(
+                members
+                    .iter()
+                    .fold(nalgebra::Vector3::zeros(), |a, (c, _)| a + c.coords)
+                    / n,
+            );
+            let r = members
+                .iter()
+                .map(|(m, r)| (m - c).norm() + r)
+                .fold(0.0, f64::max);
+            (c, r)
+        };
+        out.push((start..end, r.0, r.1));
+        start = end;
+    }
+    out
 }
 
 /// Largest distance from the tool frame's origin to a point of the held object.

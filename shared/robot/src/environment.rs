@@ -4,7 +4,7 @@
 
 use crate::distance_field::DistanceField;
 use nalgebra::{Isometry3, Point3, Vector3};
-use rummage_geom::{GridSpec, Pose, Shape};
+use rummage_geom::{GridSpec, Pose, Shape, VoxelCounts};
 
 /// A static oriented box (table, shelf wall).
 #[derive(Clone, Debug, PartialEq)]
@@ -65,6 +65,7 @@ pub struct HeldObject {
 pub struct VoxelObstacles {
     grid: GridSpec,
     blocked: Vec<bool>,
+    counts: VoxelCounts,
     field: DistanceField,
 }
 
@@ -73,11 +74,18 @@ impl VoxelObstacles {
     /// `blocked.len() != grid.len()`.
     pub fn new(grid: GridSpec, blocked: Vec<bool>) -> Self {
         let field = DistanceField::compute(&grid, &blocked);
+        let counts = VoxelCounts::new(&grid, &blocked);
         VoxelObstacles {
             grid,
             blocked,
+            counts,
             field,
         }
+    }
+
+    /// Blocked voxels in the index box `[lo, hi)` (constant time).
+    pub fn count_in(&self, lo: [u32; 3], hi: [u32; 3]) -> u32 {
+        self.counts.count(lo, hi)
     }
 
     /// The grid.

@@ -345,8 +345,30 @@ fn object_env(rng: &mut SplitMix64, with_voxels: bool, seed: u64) -> Environment
         );
         env.add_object(EnvObject::new(id, shape, &pose));
     }
+    // A run of 1 cm boxes sharing one id, like an own-shadow shell (the
+    // checks bound such runs as a group).
+    let (x0, y0) = (rng.uniform(0.7, 0.98), rng.uniform(-0.3, 0.25));
+    for i in 0..6 {
+        for j in 0..6 {
+            for k in 0..8 {
+                let pose = Pose::from_xyz_yaw(
+                    [
+                        x0 + 0.01 * i as f64,
+                        y0 + 0.01 * j as f64,
+                        0.905 + 0.01 * k as f64,
+                    ],
+                    0.0,
+                );
+                let size = [0.01; 3];
+                env.add_object(EnvObject::new(SHELL_ID, Shape::Box { size }, &pose));
+            }
+        }
+    }
     env
 }
+
+/// Id of the run of boxes in [`object_env`].
+const SHELL_ID: u32 = 77;
 
 /// The fast checks (configurations and motions, any finger opening, with
 /// and without a held object) never say free where the exact check
@@ -392,8 +414,17 @@ fn fast_checks_are_conservative_at_any_finger_opening() {
                 },
                 tool_from_object: Isometry3::translation(0.0, 0.0, 0.02),
             });
+            let exemptions = if rng.next_f64() < 0.3 {
+                vec![Exemption {
+                    object: SHELL_ID,
+                    scope: ExemptScope::Fingers,
+                }]
+            } else {
+                Vec::new()
+            };
             let o = CheckOptions {
                 held,
+                exemptions,
                 ..Default::default()
             };
             let v = c.with_opening(opening);
