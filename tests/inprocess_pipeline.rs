@@ -14,6 +14,19 @@ fn run(
     rummage_task_planner::TaskOutcome,
     rummage_msgs::robot::DriverStats,
 ) {
+    let (out, cell) = run_in_cell(objects, seed, algorithm, 240.0);
+    (out, cell.stats())
+}
+
+/// Runs `algorithm` on the generated scene (`objects`, `seed`) in an
+/// in-process cell with two planning threads and a time limit; returns
+/// the outcome and the cell as the run left it.
+fn run_in_cell(
+    objects: usize,
+    seed: u64,
+    algorithm: Algorithm,
+    time_limit_s: f64,
+) -> (rummage_task_planner::TaskOutcome, InProcessCell) {
     let scene = generate(&GenerateOptions {
         objects,
         seed,
@@ -32,11 +45,11 @@ fn run(
         target: TargetSpec::Name("target".into()),
         algorithm: Some(algorithm),
         seed: Some(seed),
-        time_limit_s: Some(240.0),
+        time_limit_s: Some(time_limit_s),
     };
     let cfg = PlannerConfig::default();
     let out = rummage_task_planner::run(&mut cell, &req, &cfg, &mut |_, msg| eprintln!("  {msg}"));
-    (out, cell.stats())
+    (out, cell)
 }
 
 /// Diagnostics' scene choice: `DIAG_SEEDS` (comma-separated) and
@@ -90,6 +103,55 @@ fn sensed(objects: usize, seed: u64) -> (InProcessCell, rummage_task_planner::ce
     let mut cell = InProcessCell::new(scene, InProcessConfig::default()).unwrap();
     let obs = cell.sense().unwrap();
     (cell, obs)
+}
+
+/// Prints the states (with occluder sets) of the voxels listed in
+/// `DIAG_VOXELS` ("i,j,k;i,j,k") of an observation's map.
+fn print_diag_voxels(obs: &rummage_task_planner::cell::Observation) {
+    let Ok(v) = std::env::var("DIAG_VOXELS") else {
+        return;
+    };
+    let states = obs.map.expand().unwrap();
+    let g = obs.map.grid;
+    for ijk in v.split(';') {
+        let ijk: Vec<u32> = ijk.split(',').map(|x| x.parse().unwrap()).collect();
+        let ijk = [ijk[0], ijk[1], ijk[2]];
+        let s = states[g.linear(ijk)];
+        let set = match s {
+            rummage_msgs::map::VoxelState::Occluded { set, .. } => {
+                obs.map.occluder_sets.get(set as usize).cloned()
+            }
+            _ => None,
+        };
+        eprintln!("voxel {ijk:?} at {:.3?}: {s:?} {set:?}", g.center(ijk));
+    }
+}
+
+/// The grasp report of `object` in `ps` (sensed as `obs`), from the
+/// robot's joint state, or `None` when the check fails.
+fn grasp_check(
+    planner: &rummage_motion_planner::Planner,
+    ps: &rummage_motion_planner::PlanningScene,
+    obs: &rummage_task_planner::cell::Observation,
+    object: rummage_msgs::ObjectId,
+) -> Option<rummage_msgs::motion::GraspReport> {
+    use rummage_msgs::motion::{PlanGoal, PlanOutcome, PlanRequest, PlanResolution};
+    let req = PlanRequest {
+        request_id: object.0 as u64,
+        map_version: obs.map.version,
+        objects_version: obs.objects.version,
+        start: obs.joints.positions.clone(),
+        held: None,
+        goal: PlanGoal::GraspCheck { object },
+        resolution: PlanResolution::default(),
+        seed: 1,
+        budget_ms: 14_000,
+        strict_unseen: false,
+    };
+    match planner.plan(ps, &req) {
+        PlanOutcome::Planned(r) => r.grasp_report,
+        PlanOutcome::Failed(_) => None,
+    }
 }
 
 #[test]
@@ -347,17 +409,7 @@ fn pick_diagnostic() {
             states.len(),
             g.dims
         );
-        if let Ok(v) = std::env::var("DIAG_VOXELS") {
-            for ijk in v.split(';') {
-                let ijk: Vec<u32> = ijk.split(',').map(|x| x.parse().unwrap()).collect();
-                let idx = g.linear([ijk[0], ijk[1], ijk[2]]);
-                eprintln!(
-                    "voxel {ijk:?} at {:?}: {:?}",
-                    g.center([ijk[0], ijk[1], ijk[2]]),
-                    states[idx]
-                );
-            }
-        }
+        print_diag_voxels(&obs);
         for o in ps.objects() {
             eprintln!(
                 "object {} model {:?} at {:?}",
@@ -533,7 +585,6 @@ fn rc_variants_retrieve_wherever_random_does() {
 #[ignore]
 fn base_diagnostic() {
     use rummage_motion_planner::PlanningScene;
-    use rummage_msgs::motion::{PlanGoal, PlanOutcome, PlanRequest, PlanResolution};
     use rummage_robot::{CollisionConfig, CollisionModel, RobotModel};
     let (seeds, objects) = diag_scenes(1, 10);
     let (_, mcfg) = diag_planner();
@@ -566,34 +617,20 @@ fn base_diagnostic() {
             let ps =
                 PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
             for o in ps.objects() {
-                let req = PlanRequest {
-                    request_id: o.id.0 as u64,
-                    map_version: obs.map.version,
-                    objects_version: obs.objects.version,
-                    start: obs.joints.positions.clone(),
-                    held: None,
-                    goal: PlanGoal::GraspCheck { object: o.id },
-                    resolution: PlanResolution::default(),
-                    seed: 1,
-                    budget_ms: 14_000,
-                    strict_unseen: false,
-                };
                 objs += 1;
-                if let PlanOutcome::Planned(r) = planner.plan(&ps, &req) {
-                    if let Some(r) = r.grasp_report {
-                        if std::env::var("DIAG_VERBOSE").is_ok() {
-                            eprintln!("  {}: {r:?}", o.id);
-                        }
-                        feasible += (r.feasible > 0) as usize;
-                        total += r.total as usize;
-                        with_ik += r.with_ik as usize;
-                        env += r.blocked_by_environment as usize;
-                        blocked += r
-                            .blocked_by
-                            .iter()
-                            .map(|c| c.grasps as usize)
-                            .sum::<usize>();
+                if let Some(r) = grasp_check(&planner, &ps, obs, o.id) {
+                    if std::env::var("DIAG_VERBOSE").is_ok() {
+                        eprintln!("  {}: {r:?}", o.id);
                     }
+                    feasible += (r.feasible > 0) as usize;
+                    total += r.total as usize;
+                    with_ik += r.with_ik as usize;
+                    env += r.blocked_by_environment as usize;
+                    blocked += r
+                        .blocked_by
+                        .iter()
+                        .map(|c| c.grasps as usize)
+                        .sum::<usize>();
                 }
             }
         }
@@ -611,7 +648,6 @@ fn base_diagnostic() {
 #[ignore]
 fn final_state_diagnostic() {
     use rummage_motion_planner::PlanningScene;
-    use rummage_msgs::motion::{PlanGoal, PlanOutcome, PlanRequest, PlanResolution};
     use rummage_task_planner::cell::Cell;
     let (seeds, objects) = diag_scenes(0, 10);
     let (planner, mcfg) = diag_planner();
@@ -620,28 +656,7 @@ fn final_state_diagnostic() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(120.0);
     for seed in seeds {
-        let scene = generate(&GenerateOptions {
-            objects,
-            seed,
-            ..Default::default()
-        })
-        .unwrap();
-        let mut cell = InProcessCell::new(
-            scene,
-            InProcessConfig {
-                workers: 2,
-                ..Default::default()
-            },
-        )
-        .unwrap();
-        let req = TaskRequest {
-            target: TargetSpec::Name("target".into()),
-            algorithm: Some(Algorithm::RcHeuristic),
-            seed: Some(seed),
-            time_limit_s: Some(limit),
-        };
-        let out =
-            rummage_task_planner::run(&mut cell, &req, &PlannerConfig::default(), &mut |_, _| {});
+        let (out, mut cell) = run_in_cell(objects, seed, Algorithm::RcHeuristic, limit);
         eprintln!(
             "seed {seed}: success {} after {} actions ({:?})",
             out.success, out.actions_executed, out.failure
@@ -660,45 +675,17 @@ fn final_state_diagnostic() {
                 obs.objects.frame_seq
             );
         }
-        let states = obs.map.expand().unwrap();
-        let g = obs.map.grid;
-        if let Ok(v) = std::env::var("DIAG_VOXELS") {
-            for ijk in v.split(';') {
-                let ijk: Vec<u32> = ijk.split(',').map(|x| x.parse().unwrap()).collect();
-                let s = states[g.linear([ijk[0], ijk[1], ijk[2]])];
-                let set = match s {
-                    rummage_msgs::map::VoxelState::Occluded { set, .. } => {
-                        obs.map.occluder_sets.get(set as usize).cloned()
-                    }
-                    _ => None,
-                };
-                eprintln!("voxel {ijk:?}: {s:?} {set:?}");
-            }
-        }
+        print_diag_voxels(&obs);
         let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
         for o in ps.objects() {
-            let req = PlanRequest {
-                request_id: o.id.0 as u64,
-                map_version: obs.map.version,
-                objects_version: obs.objects.version,
-                start: obs.joints.positions.clone(),
-                held: None,
-                goal: PlanGoal::GraspCheck { object: o.id },
-                resolution: PlanResolution::default(),
-                seed: 1,
-                budget_ms: 14_000,
-                strict_unseen: false,
-            };
-            if let PlanOutcome::Planned(r) = planner.plan(&ps, &req) {
-                eprintln!(
-                    "object {} (model {:?}, shell {} voxels) at {:.3?}: {:?}",
-                    o.id,
-                    o.model,
-                    ps.shell_voxels(o.id),
-                    o.pose.translation.vector.as_slice(),
-                    r.grasp_report
-                );
-            }
+            eprintln!(
+                "object {} (model {:?}, shell {} voxels) at {:.3?}: {:?}",
+                o.id,
+                o.model,
+                ps.shell_voxels(o.id),
+                o.pose.translation.vector.as_slice(),
+                grasp_check(&planner, &ps, &obs, o.id)
+            );
         }
     }
 }
