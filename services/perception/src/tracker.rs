@@ -11,9 +11,9 @@
 //! - A recognised detection with no track of its model takes over the
 //!   partially seen track whose points lie on its surface (90 % within
 //!   1 cm): the object was seen only in part before, whole now; it keeps
-//!   its id (listed as discovered). A partially seen track not seen in a frame whose points lie
-//!   on an object recognised in that frame is a stale partial view of that
-//!   object and is dropped.
+//!   its id (listed as discovered). A partially seen track not seen in a
+//!   frame whose points lie on an object recognised in that frame is a
+//!   stale partial view of that object and is dropped.
 //! - Unmatched detections become new tracks, listed in
 //!   `PerceivedObjects::discovered` — unless a *missing* track of the same
 //!   model exists: then that track is revived with its old id (an object
@@ -134,14 +134,6 @@ impl Tracker {
     fn partial_is(track: &PerceivedObject, det: &Detection, library: &ModelLibrary) -> bool {
         track.status == ObjectStatus::PartiallySeen
             && points_on_model(det.model, &det.pose, track_points(track), library)
-    }
-
-    /// True when the points of the partially seen `track` lie on the
-    /// surface of the recognised track `of`.
-    fn partial_on(track: &PerceivedObject, of: &PerceivedObject, library: &ModelLibrary) -> bool {
-        track.status == ObjectStatus::PartiallySeen
-            && of.status == ObjectStatus::Recognised
-            && points_on_model(of.model, &of.pose, track_points(track), library)
     }
 
     /// Fraction of a track's silhouette through which the frame sees
@@ -305,30 +297,25 @@ impl Tracker {
         // Tracks not seen: keep when hidden, drop to missing when seen
         // through; a partially seen track whose points lie on an object
         // recognised in this frame is a stale view of that object: dropped.
-        let seen_whole: Vec<PerceivedObject> = (0..self.tracks.len())
+        let seen_whole: Vec<_> = (0..self.tracks.len())
             .filter(|&t| taken[t] && self.tracks[t].status == ObjectStatus::Recognised)
-            .map(|t| self.tracks[t].clone())
+            .map(|t| (self.tracks[t].model, self.tracks[t].pose))
             .chain(
                 detections
                     .iter()
                     .zip(&assigned)
                     .filter(|(d, a)| a.is_none() && d.status == ObjectStatus::Recognised)
-                    .map(|(d, _)| PerceivedObject {
-                        id: ObjectId(0),
-                        model: d.model,
-                        pose: d.pose,
-                        confidence: d.confidence,
-                        visible_fraction: d.visible_fraction,
-                        status: d.status,
-                        points: Vec::new(),
-                        last_seen_seq: seq,
-                    }),
+                    .map(|(d, _)| (d.model, d.pose)),
             )
             .collect();
         let mut keep = Vec::new();
         for (t, tr) in std::mem::take(&mut self.tracks).into_iter().enumerate() {
             let range = cfg.invalid_depth_range.unwrap_or(0.0);
-            if !taken[t] && seen_whole.iter().any(|w| Self::partial_on(&tr, w, library)) {
+            let stale = tr.status == ObjectStatus::PartiallySeen
+                && seen_whole
+                    .iter()
+                    .any(|(m, p)| points_on_model(*m, p, track_points(&tr), library));
+            if !taken[t] && stale {
                 continue;
             }
             if taken[t] || Self::seen_through(&tr, frame, library, range) < cfg.empty_fraction {
