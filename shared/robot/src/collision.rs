@@ -1233,18 +1233,16 @@ impl CollisionModel {
                 })
                 .collect(),
         };
-        let mut start = 0;
-        while start < p.objects.len() {
-            let id = p.objects[start].0;
-            let mut a = p.objects[start].3;
-            let mut end = start + 1;
-            while end < p.objects.len() && p.objects[end].0 == id {
-                a.merge(&p.objects[end].3);
-                end += 1;
-            }
-            p.groups.push((start..end, a));
-            start = end;
-        }
+        p.groups = same_id_runs(&env.objects)
+            .into_iter()
+            .map(|r| {
+                let mut a = p.objects[r.start].3;
+                for o in &p.objects[r.clone()] {
+                    a.merge(&o.3);
+                }
+                (r, a)
+            })
+            .collect();
         p
     }
 
@@ -1420,34 +1418,43 @@ fn object_groups(
     env: &Environment,
     bounds: &[(Point3<f64>, f64)],
 ) -> Vec<(std::ops::Range<usize>, Point3<f64>, f64)> {
+    same_id_runs(&env.objects)
+        .into_iter()
+        .map(|range| {
+            let members = &bounds[range.clone()];
+            let (c, r) = if members.iter().any(|(_, r)| *r < 0.0) {
+                (Point3::origin(), -1.0)
+            } else if members.len() == 1 {
+                members[0]
+            } else {
+                let n = members.len() as f64;
+                let c = Point3::from(
+                    members
+                        .iter()
+                        .fold(nalgebra::Vector3::zeros(), |a, (c, _)| a + c.coords)
+                        / n,
+                );
+                let r = members
+                    .iter()
+                    .map(|(m, r)| (m - c).norm() + r)
+                    .fold(0.0, f64::max);
+                (c, r)
+            };
+            (range, c, r)
+        })
+        .collect()
+}
+
+/// Index ranges of the runs of consecutive objects with one id.
+fn same_id_runs(objects: &[crate::environment::EnvObject]) -> Vec<std::ops::Range<usize>> {
     let mut out = Vec::new();
     let mut start = 0;
-    while start < env.objects.len() {
-        let id = env.objects[start].id;
+    while start < objects.len() {
         let mut end = start + 1;
-        while end < env.objects.len() && env.objects[end].id == id {
+        while end < objects.len() && objects[end].id == objects[start].id {
             end += 1;
         }
-        let members = &bounds[start..end];
-        let r = if members.iter().any(|(_, r)| *r < 0.0) {
-            (Point3::origin(), -1.0)
-        } else if members.len() == 1 {
-            members[0]
-        } else {
-            let n = members.len() as f64;
-            let c = Point3::from(
-                members
-                    .iter()
-                    .fold(nalgebra::Vector3::zeros(), |a, (c, _)| a + c.coords)
-                    / n,
-            );
-            let r = members
-                .iter()
-                .map(|(m, r)| (m - c).norm() + r)
-                .fold(0.0, f64::max);
-            (c, r)
-        };
-        out.push((start..end, r.0, r.1));
+        out.push(start..end);
         start = end;
     }
     out
