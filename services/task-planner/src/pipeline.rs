@@ -160,6 +160,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                 let pick = match c.pick {
                     Ok(p) => p,
                     Err(reason) => {
+                        self.move_failed.insert(o);
                         self.tracker.record(
                             ActionKind::Pick,
                             Some(o),
@@ -179,6 +180,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                     format!("pick {o}"),
                 );
                 let Some(pi) = c.place else {
+                    self.move_failed.insert(o);
                     self.tracker.record(
                         ActionKind::Place,
                         Some(o),
@@ -194,6 +196,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                 let (traj, idx) = match Self::motion_plan(reply) {
                     Ok((t, i, _)) => (t, i),
                     Err(reason) => {
+                        self.move_failed.insert(o);
                         self.place_failed_at.insert(o, self.iteration);
                         self.tracker.record(
                             ActionKind::Place,
@@ -458,7 +461,7 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
         if progress.stalled(&relevant, r.cfg.stall_iterations) {
             let reason = format!(
                 "no progress: the dependency graph stayed the same for {} iterations \
-                 while every pickable object it depends on was moved",
+                 while every pickable object it depends on was moved or could not be moved",
                 r.cfg.stall_iterations
             );
             fail_or_escalate(r, reason)?;
@@ -467,7 +470,11 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
         }
         let mut rng = seeds::rng(r.seed, Purpose::SinkOrder, r.iteration, 0, 0);
         let order = r.after_recent_place_failures(sample_order(&ranks, mode, &mut rng));
-        let mut any_pick = match r.try_move_one(&scene, &order, 0, false)? {
+        let moved = r.try_move_one(&scene, &order, 0, false)?;
+        for o in std::mem::take(&mut r.move_failed) {
+            progress.could_not_move(o);
+        }
+        let mut any_pick = match moved {
             MoveResult::Moved(o) => {
                 progress.moved(o);
                 continue;

@@ -15,7 +15,9 @@
 //! The pipeline is **stalled** when the signature has not changed for
 //! `window` iterations and every current sink that a path from the target
 //! reaches (every sink, when none does) was moved at least once in that
-//! time. The pipeline then treats the stall like a detected failure:
+//! time, or was tried and could not be moved (no pick plan, no placement,
+//! no place plan: a sink that can be lifted but put down nowhere would
+//! otherwise let TryMoveOne move an unrelated sink forever). The pipeline then treats the stall like a detected failure:
 //! it refines the resolution (finer grasps and placements may break the
 //! deadlock) or reports "infeasible up to resolution r".
 
@@ -81,8 +83,14 @@ impl Progress {
         self.moved.insert(object);
     }
 
+    /// Records that TryMoveOne tried `object` and could not move it.
+    pub fn could_not_move(&mut self, object: ObjectId) {
+        self.moved.insert(object);
+    }
+
     /// True when the signature stayed the same for `window` iterations
-    /// (0 disables the check) and every one of `sinks` was moved meanwhile.
+    /// (0 disables the check) and every one of `sinks` was moved (or could
+    /// not be moved) meanwhile.
     pub fn stalled(&self, sinks: &[ObjectId], window: u32) -> bool {
         window > 0 && self.unchanged >= window && sinks.iter().all(|s| self.moved.contains(s))
     }
@@ -197,5 +205,22 @@ mod tests {
         assert!(p.stalled(&sinks, 1));
         p.reset();
         assert!(!p.stalled(&sinks, 1));
+    }
+
+    /// A sink that TryMoveOne could lift but not put down counts like a
+    /// moved one: the other sink moving round and round is no progress.
+    #[test]
+    fn a_sink_that_could_not_be_moved_counts_as_tried() {
+        let g = graph(vec![edge(1, 2, Relation::GraspBlockedBy, 0.5)]);
+        let sinks = [ObjectId(3), ObjectId(4)];
+        let mut p = Progress::default();
+        p.observe(Signature::of(&g, false));
+        for _ in 0..3 {
+            p.observe(Signature::of(&g, false));
+            p.moved(ObjectId(4));
+        }
+        assert!(!p.stalled(&sinks, 3), "sink 3 was never tried");
+        p.could_not_move(ObjectId(3));
+        assert!(p.stalled(&sinks, 3));
     }
 }
