@@ -502,7 +502,11 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
                     let mut rng =
                         seeds::rng(r.seed, Purpose::SinkOrder, r.iteration, 0, 1 + n as u64);
                     let uniform = sample_order(&present, RankMode::Uniform, &mut rng);
-                    match r.try_move_one(&fresh, &uniform, 1 + n as u64, false)? {
+                    let moved = r.try_move_one(&fresh, &uniform, 1 + n as u64, false)?;
+                    for o in std::mem::take(&mut r.move_failed) {
+                        progress.could_not_move(o);
+                    }
+                    match moved {
                         MoveResult::Moved(o) => {
                             progress.moved(o);
                             failure = false;

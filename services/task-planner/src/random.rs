@@ -47,5 +47,7 @@ pub(crate) fn run_random<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), 
         match r.try_move_one(&scene, &[chosen], 0, true)? {
             MoveResult::Moved(_) | MoveResult::Disturbed | MoveResult::NotMoved { .. } => {}
         }
+        // RAND-ACT has no stall check.
+        r.move_failed.clear();
     }
 }
