@@ -61,7 +61,7 @@ fn position(o: &PerceivedObject) -> [f64; 3] {
 }
 
 /// The points of a partially seen track.
-fn track_points(t: &PerceivedObject) -> impl Iterator<Item = Point3<f64>> + Clone + '_ {
+fn track_points(t: &PerceivedObject) -> impl Iterator<Item = Point3<f64>> + '_ {
     t.points
         .iter()
         .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))

@@ -100,8 +100,9 @@ pub struct PlannerConfig {
     /// default `2`.
     pub place_failure_backoff: u32,
     /// Iterations without a change in the dependency graph (while every
-    /// sink the target depends on was moved) that count as a detected failure (see
-    /// [`crate::progress`]); `0` = never (the paper's behaviour); default `6`.
+    /// sink the target depends on was moved, or tried and not movable) that
+    /// count as a detected failure (see [`crate::progress`]); `0` = never
+    /// (the paper's behaviour); default `6`.
     pub stall_iterations: u32,
     /// How each level refines; default [`Refinement::default`].
     pub refinement: Refinement,

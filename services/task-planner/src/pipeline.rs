@@ -91,19 +91,22 @@ fn mop_attempt(n: u64) -> u64 {
 }
 
 impl<C: Cell + ?Sized> Runner<'_, C> {
-    /// TryMoveOne: tries the sinks in `order`, k at a time.
+    /// TryMoveOne: tries the sinks in `order`, k at a time. Also returns
+    /// the sinks it tried and could not move (no pick plan, no valid
+    /// placement, no place plan), for the stall check.
     pub(crate) fn try_move_one(
         &mut self,
         scene: &Scene,
         order: &[ObjectId],
         call: u64,
         uniform_places: bool,
-    ) -> Result<MoveResult, Halt> {
+    ) -> Result<(MoveResult, Vec<ObjectId>), Halt> {
         self.tracker
             .phase(Phase::TryMoveOne, "trying to move one object");
         let k = self.top_k().max(1);
         let attempt = try_attempt(call);
         let mut picked = false;
+        let mut unmovable = Vec::new();
         for chunk in order.chunks(k) {
             self.check_limits()?;
             let start = scene.obs.joints.positions.clone();
@@ -160,7 +163,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                 let pick = match c.pick {
                     Ok(p) => p,
                     Err(reason) => {
-                        self.move_failed.insert(o);
+                        unmovable.push(o);
                         self.tracker.record(
                             ActionKind::Pick,
                             Some(o),
@@ -180,7 +183,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                     format!("pick {o}"),
                 );
                 let Some(pi) = c.place else {
-                    self.move_failed.insert(o);
+                    unmovable.push(o);
                     self.tracker.record(
                         ActionKind::Place,
                         Some(o),
@@ -196,7 +199,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                 let (traj, idx) = match Self::motion_plan(reply) {
                     Ok((t, i, _)) => (t, i),
                     Err(reason) => {
-                        self.move_failed.insert(o);
+                        unmovable.push(o);
                         self.place_failed_at.insert(o, self.iteration);
                         self.tracker.record(
                             ActionKind::Place,
@@ -236,20 +239,19 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                         );
                         continue;
                     }
-                    Exec::Broken => return Ok(MoveResult::Disturbed),
+                    Exec::Broken => return Ok((MoveResult::Disturbed, unmovable)),
                 }
-                return Ok(
-                    match self.execute(place_rec, ActionKind::Place, Some(o), traj)? {
-                        Exec::Done => {
-                            self.held = None;
-                            MoveResult::Moved(o)
-                        }
-                        Exec::Refused | Exec::Broken => MoveResult::Disturbed,
-                    },
-                );
+                let result = match self.execute(place_rec, ActionKind::Place, Some(o), traj)? {
+                    Exec::Done => {
+                        self.held = None;
+                        MoveResult::Moved(o)
+                    }
+                    Exec::Refused | Exec::Broken => MoveResult::Disturbed,
+                };
+                return Ok((result, unmovable));
             }
         }
-        Ok(MoveResult::NotMoved { picked })
+        Ok((MoveResult::NotMoved { picked }, unmovable))
     }
 
     /// MoveOrPlaceback(sink): pick it, lift it out of the camera's view,
@@ -470,10 +472,8 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
         }
         let mut rng = seeds::rng(r.seed, Purpose::SinkOrder, r.iteration, 0, 0);
         let order = r.after_recent_place_failures(sample_order(&ranks, mode, &mut rng));
-        let moved = r.try_move_one(&scene, &order, 0, false)?;
-        for o in std::mem::take(&mut r.move_failed) {
-            progress.could_not_move(o);
-        }
+        let (moved, unmovable) = r.try_move_one(&scene, &order, 0, false)?;
+        progress.could_not_move(unmovable);
         let mut any_pick = match moved {
             MoveResult::Moved(o) => {
                 progress.moved(o);
@@ -502,10 +502,9 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
                     let mut rng =
                         seeds::rng(r.seed, Purpose::SinkOrder, r.iteration, 0, 1 + n as u64);
                     let uniform = sample_order(&present, RankMode::Uniform, &mut rng);
-                    let moved = r.try_move_one(&fresh, &uniform, 1 + n as u64, false)?;
-                    for o in std::mem::take(&mut r.move_failed) {
-                        progress.could_not_move(o);
-                    }
+                    let (moved, unmovable) =
+                        r.try_move_one(&fresh, &uniform, 1 + n as u64, false)?;
+                    progress.could_not_move(unmovable);
                     match moved {
                         MoveResult::Moved(o) => {
                             progress.moved(o);

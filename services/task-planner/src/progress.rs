@@ -17,7 +17,8 @@
 //! reaches (every sink, when none does) was moved at least once in that
 //! time, or was tried and could not be moved (no pick plan, no placement,
 //! no place plan: a sink that can be lifted but put down nowhere would
-//! otherwise let TryMoveOne move an unrelated sink forever). The pipeline then treats the stall like a detected failure:
+//! otherwise let TryMoveOne move an unrelated sink forever). The pipeline
+//! then treats the stall like a detected failure:
 //! it refines the resolution (finer grasps and placements may break the
 //! deadlock) or reports "infeasible up to resolution r".
 
@@ -83,9 +84,10 @@ impl Progress {
         self.moved.insert(object);
     }
 
-    /// Records that TryMoveOne tried `object` and could not move it.
-    pub fn could_not_move(&mut self, object: ObjectId) {
-        self.moved.insert(object);
+    /// Records that TryMoveOne tried `objects` and could not move them:
+    /// they count like moved ones.
+    pub fn could_not_move(&mut self, objects: impl IntoIterator<Item = ObjectId>) {
+        self.moved.extend(objects);
     }
 
     /// True when the signature stayed the same for `window` iterations
@@ -220,7 +222,7 @@ mod tests {
             p.moved(ObjectId(4));
         }
         assert!(!p.stalled(&sinks, 3), "sink 3 was never tried");
-        p.could_not_move(ObjectId(3));
+        p.could_not_move([ObjectId(3)]);
         assert!(p.stalled(&sinks, 3));
     }
 }

@@ -44,10 +44,9 @@ pub(crate) fn run_random<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), 
         let mut rng = seeds::rng(r.seed, Purpose::RandomChoice, r.iteration, 0, 0);
         let chosen = candidates[rng.random_range(0..candidates.len())];
         // One candidate: plan its pick, then a uniformly shuffled placement list.
-        match r.try_move_one(&scene, &[chosen], 0, true)? {
+        // RAND-ACT has no stall check: what could not be moved is not kept.
+        match r.try_move_one(&scene, &[chosen], 0, true)?.0 {
             MoveResult::Moved(_) | MoveResult::Disturbed | MoveResult::NotMoved { .. } => {}
         }
-        // RAND-ACT has no stall check.
-        r.move_failed.clear();
     }
 }

@@ -228,9 +228,6 @@ pub(crate) struct Runner<'a, C: Cell + ?Sized> {
     pub blocking_spots: BTreeMap<ObjectId, Vec<[f64; 2]>>,
     /// Per object, the last iteration in which planning its place failed.
     pub place_failed_at: BTreeMap<ObjectId, u64>,
-    /// Sinks TryMoveOne tried and could not move (no pick plan, no valid
-    /// placement, no place plan) since the pipeline last took them.
-    pub move_failed: BTreeSet<ObjectId>,
     request_seq: u64,
 }
 
@@ -265,7 +262,6 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             blocking_spots: BTreeMap::new(),
             refused_picks: BTreeSet::new(),
             place_failed_at: BTreeMap::new(),
-            move_failed: BTreeSet::new(),
             request_seq: 0,
         }
     }
