@@ -2,10 +2,16 @@
 //!
 //! Zenoh does not load-balance queryables on one key, so each worker
 //! answers its own key (`motion/worker/<id>`) and holds a liveliness token
-//! (`motion/alive/<id>`). The pool watches the tokens, sends each request
-//! to the least-loaded live worker (ties broken by id, so placement is
-//! deterministic), applies a timeout, and re-sends a request to another
-//! worker when its worker disappears before answering.
+//! (`motion/alive/<id>`). The pool watches the tokens, hands each request
+//! to a live worker with a free slot (least loaded first, ties broken by
+//! id), applies a timeout, and re-sends a request to another worker when
+//! its worker disappears before answering.
+//!
+//! A worker plans one request at a time, so by default the pool keeps at
+//! most one request in flight per worker and holds the rest until a worker
+//! is free. A batch of unequal requests is then spread by duration, not by
+//! count: a worker busy with one long pick does not also queue the next
+//! ones while the other worker sits idle.
 
 use crate::{Bus, BusError};
 use rummage_msgs::codec::Message;
@@ -14,6 +20,9 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::watch;
 use zenoh::sample::SampleKind;
+
+/// A taken slot: the worker's id and a watch that turns false when it leaves.
+type Slot = (String, watch::Receiver<bool>);
 
 struct Worker {
     inflight: usize,
@@ -46,6 +55,7 @@ pub struct WorkerPool {
     workers: Arc<Mutex<BTreeMap<String, Worker>>>,
     timeout: Duration,
     max_attempts: u32,
+    per_worker: usize,
     changed: Arc<tokio::sync::Notify>,
 }
 
@@ -57,6 +67,7 @@ impl WorkerPool {
             workers: Arc::new(Mutex::new(BTreeMap::new())),
             timeout,
             max_attempts: 4,
+            per_worker: 1,
             changed: Arc::new(tokio::sync::Notify::new()),
         };
         let sub = bus
@@ -95,6 +106,13 @@ impl WorkerPool {
         Ok(pool)
     }
 
+    /// Allows up to `n` requests in flight per worker (at least 1; default 1).
+    /// Only useful for workers that plan several requests concurrently.
+    pub fn with_per_worker(mut self, n: usize) -> WorkerPool {
+        self.per_worker = n.max(1);
+        self
+    }
+
     /// Ids of the live workers, sorted.
     pub fn live(&self) -> Vec<String> {
         self.workers
@@ -120,17 +138,33 @@ impl WorkerPool {
         }
     }
 
-    fn acquire(&self, avoid: &[String]) -> Option<(String, watch::Receiver<bool>)> {
-        let mut w = self.workers.lock().unwrap_or_else(|e| e.into_inner());
-        let pick = w
-            .iter()
-            .filter(|(id, _)| !avoid.contains(id))
-            .min_by_key(|(id, wk)| (wk.inflight, (*id).clone()))
-            .or_else(|| w.iter().min_by_key(|(id, wk)| (wk.inflight, (*id).clone())))
-            .map(|(id, _)| id.clone())?;
-        let wk = w.get_mut(&pick)?;
-        wk.inflight += 1;
-        Some((pick, wk.alive.subscribe()))
+    /// Takes a slot on a live worker: a free one not in `avoid` if there
+    /// is one, else any free one; waits while every worker is full.
+    /// `None` when no worker is live.
+    async fn acquire(&self, avoid: &[String]) -> Option<Slot> {
+        loop {
+            let freed = self.changed.notified();
+            {
+                let mut w = self.workers.lock().unwrap_or_else(|e| e.into_inner());
+                if w.is_empty() {
+                    return None;
+                }
+                let least = |fresh: bool| {
+                    w.iter()
+                        .filter(|(id, wk)| {
+                            wk.inflight < self.per_worker && (!fresh || !avoid.contains(id))
+                        })
+                        .min_by_key(|(id, wk)| (wk.inflight, (*id).clone()))
+                        .map(|(id, _)| id.clone())
+                };
+                if let Some(pick) = least(true).or_else(|| least(false)) {
+                    let wk = w.get_mut(&pick)?;
+                    wk.inflight += 1;
+                    return Some((pick, wk.alive.subscribe()));
+                }
+            }
+            freed.await;
+        }
     }
 
     fn release(&self, id: &str) {
@@ -142,18 +176,36 @@ impl WorkerPool {
         {
             wk.inflight = wk.inflight.saturating_sub(1);
         }
+        self.changed.notify_waiters();
     }
 
-    /// Sends `req` to the least-loaded live worker and returns its reply,
-    /// re-sending to another worker when the first disappears or times out.
+    /// Sends `req` to the least-loaded live worker as soon as one has a free
+    /// slot and returns its reply, re-sending to another worker when the
+    /// first disappears or times out. The timeout counts from the send.
     pub async fn request<Req: Message, Rep: Message>(&self, req: &Req) -> Result<Rep, PoolError> {
+        self.request_on(req, None).await
+    }
+
+    /// [`WorkerPool::request`], with the first attempt on an already
+    /// acquired slot when `first` is given.
+    async fn request_on<Req: Message, Rep: Message>(
+        &self,
+        req: &Req,
+        mut first: Option<Slot>,
+    ) -> Result<Rep, PoolError> {
         let mut tried: Vec<String> = Vec::new();
         let mut last = None;
         for _ in 0..self.max_attempts {
-            if self.live().is_empty() && self.wait_for(1, self.timeout).await == 0 {
-                return Err(PoolError::NoWorkers);
-            }
-            let Some((id, mut alive)) = self.acquire(&tried) else {
+            let slot = match first.take() {
+                Some(slot) => Some(slot),
+                None => {
+                    if self.live().is_empty() && self.wait_for(1, self.timeout).await == 0 {
+                        return Err(PoolError::NoWorkers);
+                    }
+                    self.acquire(&tried).await
+                }
+            };
+            let Some((id, mut alive)) = slot else {
                 continue;
             };
             let key = self
@@ -189,8 +241,8 @@ impl WorkerPool {
         })
     }
 
-    /// Sends every request concurrently (each to the least-loaded worker at
-    /// the time) and returns the replies in request order.
+    /// Sends every request, each to the next worker that is free (in
+    /// request order), and returns the replies in request order.
     pub async fn request_all<Req, Rep>(&self, reqs: Vec<Req>) -> Vec<Result<Rep, PoolError>>
     where
         Req: Message + Send + Sync + 'static,
@@ -198,8 +250,13 @@ impl WorkerPool {
     {
         let mut set = tokio::task::JoinSet::new();
         for (i, r) in reqs.into_iter().enumerate() {
+            // Wait for a free slot here, so requests leave in order.
+            if self.live().is_empty() {
+                self.wait_for(1, self.timeout).await;
+            }
+            let slot = self.acquire(&[]).await;
             let pool = self.clone();
-            set.spawn(async move { (i, pool.request::<Req, Rep>(&r).await) });
+            set.spawn(async move { (i, pool.request_on::<Req, Rep>(&r, slot).await) });
         }
         let mut out: Vec<Option<Result<Rep, PoolError>>> = Vec::new();
         while let Some(joined) = set.join_next().await {

@@ -108,6 +108,15 @@ async fn typed_query_and_errors() {
 /// after the queryable as the real worker does (a token seen before the
 /// queryable reaches the router would draw a request nobody answers).
 async fn spawn_worker(bus: Bus, id: &str, delay: Duration) -> zenoh::liveliness::LivelinessToken {
+    spawn_worker_with(bus, id, move |_| delay).await
+}
+
+/// [`spawn_worker`] whose answer delay depends on the request.
+async fn spawn_worker_with(
+    bus: Bus,
+    id: &str,
+    delay: impl Fn(&JointState) -> Duration + Send + 'static,
+) -> zenoh::liveliness::LivelinessToken {
     let q = bus
         .queryable(&bus.keys().motion_worker(id).unwrap())
         .await
@@ -122,7 +131,7 @@ async fn spawn_worker(bus: Bus, id: &str, delay: Duration) -> zenoh::liveliness:
     tokio::spawn(async move {
         while let Some(incoming) = q.recv().await {
             let js: JointState = incoming.decode().unwrap();
-            tokio::time::sleep(delay).await;
+            tokio::time::sleep(delay(&js)).await;
             let mut reply = js.clone();
             reply.names = vec![id.clone()];
             let _ = incoming.reply(&reply).await;
@@ -171,4 +180,33 @@ async fn pool_spreads_requests_and_survives_a_vanishing_worker() {
         .unwrap();
     assert_eq!(r.stamp_ns, 99);
     assert_ne!(r.names[0], "w0");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn pool_hands_the_next_request_to_the_worker_that_is_free() {
+    let router = Router::start_local().await.unwrap();
+    let cfg = BusConfig::client_of(router.endpoint(), "t4");
+    let client = Bus::open(&cfg).await.unwrap();
+    // Request 0 takes 1.5 s, the others 20 ms each.
+    let delay = |js: &JointState| Duration::from_millis(if js.stamp_ns == 0 { 1500 } else { 20 });
+    let mut tokens = Vec::new();
+    for id in ["w1", "w2"] {
+        let bus = Bus::open(&cfg).await.unwrap();
+        tokens.push(spawn_worker_with(bus, id, delay).await);
+    }
+    let pool = rummage_bus::WorkerPool::new(&client, Duration::from_secs(5))
+        .await
+        .unwrap();
+    assert_eq!(pool.wait_for(2, Duration::from_secs(5)).await, 2);
+    let replies: Vec<Result<JointState, _>> = pool.request_all((0..9).map(js).collect()).await;
+    let served: Vec<String> = replies
+        .into_iter()
+        .map(|r| r.unwrap().names[0].clone())
+        .collect();
+    // Handing requests out by count would give the busy worker every other one.
+    let busy = &served[0];
+    assert!(
+        served[1..].iter().all(|w| w != busy),
+        "the worker busy with the long request got more: {served:?}"
+    );
 }
