@@ -25,6 +25,7 @@ use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::query::{distance, intersection_test};
 use parry3d_f64::shape::{Cuboid, Shape as ParryShape, SharedShape};
 use serde::Serialize;
+use std::collections::HashSet;
 
 /// Resolution of a motion check.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -116,7 +117,7 @@ pub struct CheckOptions {
 }
 
 /// The colliding body of the robot.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Body {
     /// A link (index).
@@ -126,7 +127,7 @@ pub enum Body {
 }
 
 /// What the body collides with.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Obstacle {
     /// A workspace box (index into [`Environment::boxes`]).
@@ -142,7 +143,7 @@ pub enum Obstacle {
 }
 
 /// One contact.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
 pub struct Contact {
     /// The robot body.
     pub body: Body,
@@ -151,10 +152,21 @@ pub struct Contact {
 }
 
 /// Result of a configuration check.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, Serialize)]
 pub struct CollisionReport {
-    /// Contacts found (the first only, unless all were asked for).
+    /// Contacts found (the first only, unless all were asked for), each
+    /// once, in the order found.
     pub contacts: Vec<Contact>,
+    /// The contacts, for constant-time de-duplication (a report of every
+    /// contact can list thousands of voxels).
+    #[serde(skip)]
+    seen: HashSet<Contact>,
+}
+
+impl PartialEq for CollisionReport {
+    fn eq(&self, other: &Self) -> bool {
+        self.contacts == other.contacts
+    }
 }
 
 impl CollisionReport {
@@ -179,9 +191,14 @@ impl CollisionReport {
     }
 
     fn push(&mut self, c: Contact) {
-        if !self.contacts.contains(&c) {
+        if self.seen.insert(c) {
             self.contacts.push(c);
         }
+    }
+
+    fn clear(&mut self) {
+        self.contacts.clear();
+        self.seen.clear();
     }
 
     /// Human-readable contact descriptions.
@@ -1133,13 +1150,13 @@ impl CollisionModel {
             for i in 0..q.len() {
                 q[i] = q0[i] + (q1[i] - q0[i]) * t;
             }
-            rep.contacts.clear();
+            rep.clear();
             check(&q, &mut rep);
             if !rep.is_free() {
                 if first.is_none() {
                     first = Some((t, q.clone()));
                 }
-                for c in rep.contacts.drain(..) {
+                for c in std::mem::take(&mut rep).contacts {
                     all.push(c);
                 }
                 if !opts.all_contacts {
