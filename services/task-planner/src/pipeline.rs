@@ -18,10 +18,14 @@
 //! ```
 //!
 //! Beyond the paper, a **stall** (see [`crate::progress`]: the graph has
-//! not changed for `stall_iterations` iterations while every sink was
-//! moved) counts as a detected failure too, so a deadlock among the
-//! objects the target depends on ends in a refined resolution or a report
-//! instead of moving unrelated objects until the time limit.
+//! not changed for `stall_iterations` iterations while every sink the
+//! target depends on was moved) counts as a detected failure too, so a
+//! deadlock among the objects the target depends on ends in a refined
+//! resolution instead of moving unrelated objects until the time limit.
+//! A stall is evidence, not proof: at the finest resolution it first
+//! switches the sink order to uniform sampling over every sink (DEP-ACT)
+//! until the graph changes, and only a second stall, with every sink
+//! moved or unmovable, ends the task with "infeasible up to resolution r".
 //!
 //! TryMoveOne plans the top-k sinks at once (k = live workers): a batch
 //! of picks, then a batch of places for the picks that succeeded, and
@@ -405,6 +409,10 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
         RankMode::Heuristic
     };
     let mut progress = Progress::default();
+    // The graph at a stall at the finest resolution: while it stays the
+    // same, sinks are sampled uniformly (all of them count for the next
+    // stall, which then ends the task).
+    let mut explore: Option<Signature> = None;
     loop {
         r.next_iteration()?;
         let scene = r.sense()?;
@@ -436,7 +444,11 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
                 .event("ranking hit its work cap: ranks are partial sums");
         }
         r.tracker.set_graph(built.graph.clone());
-        progress.observe(Signature::of(&built.graph, built.target_object.is_some()));
+        let sig = Signature::of(&built.graph, built.target_object.is_some());
+        if explore.as_ref().is_some_and(|at| *at != sig) {
+            explore = None;
+        }
+        progress.observe(sig);
         r.note_graph(&scene, &built.graph, built.target_object);
         let mut sinks = built.sinks.clone();
         if let Some(t) = built.target_object.filter(|t| sinks.contains(t)) {
@@ -457,21 +469,41 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             .copied()
             .filter(|s| ranks.get(s).is_some_and(|&x| x > 0.0))
             .collect();
-        if relevant.is_empty() {
+        if relevant.is_empty() || explore.is_some() {
             relevant = sinks.clone();
         }
         if progress.stalled(&relevant, r.cfg.stall_iterations) {
-            let reason = format!(
-                "no progress: the dependency graph stayed the same for {} iterations \
-                 while every pickable object it depends on was moved or could not be moved",
-                r.cfg.stall_iterations
-            );
-            fail_or_escalate(r, reason)?;
+            if explore.is_none() && r.level >= r.cfg.max_escalations {
+                // A stall is no proof of infeasibility: at the finest
+                // resolution, first try every pickable object alike.
+                r.tracker.event(
+                    "no progress at the finest resolution: sampling every pickable \
+                     object uniformly until the dependency graph changes",
+                );
+                explore = progress.last().cloned();
+            } else {
+                let which = if explore.is_some() {
+                    "pickable object"
+                } else {
+                    "pickable object it depends on"
+                };
+                let reason = format!(
+                    "no progress: the dependency graph stayed the same for {} iterations \
+                     while every {which} was moved or could not be moved",
+                    r.cfg.stall_iterations,
+                );
+                fail_or_escalate(r, reason)?;
+            }
             progress.reset();
             continue;
         }
         let mut rng = seeds::rng(r.seed, Purpose::SinkOrder, r.iteration, 0, 0);
-        let order = r.after_recent_place_failures(sample_order(&ranks, mode, &mut rng));
+        let mode_now = if explore.is_some() {
+            RankMode::Uniform
+        } else {
+            mode
+        };
+        let order = r.after_recent_place_failures(sample_order(&ranks, mode_now, &mut rng));
         let (moved, unmovable) = r.try_move_one(&scene, &order, 0, false)?;
         progress.could_not_move(unmovable);
         let mut any_pick = match moved {

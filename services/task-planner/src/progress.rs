@@ -18,9 +18,11 @@
 //! time, or was tried and could not be moved (no pick plan, no placement,
 //! no place plan: a sink that can be lifted but put down nowhere would
 //! otherwise let TryMoveOne move an unrelated sink forever). The pipeline
-//! then treats the stall like a detected failure:
-//! it refines the resolution (finer grasps and placements may break the
-//! deadlock) or reports "infeasible up to resolution r".
+//! then treats the stall like a detected failure: it refines the
+//! resolution (finer grasps and placements may break the deadlock). At
+//! the finest resolution a stall is not taken as proof: the pipeline
+//! samples every sink uniformly until the graph changes, watching every
+//! sink, and a stall in that mode reports "infeasible up to resolution r".
 
 use rummage_msgs::graph::{DependencyGraph, Relation};
 use rummage_msgs::ObjectId;
@@ -95,6 +97,11 @@ impl Progress {
     /// not be moved) meanwhile.
     pub fn stalled(&self, sinks: &[ObjectId], window: u32) -> bool {
         window > 0 && self.unchanged >= window && sinks.iter().all(|s| self.moved.contains(s))
+    }
+
+    /// The signature last observed.
+    pub fn last(&self) -> Option<&Signature> {
+        self.last.as_ref()
     }
 
     /// Forgets everything (after a resolution change).

@@ -237,8 +237,10 @@ fn a_deadlock_beside_a_movable_object_is_detected_as_a_stall() {
         let f = out.failure.unwrap();
         assert!(f.starts_with("infeasible up to resolution level 2"), "{f}");
         assert!(f.contains("no progress"), "{f}");
+        assert!(f.contains("every pickable object was moved"), "{f}");
         assert_eq!(out.resolution_level, 2);
-        // Only the free cube was ever moved: stall_iterations moves per level.
+        // Only the free cube was ever moved: stall_iterations moves per
+        // level, and as many again sampling uniformly at the last level.
         assert!(
             c.executed.iter().all(|(_, what)| what.contains("o3")),
             "{:?}",
@@ -247,7 +249,7 @@ fn a_deadlock_beside_a_movable_object_is_detected_as_a_stall() {
         let moves = c.executed.len() / 2;
         let per_level = cfg.stall_iterations as usize;
         assert!(
-            moves >= 3 * per_level && moves <= 3 * (per_level + 1),
+            moves >= 4 * per_level && moves <= 4 * (per_level + 1),
             "{moves} moves"
         );
     }
