@@ -2,7 +2,7 @@
 //! simulator libraries, in one process (no Zenoh).
 
 use rummage::inprocess::{InProcessCell, InProcessConfig};
-use rummage_msgs::task::{Algorithm, TargetSpec, TaskRequest};
+use rummage_msgs::task::{ActionOutcome, Algorithm, TargetSpec, TaskRequest};
 use rummage_sim::{generate, GenerateOptions};
 use rummage_task_planner::config::PlannerConfig;
 
@@ -575,6 +575,34 @@ fn rc_variants_retrieve_wherever_random_does() {
         random_solved >= 2,
         "random solved only {random_solved} scenes"
     );
+}
+
+/// MoveOrPlaceback on a crowded table: after the object is lifted out of
+/// view no put-down plans (its old spot is unseen space now), and the
+/// robot puts it back by running its pick and lift backwards — through
+/// space it has just swept — instead of stopping with the object in hand.
+#[test]
+fn a_lifted_object_that_cannot_be_put_down_goes_back_by_retracing_its_pick() {
+    let (out, cell) = run_in_cell(14, 2, Algorithm::RcHeuristic, 45.0);
+    let stats = cell.stats();
+    assert_eq!((stats.collisions, stats.refusals), (0, 0));
+    let failure = out.failure.clone().unwrap_or_default();
+    assert!(
+        !failure.contains("cannot put down"),
+        "stopped holding an object: {failure}"
+    );
+    let retraced: Vec<_> = out
+        .state
+        .actions
+        .iter()
+        .filter(|a| a.kind == "place_back" && a.description.contains("retracing"))
+        .collect();
+    assert!(!retraced.is_empty(), "no retraced put-back: {failure}");
+    // Executed, and accepted by the simulator's pre-flight against the
+    // true world (no refusal above).
+    for a in &retraced {
+        assert_eq!(a.outcome, ActionOutcome::Executed, "{}", a.description);
+    }
 }
 
 /// Diagnostic: for each robot base in `DIAG_BASES` ("x,y,z;x,y,z", world

@@ -19,6 +19,7 @@
 //! | [`random`] | RAND-ACT |
 //! | [`runner`] | shared machinery and the [`run`] entry point |
 //! | [`state`] | the planner state and its observer |
+//! | [`way_back`] | an executed pick and lift replayed in reverse (putting back an object lifted out of view) |
 //! | [`log`] | action kinds and ids |
 //! | [`seeds`] | deterministic seed derivation |
 //! | [`gridworld`] | a discrete grid world with full knowledge (a [`Cell`] for the completeness oracle) |
@@ -45,6 +46,7 @@ pub mod rank;
 pub mod runner;
 pub mod seeds;
 pub mod state;
+pub mod way_back;
 
 #[cfg(test)]
 mod mock;

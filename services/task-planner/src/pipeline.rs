@@ -231,6 +231,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                             tool_to_object: pick.grasp,
                             origin,
                             shape,
+                            way_back: None,
                         });
                     }
                     Exec::Refused => {
@@ -354,6 +355,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                     tool_to_object: pick.grasp,
                     origin,
                     shape,
+                    way_back: None,
                 })
             }
             Exec::Refused => {
@@ -368,12 +370,21 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
             }
             Exec::Broken => return Ok(MopResult::Disturbed),
         }
+        // Run backwards, the pick and the lift cross only space the robot
+        // and this object just swept: a way back when no put-down plans.
+        let way_back = crate::way_back::joined(&pick.trajectory, &out_traj)
+            .and_then(|t| crate::way_back::reversed(&t));
         if !matches!(
             self.execute(out_rec, ActionKind::MoveOutOfView, Some(sink), out_traj)?,
             Exec::Done
         ) {
             // Still holding it near the table: the next iteration puts it down.
             return Ok(MopResult::Disturbed);
+        }
+        match (way_back, self.held.as_mut()) {
+            (Ok(t), Some(h)) => h.way_back = Some(t),
+            (Err(e), _) => tracing::warn!("no way back for {sink}: {e}"),
+            _ => {}
         }
         let lifted = self.sense()?;
         let discovered = !lifted.obs.objects.discovered.is_empty()

@@ -89,13 +89,16 @@ impl From<CellError> for Halt {
 }
 
 /// An object in the gripper and where it came from.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub(crate) struct Held {
     pub object: ObjectId,
     pub tool_to_object: Pose,
     pub origin: Pose,
     /// Its shape (perception may drop an object while it is out of view).
     pub shape: Option<rummage_msgs::Shape>,
+    /// The executed pick and lift, reversed (set when MoveOrPlaceback
+    /// lifted it out of view): the fallback when no put-down plans.
+    pub way_back: Option<JointTrajectory>,
 }
 
 /// A planned pick.
@@ -562,6 +565,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
     ) -> Vec<Pose> {
         let known = self
             .held
+            .as_ref()
             .filter(|h| h.object == object)
             .and_then(|h| h.shape);
         let Some(shape) = scene
@@ -757,7 +761,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
     /// Puts down the held object (new placements, its origin last).
     /// Failing to put it down stops the task: nothing else is safe to do.
     pub fn release_held(&mut self, scene: &Scene) -> Result<(), Halt> {
-        let Some(held) = self.held else {
+        let Some(held) = self.held.clone() else {
             return Err(Halt(format!(
                 "the robot holds {} which the planner did not pick",
                 scene
@@ -813,6 +817,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
                         self.held = None;
                         Ok(())
                     }
+                    Exec::Refused if self.retrace(scene, &held)? => Ok(()),
                     _ => Err(Halt(format!(
                         "cannot put down the held object {}",
                         held.object
@@ -829,11 +834,45 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
                     Self::planning_s(&reply),
                     format!("put down held {}", held.object),
                 );
+                if self.retrace(scene, &held)? {
+                    return Ok(());
+                }
                 Err(Halt(format!(
                     "cannot put down the held object {}: {reason}",
                     held.object
                 )))
             }
+        }
+    }
+
+    /// Puts `held` back where it was by running its executed pick and lift
+    /// backwards ([`crate::way_back`]), when the robot has not moved since.
+    /// True when it is back.
+    fn retrace(&mut self, scene: &Scene, held: &Held) -> Result<bool, Halt> {
+        let Some(back) = held
+            .way_back
+            .as_ref()
+            .filter(|t| crate::way_back::starts_at(t, &scene.obs.joints.positions))
+        else {
+            return Ok(false);
+        };
+        let rec = self.tracker.record(
+            ActionKind::PlaceBack,
+            Some(held.object),
+            ActionOutcome::Planned,
+            0.0,
+            format!(
+                "put {} back at {} by retracing its pick",
+                held.object,
+                pose_text(&held.origin)
+            ),
+        );
+        match self.execute(rec, ActionKind::PlaceBack, Some(held.object), back.clone())? {
+            Exec::Done => {
+                self.held = None;
+                Ok(true)
+            }
+            _ => Ok(false),
         }
     }
 
