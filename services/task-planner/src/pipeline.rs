@@ -22,10 +22,10 @@
 //! target depends on was moved) counts as a detected failure too, so a
 //! deadlock among the objects the target depends on ends in a refined
 //! resolution instead of moving unrelated objects until the time limit.
-//! A stall is evidence, not proof: at the finest resolution it first
-//! switches the sink order to uniform sampling over every sink (DEP-ACT)
-//! until the graph changes, and only a second stall, with every sink
-//! moved or unmovable, ends the task with "infeasible up to resolution r".
+//! A stall is evidence, not proof, so it never ends the task: at the
+//! finest resolution it switches the sink order to uniform sampling over
+//! every sink (DEP-ACT) until the graph changes, and the pipeline goes on
+//! (until the time limit, as the paper's loop would).
 //!
 //! TryMoveOne plans the top-k sinks at once (k = live workers): a batch
 //! of picks, then a batch of places for the picks that succeeded, and
@@ -421,8 +421,7 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
     };
     let mut progress = Progress::default();
     // The graph at a stall at the finest resolution: while it stays the
-    // same, sinks are sampled uniformly (all of them count for the next
-    // stall, which then ends the task).
+    // same, sinks are sampled uniformly.
     let mut explore: Option<Signature> = None;
     loop {
         r.next_iteration()?;
@@ -480,30 +479,25 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             .copied()
             .filter(|s| ranks.get(s).is_some_and(|&x| x > 0.0))
             .collect();
-        if relevant.is_empty() || explore.is_some() {
+        if relevant.is_empty() {
             relevant = sinks.clone();
         }
         if progress.stalled(&relevant, r.cfg.stall_iterations) {
-            if explore.is_none() && r.level >= r.cfg.max_escalations {
+            if r.level < r.cfg.max_escalations {
+                let reason = format!(
+                    "no progress: the dependency graph stayed the same for {} iterations \
+                     while every pickable object it depends on was moved or could not be moved",
+                    r.cfg.stall_iterations,
+                );
+                fail_or_escalate(r, reason)?;
+            } else if explore.is_none() {
                 // A stall is no proof of infeasibility: at the finest
-                // resolution, first try every pickable object alike.
+                // resolution, try every pickable object alike and go on.
                 r.tracker.event(
                     "no progress at the finest resolution: sampling every pickable \
                      object uniformly until the dependency graph changes",
                 );
                 explore = progress.last().cloned();
-            } else {
-                let which = if explore.is_some() {
-                    "pickable object"
-                } else {
-                    "pickable object it depends on"
-                };
-                let reason = format!(
-                    "no progress: the dependency graph stayed the same for {} iterations \
-                     while every {which} was moved or could not be moved",
-                    r.cfg.stall_iterations,
-                );
-                fail_or_escalate(r, reason)?;
             }
             progress.reset();
             continue;

@@ -18,11 +18,10 @@
 //! time, or was tried and could not be moved (no pick plan, no placement,
 //! no place plan: a sink that can be lifted but put down nowhere would
 //! otherwise let TryMoveOne move an unrelated sink forever). The pipeline
-//! then treats the stall like a detected failure: it refines the
-//! resolution (finer grasps and placements may break the deadlock). At
-//! the finest resolution a stall is not taken as proof: the pipeline
-//! samples every sink uniformly until the graph changes, watching every
-//! sink, and a stall in that mode reports "infeasible up to resolution r".
+//! then refines the resolution (finer grasps and placements may break the
+//! deadlock). A stall is no proof of infeasibility, so it never ends the
+//! task: at the finest resolution the pipeline samples every sink
+//! uniformly until the graph changes, and goes on.
 
 use rummage_msgs::graph::{DependencyGraph, Relation};
 use rummage_msgs::ObjectId;

@@ -212,7 +212,7 @@ fn mutual_grasp_blocking_fails_with_no_object_can_be_grasped() {
 }
 
 #[test]
-fn a_deadlock_beside_a_movable_object_is_detected_as_a_stall() {
+fn a_deadlock_beside_a_movable_object_escalates_then_explores_without_giving_up() {
     // The wall (1) hides the target; it and the cube behind it (2) block
     // each other's grasps; a free cube (3) can always be moved.
     let scene = || {
@@ -229,32 +229,42 @@ fn a_deadlock_beside_a_movable_object_is_detected_as_a_stall() {
         });
         m
     };
-    let cfg = PlannerConfig::default();
+    let cfg = PlannerConfig {
+        max_iterations: 40,
+        ..PlannerConfig::default()
+    };
     for alg in [Algorithm::RcHeuristic, Algorithm::RcUniform] {
         let mut c = scene();
-        let out = go(&mut c, &request(alg, 5), &cfg);
+        let mut events = Vec::new();
+        let mut observe = |_: &PlannerState, msg: &str| events.push(msg.to_string());
+        let out = run(&mut c, &request(alg, 5), &cfg, &mut observe);
+        assert!(c.violations.is_empty(), "{:?}", c.violations);
         assert!(!out.success);
+        // A stall is no proof: the task goes on to its iteration cap.
         let f = out.failure.unwrap();
-        assert!(f.starts_with("infeasible up to resolution level 2"), "{f}");
-        assert!(f.contains("no progress"), "{f}");
-        assert!(f.contains("every pickable object was moved"), "{f}");
+        assert!(f.starts_with("iteration limit"), "{f}");
         assert_eq!(out.resolution_level, 2);
-        // Only the free cube was ever moved: stall_iterations moves per
-        // level, and as many again sampling uniformly at the last level.
+        // Each level ends with a stall after stall_iterations moves of the
+        // free cube; the finest level then samples every sink uniformly.
+        let per_level = cfg.stall_iterations as usize;
+        let stalls: Vec<usize> = events
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| e.contains("no progress"))
+            .map(|(i, _)| i)
+            .collect();
+        assert_eq!(stalls.len(), 3, "{events:?}");
+        assert!(events[stalls[2]].contains("sampling every pickable object uniformly"));
         assert!(
             c.executed.iter().all(|(_, what)| what.contains("o3")),
             "{:?}",
             c.executed
         );
         let moves = c.executed.len() / 2;
-        let per_level = cfg.stall_iterations as usize;
-        assert!(
-            moves >= 4 * per_level && moves <= 4 * (per_level + 1),
-            "{moves} moves"
-        );
+        assert!(moves > 3 * per_level, "{moves} moves");
     }
-    // Without stall detection (the paper's loop) the task runs into its
-    // iteration cap instead.
+    // Without stall detection (the paper's loop) the task also runs into
+    // its iteration cap, at the first resolution.
     let mut c = scene();
     let paper = PlannerConfig {
         stall_iterations: 0,
@@ -263,7 +273,8 @@ fn a_deadlock_beside_a_movable_object_is_detected_as_a_stall() {
     };
     let out = go(&mut c, &request(Algorithm::RcHeuristic, 5), &paper);
     assert!(!out.success);
-    assert!(!out.failure.unwrap().contains("no progress"));
+    assert!(out.failure.unwrap().starts_with("iteration limit"));
+    assert_eq!(out.resolution_level, 0);
 }
 
 #[test]
