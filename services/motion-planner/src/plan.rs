@@ -946,6 +946,36 @@ impl<'a> Ctx<'a> {
         true
     }
 
+    /// A straight tool line backwards along `axis` (the approach
+    /// direction) from `from` to the first point, 2 to 10 cm back, whose
+    /// configuration the cover finds free, with the line free by the
+    /// exact fallback; returned from that entry point to `from`.
+    fn lead_in(
+        &mut self,
+        env: &Environment,
+        from: &[f64],
+        axis: &Vector3<f64>,
+        opts: &CheckOptions,
+    ) -> Option<Vec<Vec<f64>>> {
+        let tool = self.model().tool_pose(from);
+        for k in 1..=5 {
+            let back = Isometry3::translation(
+                -axis.x * 0.02 * k as f64,
+                -axis.y * 0.02 * k as f64,
+                -axis.z * 0.02 * k as f64,
+            ) * tool;
+            let Some(mut line) = self.line(from, &back) else {
+                continue;
+            };
+            let entry = line.last()?.clone();
+            if self.config_free(env, &entry, opts) && self.path_free_near(env, &line, opts) {
+                line.reverse();
+                return Some(line);
+            }
+        }
+        None
+    }
+
     /// Approach, lift and transit of a feasible grasp.
     fn complete_pick(
         &mut self,
@@ -969,15 +999,35 @@ impl<'a> Ctx<'a> {
         // plan it in the scene's environment (the shell as voxels, checked
         // through the distance field) unless the stand-off needs the shell.
         let plain = self.scene.environment();
-        let transit = if self.shell.is_some() && !self.config_free(plain, &approach[0], &free) {
-            let to_pre = self.pick_opts(free);
-            self.transit(&start, &approach[0], &to_pre)
+        let (env, opts) = if self.shell.is_some() && !self.config_free(plain, &approach[0], &free) {
+            (self.env, self.pick_opts(free))
         } else {
-            self.transit_in(plain, &start, &approach[0], &free)
-        }
-        .map_err(|f| format!("grasp {}: {f:?}", g.index))?;
+            (plain, free)
+        };
+        // A stand-off that only the exact check finds free (the sphere
+        // cover overshoots next to neighbours) cannot end a transit, which
+        // the cover checks: enter through a point farther back on the
+        // approach axis instead.
+        let lead_in = if self.config_free(env, &approach[0], &opts) {
+            Vec::new()
+        } else {
+            let axis = g.grasp.rotation * Vector3::z();
+            self.lead_in(env, &approach[0], &axis, &opts)
+                .unwrap_or_default()
+        };
+        let entry = lead_in.first().unwrap_or(&approach[0]).clone();
+        let transit = self
+            .transit_in(env, &start, &entry, &opts)
+            .map_err(|f| format!("grasp {}: {f:?}", g.index))?;
         let mut m = PlannedMotion::start_at(&start);
         m.extend(&transit, SegmentMode::Transit);
+        m.extend(
+            &lead_in,
+            SegmentMode::Approach {
+                object: obj.id,
+                to_grasp: false,
+            },
+        );
         m.extend_with_last(
             &approach,
             SegmentMode::Approach {

@@ -568,3 +568,22 @@ fn many_plans_are_all_collision_free() {
         "{picked}/{feasible}"
     );
 }
+
+/// Scene 33 (10 objects), o5: its only feasible grasp has a stand-off
+/// that the sphere cover finds blocked (a neighbour within the cover's
+/// overshoot) and the exact check free. The transit cannot end there (it
+/// is checked with the cover), so the pick enters through a point farther
+/// back on the approach axis. Before, the grasp check called o5 pickable
+/// and every pick failed with "goal configuration in collision".
+#[test]
+fn a_stand_off_only_the_exact_check_clears_is_entered_from_farther_back() {
+    let p = problem(33, 10);
+    let pl = planner();
+    let o5 = ObjectId(5);
+    let rep = planned(pl.plan(&p.scene, &request(PlanGoal::GraspCheck { object: o5 }, 1)))
+        .grasp_report
+        .unwrap();
+    assert!(rep.feasible >= 1, "{rep:?}");
+    let s = planned(pl.plan(&p.scene, &request(PlanGoal::Pick { object: o5 }, 1)));
+    truth_check(&cm(), &p.sim, &s.trajectory, None, 0.02).unwrap();
+}
