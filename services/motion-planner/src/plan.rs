@@ -959,11 +959,7 @@ impl<'a> Ctx<'a> {
     ) -> Option<Vec<Vec<f64>>> {
         let tool = self.model().tool_pose(from);
         for k in 1..=5 {
-            let back = Isometry3::translation(
-                -axis.x * 0.02 * k as f64,
-                -axis.y * 0.02 * k as f64,
-                -axis.z * 0.02 * k as f64,
-            ) * tool;
+            let back = Translation3::from(-axis * (0.02 * k as f64)) * tool;
             let Some(mut line) = self.line(from, &back) else {
                 continue;
             };

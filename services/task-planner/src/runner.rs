@@ -817,8 +817,9 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
                         self.held = None;
                         Ok(())
                     }
+                    // Refused: nothing moved, so the way back still starts here.
                     Exec::Refused if self.retrace(scene, &held)? => Ok(()),
-                    _ => Err(Halt(format!(
+                    Exec::Refused | Exec::Broken => Err(Halt(format!(
                         "cannot put down the held object {}",
                         held.object
                     ))),
