@@ -3,13 +3,12 @@
 //! Zenoh does not load-balance queryables on one key, so each worker
 //! answers its own key (`motion/worker/<id>`) and holds a liveliness token
 //! (`motion/alive/<id>`). The pool watches the tokens, hands each request
-//! to a live worker with a free slot (least loaded first, ties broken by
-//! id), applies a timeout, and re-sends a request to another worker when
+//! to a live worker that is free (ties broken by id), applies a timeout, and re-sends a request to another worker when
 //! its worker disappears before answering.
 //!
-//! A worker plans one request at a time, so by default the pool keeps at
-//! most one request in flight per worker and holds the rest until a worker
-//! is free. A batch of unequal requests is then spread by duration, not by
+//! A worker plans one request at a time, so the pool keeps at most one
+//! request of its own in flight per worker and holds the rest until a
+//! worker is free. A batch of unequal requests is then spread by duration, not by
 //! count: a worker busy with one long pick does not also queue the next
 //! ones while the other worker sits idle.
 
@@ -55,7 +54,6 @@ pub struct WorkerPool {
     workers: Arc<Mutex<BTreeMap<String, Worker>>>,
     timeout: Duration,
     max_attempts: u32,
-    per_worker: usize,
     changed: Arc<tokio::sync::Notify>,
 }
 
@@ -67,7 +65,6 @@ impl WorkerPool {
             workers: Arc::new(Mutex::new(BTreeMap::new())),
             timeout,
             max_attempts: 4,
-            per_worker: 1,
             changed: Arc::new(tokio::sync::Notify::new()),
         };
         let sub = bus
@@ -106,13 +103,6 @@ impl WorkerPool {
         Ok(pool)
     }
 
-    /// Allows up to `n` requests in flight per worker (at least 1; default 1).
-    /// Only useful for workers that plan several requests concurrently.
-    pub fn with_per_worker(mut self, n: usize) -> WorkerPool {
-        self.per_worker = n.max(1);
-        self
-    }
-
     /// Ids of the live workers, sorted.
     pub fn live(&self) -> Vec<String> {
         self.workers
@@ -138,8 +128,8 @@ impl WorkerPool {
         }
     }
 
-    /// Takes a slot on a live worker: a free one not in `avoid` if there
-    /// is one, else any free one; waits while every worker is full.
+    /// Takes a free live worker: one not in `avoid` if there is one, else
+    /// any (the first by id); waits while every worker is busy.
     /// `None` when no worker is live.
     async fn acquire(&self, avoid: &[String]) -> Option<Slot> {
         loop {
@@ -149,15 +139,12 @@ impl WorkerPool {
                 if w.is_empty() {
                     return None;
                 }
-                let least = |fresh: bool| {
+                let free = |fresh: bool| {
                     w.iter()
-                        .filter(|(id, wk)| {
-                            wk.inflight < self.per_worker && (!fresh || !avoid.contains(id))
-                        })
-                        .min_by_key(|(id, wk)| (wk.inflight, (*id).clone()))
+                        .find(|(id, wk)| wk.inflight == 0 && (!fresh || !avoid.contains(id)))
                         .map(|(id, _)| id.clone())
                 };
-                if let Some(pick) = least(true).or_else(|| least(false)) {
+                if let Some(pick) = free(true).or_else(|| free(false)) {
                     let wk = w.get_mut(&pick)?;
                     wk.inflight += 1;
                     return Some((pick, wk.alive.subscribe()));
@@ -179,8 +166,8 @@ impl WorkerPool {
         self.changed.notify_waiters();
     }
 
-    /// Sends `req` to the least-loaded live worker as soon as one has a free
-    /// slot and returns its reply, re-sending to another worker when the
+    /// Sends `req` to a live worker as soon as one is free and returns its
+    /// reply, re-sending to another worker when the
     /// first disappears or times out. The timeout counts from the send.
     pub async fn request<Req: Message, Rep: Message>(&self, req: &Req) -> Result<Rep, PoolError> {
         self.request_on(req, None).await
@@ -250,7 +237,7 @@ impl WorkerPool {
     {
         let mut set = tokio::task::JoinSet::new();
         for (i, r) in reqs.into_iter().enumerate() {
-            // Wait for a free slot here, so requests leave in order.
+            // Wait for a free worker here, so requests leave in order.
             if self.live().is_empty() {
                 self.wait_for(1, self.timeout).await;
             }
