@@ -266,6 +266,11 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
                 "  pick plan {:.2} ms median, p95 {:.2} ms (planned picks: {:.2} ms median, verification {:.2} ms)",
                 f.pick_plan_ms_median, f.pick_plan_ms_p95, f.pick_plan_ms_median_planned, f.pick_verify_ms_median
             );
+            let ph = &f.pick_phase_ms_mean;
+            println!(
+                "  mean per pick: setup {:.2}, grasps {:.2}, transit {:.2}, lift {:.2}, report {:.2}, final check {:.2} ms",
+                ph.setup, ph.grasps, ph.transit, ph.lift, ph.report, ph.verify
+            );
             println!(
                 "  places: {} of {} planned, {:.2} ms median",
                 f.places_planned, f.places, f.place_plan_ms_median

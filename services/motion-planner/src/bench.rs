@@ -61,6 +61,27 @@ pub struct MotionFigures {
     pub checks_per_s: f64,
     /// Median scene build time (expand map, rims, distance fields), ms.
     pub scene_build_ms_median: f64,
+    /// Where pick planning time goes: mean per pick request, ms.
+    pub pick_phase_ms_mean: PhaseTimes,
+}
+
+/// Mean time per pick request in each phase of planning (ms); the phases
+/// do not overlap except `report`, which includes the grasp evaluations it
+/// triggers.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct PhaseTimes {
+    /// Environments of the request (the robot's own space, the pick shell).
+    pub setup: f64,
+    /// Grasp evaluation: IK, stand-off and approach checks.
+    pub grasps: f64,
+    /// Transits: direct tries, hover tries, RRT-Connect and shortcutting.
+    pub transit: f64,
+    /// Lifts.
+    pub lift: f64,
+    /// Grasp reports (failed picks).
+    pub report: f64,
+    /// Final exact check.
+    pub verify: f64,
 }
 
 fn percentile(v: &mut [f64], p: f64) -> f64 {
@@ -87,6 +108,7 @@ pub fn bench_motion(
     let (mut pick_ms, mut pick_ok_ms, mut verify_ms, mut ik_ms) = (vec![], vec![], vec![], vec![]);
     let mut place_ms = vec![];
     let mut build_ms = vec![];
+    let mut phases = PhaseTimes::default();
     let (mut ik_s, mut ik_calls) = (0.0, 0u64);
     let (mut checks, mut check_s) = (0u64, 0.0);
     let mut add = |st: &PlanStats| {
@@ -135,11 +157,17 @@ pub fn bench_motion(
             pick_ms.push(ms);
             tracing::debug!(
                 "problem {pi} pick {}: feasible {feasible}, planned {}, {ms:.1} ms \
-                 (IK {:.1} ms, verify {:.1} ms), {} grasps, {} config / {} motion / {} exact \
+                 (setup {:.1}, grasps {:.1}, IK {:.1}, transit {:.1}, lift {:.1}, report {:.1}, \
+                 verify {:.1} ms), {} grasps, {} config / {} motion / {} exact \
                  checks, {} RRT iterations",
                 o.id,
                 matches!(out, PlanOutcome::Planned(_)),
+                st.setup_s * 1e3,
+                st.grasps_s * 1e3,
                 st.ik_s * 1e3,
+                st.transit_s * 1e3,
+                st.lift_s * 1e3,
+                st.report_s * 1e3,
                 st.verify_s * 1e3,
                 st.grasps_evaluated,
                 st.config_checks,
@@ -148,6 +176,16 @@ pub fn bench_motion(
                 st.rrt_iterations
             );
             ik_ms.push(st.ik_s * 1e3);
+            for (sum, v) in [
+                (&mut phases.setup, st.setup_s),
+                (&mut phases.grasps, st.grasps_s),
+                (&mut phases.transit, st.transit_s),
+                (&mut phases.lift, st.lift_s),
+                (&mut phases.report, st.report_s),
+                (&mut phases.verify, st.verify_s),
+            ] {
+                *sum += v * 1e3;
+            }
             add(&st);
             if feasible {
                 f.picks_feasible += 1;
@@ -227,5 +265,17 @@ pub fn bench_motion(
         0.0
     };
     f.scene_build_ms_median = percentile(&mut build_ms, 0.5);
+    let n = f.picks.max(1) as f64;
+    for v in [
+        &mut phases.setup,
+        &mut phases.grasps,
+        &mut phases.transit,
+        &mut phases.lift,
+        &mut phases.report,
+        &mut phases.verify,
+    ] {
+        *v /= n;
+    }
+    f.pick_phase_ms_mean = phases;
     f
 }

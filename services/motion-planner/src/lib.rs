@@ -27,7 +27,7 @@ pub mod synthetic;
 pub mod timing;
 pub mod verify;
 
-pub use bench::{bench_motion, MotionFigures, MotionProblem};
+pub use bench::{bench_motion, MotionFigures, MotionProblem, PhaseTimes};
 pub use config::{PlannerConfig, RrtConfig, StaticBox};
 pub use grasps::{enumerate_grasps, Grasp, GraspGeometry, GraspKind};
 pub use plan::{default_collision_model, PlanStats, Planner};

@@ -78,6 +78,18 @@ pub struct PlanStats {
     pub verify_segments: u64,
     /// Wall time of the whole request (s).
     pub total_s: f64,
+    /// Time preparing the request's environments (the robot's own space
+    /// cleared, the pick environment with its shell) (s).
+    pub setup_s: f64,
+    /// Time evaluating grasps (IK, stand-off, approach) (s).
+    pub grasps_s: f64,
+    /// Time planning transits (direct tries, hover tries, RRT-Connect,
+    /// shortcutting) (s).
+    pub transit_s: f64,
+    /// Time checking lifts (s).
+    pub lift_s: f64,
+    /// Time building grasp reports (s).
+    pub report_s: f64,
 }
 
 /// A motion planner for one robot and configuration (cheap to share:
@@ -87,7 +99,13 @@ pub struct Planner {
     cm: Arc<CollisionModel>,
     cfg: PlannerConfig,
     joint_names: Vec<String>,
+    /// Unique per constructed planner (clones share it): part of the key
+    /// of scenes derived for a request.
+    id: u64,
 }
+
+/// Source of [`Planner::id`].
+static PLANNER_IDS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 /// Evaluation of one grasp (lazily extended).
 #[derive(Clone, Debug, Default)]
@@ -129,6 +147,7 @@ impl Planner {
             cm,
             cfg,
             joint_names,
+            id: PLANNER_IDS.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
         }
     }
 
@@ -160,8 +179,11 @@ impl Planner {
         } else {
             req.budget_ms
         };
-        let cleared = self.without_robot_space(scene, req);
-        let scene = cleared.as_ref().unwrap_or(scene);
+        // The key names everything `without_robot_space` reads besides
+        // the scene: this planner's model and configuration (its id).
+        let key = format!("{:?}|{:?}|{}", req.start, req.held, self.id);
+        let cleared = scene.derived(key, || self.without_robot_space(scene, req));
+        let scene = cleared.as_deref().unwrap_or(scene);
         // A plan that picks an object may let the fingers into its
         // own-shadow shell (see the scene's module docs).
         let picked = match req.goal {
@@ -172,15 +194,19 @@ impl Planner {
         let pick_env = picked
             .filter(|_| !req.strict_unseen)
             .and_then(|o| scene.pick_environment(o));
+        let setup_s = t0.elapsed().as_secs_f64();
         let mut ctx = Ctx {
             p: self,
             scene,
             env: pick_env.as_ref().map_or(scene.environment(), |p| &p.full),
             shell: pick_env.as_ref().map(|p| (p.shell_id, p.scope)),
-            pick_env: pick_env.as_ref(),
+            pick_env: pick_env.as_deref(),
             req,
             rng: ChaCha8Rng::seed_from_u64(req.seed ^ 0x6D6F_7469_6F6E),
-            stats: PlanStats::default(),
+            stats: PlanStats {
+                setup_s,
+                ..PlanStats::default()
+            },
             deadline: t0 + Duration::from_millis(budget as u64),
             ik: IkConfig {
                 max_attempts: self.cfg.ik_attempts.max(1),
@@ -661,6 +687,13 @@ impl<'a> Ctx<'a> {
 
     /// [`Ctx::eval_grasp`] with the grasp's IK seeded from `seed`.
     fn eval_grasp_from(&mut self, obj: &SceneObject, g: &Grasp, seed: &[f64]) -> GraspEval {
+        let t = Instant::now();
+        let ev = self.eval_grasp_from_untimed(obj, g, seed);
+        self.stats.grasps_s += t.elapsed().as_secs_f64();
+        ev
+    }
+
+    fn eval_grasp_from_untimed(&mut self, obj: &SceneObject, g: &Grasp, seed: &[f64]) -> GraspEval {
         self.stats.grasps_evaluated += 1;
         self.open = Some(finger_opening_for_width(g.width));
         let mut ev = GraspEval {
@@ -830,6 +863,18 @@ impl<'a> Ctx<'a> {
     /// held object's cover does not clear the neighbours there. `Err` holds
     /// what blocks both (see [`Ctx::lift_blockers`]).
     fn lift_from(
+        &mut self,
+        obj: &SceneObject,
+        held: &HeldSpec,
+        qg: &[f64],
+    ) -> Result<Vec<Vec<f64>>, Vec<Blocker>> {
+        let t = Instant::now();
+        let r = self.lift_from_untimed(obj, held, qg);
+        self.stats.lift_s += t.elapsed().as_secs_f64();
+        r
+    }
+
+    fn lift_from_untimed(
         &mut self,
         obj: &SceneObject,
         held: &HeldSpec,
@@ -1197,7 +1242,9 @@ impl<'a> Ctx<'a> {
         evals: &mut Vec<GraspEval>,
     ) -> GraspReport {
         let open = self.open;
+        let t = Instant::now();
         let rep = self.report_inner(obj, grasps, evals);
+        self.stats.report_s += t.elapsed().as_secs_f64();
         self.open = open;
         rep
     }
@@ -1340,6 +1387,19 @@ impl<'a> Ctx<'a> {
 
     /// [`Ctx::transit`] in `env`.
     fn transit_in(
+        &mut self,
+        env: &Environment,
+        start: &[f64],
+        goal: &[f64],
+        opts: &CheckOptions,
+    ) -> Result<Vec<Vec<f64>>, PlanFailure> {
+        let t = Instant::now();
+        let r = self.transit_in_untimed(env, start, goal, opts);
+        self.stats.transit_s += t.elapsed().as_secs_f64();
+        r
+    }
+
+    fn transit_in_untimed(
         &mut self,
         env: &Environment,
         start: &[f64],

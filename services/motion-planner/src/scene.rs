@@ -55,6 +55,8 @@ use rummage_msgs::objects::{ModelLibrary, ObjectStatus, PerceivedObjects};
 use rummage_msgs::{ModelId, ObjectId};
 use rummage_robot::collision::{Contact, ExemptScope, Obstacle};
 use rummage_robot::environment::{EnvObject, Environment, WorkspaceBox};
+use std::collections::HashMap;
+use std::sync::Arc;
 
 /// Why a planning scene cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -121,6 +123,47 @@ pub struct PlanningScene {
     own_shadow_gripper: bool,
     /// Own-shadow shells: object and voxel indices.
     shells: Vec<(ObjectId, Vec<usize>)>,
+    /// Pick environments built so far (see [`PickCache`]).
+    pick_cache: PickCache,
+    /// The last scene derived from this one for a request's start (see
+    /// [`PlanningScene::derived`]).
+    derived: DerivedCache,
+}
+
+/// One scene derived from this one and the key it was derived for.
+#[derive(Default)]
+struct DerivedCache(std::sync::Mutex<Option<(String, Option<Arc<PlanningScene>>)>>);
+
+impl Clone for DerivedCache {
+    fn clone(&self) -> Self {
+        DerivedCache::default()
+    }
+}
+
+impl std::fmt::Debug for DerivedCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("DerivedCache")
+    }
+}
+
+/// The pick environments of a scene, built on first use: each one has its
+/// own distance field, which costs milliseconds to compute, and a worker
+/// answers many requests against one scene. A clone of the scene starts
+/// empty, and so does a scene whose blocked voxels change.
+#[derive(Default)]
+struct PickCache(std::sync::Mutex<HashMap<ObjectId, Option<Arc<PickEnvironment>>>>);
+
+impl Clone for PickCache {
+    fn clone(&self) -> Self {
+        PickCache::default()
+    }
+}
+
+impl std::fmt::Debug for PickCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let n = self.0.lock().map(|m| m.len()).unwrap_or(0);
+        write!(f, "PickCache({n} entries)")
+    }
 }
 
 /// The collision environments of a plan that picks an object with an
@@ -234,6 +277,8 @@ impl PlanningScene {
             own_shadow_reach: cfg.own_shadow_reach,
             own_shadow_gripper: cfg.own_shadow_gripper,
             shells: Vec::new(),
+            pick_cache: PickCache::default(),
+            derived: DerivedCache::default(),
         };
         if let Some(map) = map {
             scene.add_voxels(map, objects)?;
@@ -332,6 +377,31 @@ impl PlanningScene {
         }
         self.shells.retain(|(_, c)| !c.is_empty());
         self.blocked = blocked;
+        self.pick_cache = PickCache::default();
+        self.derived = DerivedCache::default();
+    }
+
+    /// The scene `derive` makes from this one for `key`, remembered for the
+    /// last key asked: requests from one start (a round of grasp checks)
+    /// share the derived scene and its pick environments. `derive` must
+    /// depend on `key` alone (besides this scene).
+    pub fn derived(
+        &self,
+        key: String,
+        derive: impl FnOnce() -> Option<PlanningScene>,
+    ) -> Option<Arc<PlanningScene>> {
+        if let Ok(g) = self.derived.0.lock() {
+            if let Some((k, s)) = g.as_ref() {
+                if *k == key {
+                    return s.clone();
+                }
+            }
+        }
+        let s = derive().map(Arc::new);
+        if let Ok(mut g) = self.derived.0.lock() {
+            *g = Some((key, s.clone()));
+        }
+        s
     }
 
     /// This scene without the blocked voxels that meet `shapes` (world
@@ -467,7 +537,18 @@ impl PlanningScene {
     /// leaves the voxel obstacles and becomes 1-voxel boxes with id
     /// [`shell_id`]`(id)` that an exemption can let the fingers enter
     /// (module docs). `None` when `id` has no shell.
-    pub fn pick_environment(&self, id: ObjectId) -> Option<PickEnvironment> {
+    pub fn pick_environment(&self, id: ObjectId) -> Option<Arc<PickEnvironment>> {
+        if let Some(hit) = self.pick_cache.0.lock().ok()?.get(&id) {
+            return hit.clone();
+        }
+        let built = self.build_pick_environment(id).map(Arc::new);
+        if let Ok(mut m) = self.pick_cache.0.lock() {
+            m.insert(id, built.clone());
+        }
+        built
+    }
+
+    fn build_pick_environment(&self, id: ObjectId) -> Option<PickEnvironment> {
         let cells = self.shell(id);
         if cells.is_empty() {
             return None;
@@ -906,5 +987,45 @@ mod tests {
             obstacle: Obstacle::Voxel(back),
         };
         assert_eq!(s.attribute(&c), Blocker::Object(X));
+    }
+
+    #[test]
+    fn a_pick_environment_is_built_once_per_scene_and_again_for_changed_voxels() {
+        let (s, g) = scene();
+        let a = s.pick_environment(X).unwrap();
+        assert!(Arc::ptr_eq(&a, &s.pick_environment(X).unwrap()));
+        assert!(s.pick_environment(ObjectId(99)).is_none());
+        // A scene with the shadow voxel behind the box cleared (a robot
+        // standing there) gets its own environment, without that voxel.
+        let back = g.locate(&Point3::new(0.8, 0.035, 0.925)).unwrap();
+        let c = g.center(back);
+        let cube = parry3d_f64::shape::SharedShape::cuboid(0.001, 0.001, 0.001);
+        let (cleared, n) = s
+            .without_space_of(&[(cube, Isometry3::translation(c.x, c.y, c.z))], 0.0)
+            .unwrap();
+        assert!(n >= 1);
+        let b = cleared.pick_environment(X).unwrap();
+        assert!(!Arc::ptr_eq(&a, &b));
+        assert_eq!(b.shell.len() + n, a.shell.len());
+        // A clone shares nothing either (its cache starts empty).
+        assert!(!Arc::ptr_eq(&a, &s.clone().pick_environment(X).unwrap()));
+    }
+
+    #[test]
+    fn a_derived_scene_is_remembered_for_its_key_only() {
+        let (s, _) = scene();
+        let mut calls = 0;
+        let mut derive = |k: &str| {
+            s.derived(k.to_string(), || {
+                calls += 1;
+                Some(s.clone())
+            })
+        };
+        let a = derive("start A").unwrap();
+        let again = derive("start A").unwrap();
+        let b = derive("start B").unwrap();
+        assert!(Arc::ptr_eq(&a, &again));
+        assert!(!Arc::ptr_eq(&a, &b));
+        assert_eq!(calls, 2);
     }
 }
