@@ -1488,7 +1488,13 @@ fn spheres_gap(
     let mut min = f64::INFINITY;
     for (c, r) in a {
         for (d, q) in b.clone() {
-            let g = (c - d).norm() - r - q;
+            // The root only when the pair may be the closest one so far.
+            let d2 = (c - d).norm_squared();
+            let reach = min + r + q;
+            if reach > 0.0 && d2 >= reach * reach {
+                continue;
+            }
+            let g = d2.sqrt() - r - q;
             if g <= limit {
                 return None;
             }

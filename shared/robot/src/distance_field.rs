@@ -152,12 +152,10 @@ impl DistanceField {
         let g = &self.grid;
         let mut ijk = [0u32; 3];
         for a in 0..3 {
-            let t = ((p[a] - g.origin[a]) / g.resolution).floor();
-            ijk[a] = if t.is_nan() {
-                0
-            } else {
-                t.clamp(0.0, (g.dims[a] - 1) as f64) as u32
-            };
+            // Truncation equals the floor wherever the clamp keeps the
+            // value; the cast saturates and sends NaN to 0.
+            let t = ((p[a] - g.origin[a]) / g.resolution) as i64;
+            ijk[a] = t.clamp(0, g.dims[a] as i64 - 1) as u32;
         }
         let c = g.center(ijk);
         self.at(ijk) as f64 - (p - c).norm()

@@ -110,9 +110,12 @@ impl VoxelObstacles {
         if self.field.lower_bound(c) - half_diag > r {
             return None;
         }
-        self.blocked_near(c, r)
-            .find(|&(_, d2)| d2 <= r * r)
-            .map(|(ijk, _)| ijk)
+        let mut hit = None;
+        self.scan_near(c, r, r * r, |ijk, _| {
+            hit = Some(ijk);
+            true
+        });
+        hit
     }
 
     /// Clearance of the sphere (`c`, `r`) to the blocked voxel cubes,
@@ -126,41 +129,66 @@ impl VoxelObstacles {
         }
         let outer = r + reach;
         let mut best = outer * outer;
-        for (_, d2) in self.blocked_near(c, outer) {
+        let touch = r * r;
+        self.scan_near(c, outer, best, |_, d2| {
             best = best.min(d2);
-            if best <= r * r {
-                return 0.0;
-            }
+            best <= touch
+        });
+        if best <= touch {
+            return 0.0;
         }
         (best.sqrt() - r).clamp(0.0, reach)
     }
 
-    /// Blocked voxels whose index box meets the cube of half side `reach`
-    /// around `c`, with the squared distance from `c` to each voxel's cube.
-    fn blocked_near<'a>(
-        &'a self,
-        c: &'a Point3<f64>,
+    /// Visits, in index order (x fastest), the blocked voxels whose index
+    /// box meets the cube of half side `reach` around `c` and whose cube is
+    /// within squared distance `limit` of `c`, with that squared distance,
+    /// until `visit` returns true. Rows and planes farther than `limit`
+    /// are skipped whole.
+    fn scan_near(
+        &self,
+        c: &Point3<f64>,
         reach: f64,
-    ) -> impl Iterator<Item = ([u32; 3], f64)> + 'a {
-        let half = self.grid.resolution * 0.5;
-        let range = self.grid.index_range(
+        limit: f64,
+        mut visit: impl FnMut([u32; 3], f64) -> bool,
+    ) {
+        let g = &self.grid;
+        let Some((lo, hi)) = g.index_range(
             [c.x - reach, c.y - reach, c.z - reach],
             [c.x + reach, c.y + reach, c.z + reach],
-        );
-        range.into_iter().flat_map(move |(lo, hi)| {
-            (lo[2]..hi[2]).flat_map(move |k| {
-                (lo[1]..hi[1]).flat_map(move |j| {
-                    (lo[0]..hi[0]).filter_map(move |i| {
-                        let ijk = [i, j, k];
-                        if !self.blocked[self.grid.linear(ijk)] {
-                            return None;
-                        }
-                        let d = (c - self.grid.center(ijk)).map(|v| (v.abs() - half).max(0.0));
-                        Some((ijk, d.norm_squared()))
-                    })
-                })
-            })
-        })
+        ) else {
+            return;
+        };
+        let half = g.resolution * 0.5;
+        // Squared distance along one axis from `c` to the slab of index `i`.
+        let axis = |a: usize, i: u32| {
+            let centre = g.origin[a] + (i as f64 + 0.5) * g.resolution;
+            let d = ((c[a] - centre).abs() - half).max(0.0);
+            d * d
+        };
+        let (nx, ny) = (g.dims[0] as usize, g.dims[1] as usize);
+        for k in lo[2]..hi[2] {
+            let dz = axis(2, k);
+            if dz > limit {
+                continue;
+            }
+            for j in lo[1]..hi[1] {
+                let dyz = dz + axis(1, j);
+                if dyz > limit {
+                    continue;
+                }
+                let row = nx * (j as usize + ny * k as usize);
+                for i in lo[0]..hi[0] {
+                    if !self.blocked[row + i as usize] {
+                        continue;
+                    }
+                    let d2 = dyz + axis(0, i);
+                    if d2 <= limit && visit([i, j, k], d2) {
+                        return;
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -232,5 +260,62 @@ pub(crate) fn shape_as_link_shape(shape: &Shape) -> crate::geometry::LinkShape {
             radius,
             half_length: height * 0.5,
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::SplitMix64;
+
+    /// Squared distance from `c` to the cube of voxel `ijk`.
+    fn cube_d2(g: &GridSpec, ijk: [u32; 3], c: &Point3<f64>) -> f64 {
+        let half = g.resolution * 0.5;
+        (c - g.center(ijk))
+            .map(|v| (v.abs() - half).max(0.0))
+            .norm_squared()
+    }
+
+    #[test]
+    fn sphere_queries_match_a_brute_force_scan_of_every_voxel() {
+        let grid = GridSpec {
+            origin: [-0.05, 0.1, 0.0],
+            resolution: 0.01,
+            dims: [17, 11, 9],
+        };
+        let mut rng = SplitMix64::new(7);
+        let blocked: Vec<bool> = (0..grid.len()).map(|_| rng.next_f64() < 0.04).collect();
+        let v = VoxelObstacles::new(grid, blocked.clone());
+        let all: Vec<[u32; 3]> = (0..grid.len())
+            .filter(|&i| blocked[i])
+            .map(|i| grid.ijk(i))
+            .collect();
+        let (mut hits, mut misses, mut partial) = (0, 0, 0);
+        for _ in 0..3000 {
+            let c = Point3::new(
+                -0.08 + 0.24 * rng.next_f64(),
+                0.07 + 0.17 * rng.next_f64(),
+                -0.03 + 0.15 * rng.next_f64(),
+            );
+            let r = 0.002 + 0.03 * rng.next_f64();
+            let reach = 0.01;
+            // The first blocked voxel in index order (z, then y, then x).
+            let first = all.iter().find(|&&ijk| cube_d2(&grid, ijk, &c) <= r * r);
+            assert_eq!(v.sphere_hit(&c, r), first.copied(), "{c} {r}");
+            let nearest = all
+                .iter()
+                .map(|&ijk| cube_d2(&grid, ijk, &c).sqrt())
+                .fold(f64::INFINITY, f64::min);
+            let want = (nearest - r).clamp(0.0, reach);
+            let got = v.sphere_clearance(&c, r, reach);
+            assert!((got - want).abs() < 1e-12, "{c} {r}: {got} vs {want}");
+            match got {
+                g if g == 0.0 => hits += 1,
+                g if g == reach => misses += 1,
+                _ => partial += 1,
+            }
+        }
+        // The samples exercise touching, near and far spheres.
+        assert!(hits > 100 && misses > 100 && partial > 100, "{hits} {misses} {partial}");
     }
 }
