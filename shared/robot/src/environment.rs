@@ -309,10 +309,12 @@ mod tests {
             let want = (nearest - r).clamp(0.0, reach);
             let got = v.sphere_clearance(&c, r, reach);
             assert!((got - want).abs() < 1e-12, "{c} {r}: {got} vs {want}");
-            match got {
-                g if g == 0.0 => hits += 1,
-                g if g == reach => misses += 1,
-                _ => partial += 1,
+            if got == 0.0 {
+                hits += 1;
+            } else if got == reach {
+                misses += 1;
+            } else {
+                partial += 1;
             }
         }
         // The samples exercise touching, near and far spheres.
