@@ -631,7 +631,7 @@ impl<'a> Ctx<'a> {
     fn eval_grasp(&mut self, obj: &SceneObject, g: &Grasp) -> GraspEval {
         let start = self.req.start.clone();
         let first = self.eval_grasp_from(obj, g, &start);
-        if first.feasible() || !first.with_ik() {
+        if first.feasible() || !first.with_ik() || self.gripper_blocked(obj, &first) {
             return first;
         }
         // The first posture collides (an elbow in the table or the
@@ -647,6 +647,27 @@ impl<'a> Ctx<'a> {
             }
         }
         first
+    }
+
+    /// True when the grasp evaluated as `ev` failed at its grasp or
+    /// stand-off configuration because the gripper itself meets the scene
+    /// there: another arm posture puts the gripper at the same pose, so it
+    /// cannot help.
+    fn gripper_blocked(&mut self, obj: &SceneObject, ev: &GraspEval) -> bool {
+        let (at, opts) = match (&ev.q_grasp, &ev.approach) {
+            (Some(qg), _) if !ev.grasp_free => (
+                qg,
+                self.pick_opts(CheckOptions {
+                    exemptions: Self::fingers(obj.id),
+                    ..Default::default()
+                }),
+            ),
+            (_, Some(app)) if !ev.pre_free => (&app[0], self.pick_opts(CheckOptions::default())),
+            _ => return false,
+        };
+        self.stats.exact_checks += 1;
+        let env = self.env;
+        self.view().exact_gripper_meets_environment(env, at, &opts)
     }
 
     /// A configuration drawn uniformly within the joint limits.

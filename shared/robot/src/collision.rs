@@ -360,6 +360,47 @@ impl<'a> GripperView<'a> {
         self.cm.exact_check_config_shift(env, q, opts, self.shift)
     }
 
+    /// True when, at `q`, some gripper link's exact shape meets the
+    /// environment (not the robot, not the held object). The gripper's
+    /// pose is the tool's, so every arm posture with this tool pose meets
+    /// it too.
+    pub fn exact_gripper_meets_environment(
+        &self,
+        env: &Environment,
+        q: &[f64],
+        opts: &CheckOptions,
+    ) -> bool {
+        let cm = self.cm;
+        let mut poses = vec![Isometry3::identity(); cm.model.link_count()];
+        cm.poses_into(q, self.shift, &mut poses);
+        let prep = CollisionModel::exact_prepare(env);
+        let first = CheckOptions {
+            all_contacts: false,
+            ..opts.clone()
+        };
+        let mut rep = CollisionReport::default();
+        for l in (0..cm.model.link_count()).filter(|&l| cm.model.is_gripper_link(l)) {
+            for (s, local) in &cm.exact[l] {
+                let p = poses[l] * local;
+                let a = s.compute_aabb(&p);
+                cm.exact_env(
+                    env,
+                    &prep,
+                    &first,
+                    Body::Link(l),
+                    s.as_ref(),
+                    &p,
+                    &a,
+                    &mut rep,
+                );
+                if !rep.is_free() {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
     /// Exact dense check of the straight joint-space motion `q0 → q1`.
     pub fn exact_check_motion(
         &self,
@@ -1402,6 +1443,11 @@ impl CollisionModel {
                 return;
             }
             let cube = Cuboid::new(nalgebra::Vector3::repeat(g.resolution * 0.5));
+            let half_diag = g.resolution * 0.5 * 3f64.sqrt();
+            // For a convex shape the distance from a voxel's centre settles
+            // most voxels: farther than the cube's half diagonal, apart;
+            // inside the shape, meeting it.
+            let convex = s.is_convex();
             for k in lo[2]..hi[2] {
                 for j in lo[1]..hi[1] {
                     for i in lo[0]..hi[0] {
@@ -1410,9 +1456,22 @@ impl CollisionModel {
                             continue;
                         }
                         let c = g.center(ijk);
-                        if intersection_test(p, s, &Isometry3::translation(c.x, c.y, c.z), &cube)
-                            .unwrap_or(true)
-                        {
+                        let meets = if convex {
+                            let d = s.distance_to_point(p, &c, true);
+                            d <= half_diag
+                                && (d <= 0.0
+                                    || intersection_test(
+                                        p,
+                                        s,
+                                        &Isometry3::translation(c.x, c.y, c.z),
+                                        &cube,
+                                    )
+                                    .unwrap_or(true))
+                        } else {
+                            intersection_test(p, s, &Isometry3::translation(c.x, c.y, c.z), &cube)
+                                .unwrap_or(true)
+                        };
+                        if meets {
                             rep.push(Contact {
                                 body,
                                 obstacle: Obstacle::Voxel(ijk),

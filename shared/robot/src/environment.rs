@@ -318,6 +318,9 @@ mod tests {
             }
         }
         // The samples exercise touching, near and far spheres.
-        assert!(hits > 100 && misses > 100 && partial > 100, "{hits} {misses} {partial}");
+        assert!(
+            hits > 100 && misses > 100 && partial > 100,
+            "{hits} {misses} {partial}"
+        );
     }
 }

@@ -487,3 +487,114 @@ fn narrower_fingers_move_inwards_only() {
     assert!((c.with_opening(Some(0.045)).opening() - 0.045).abs() < 1e-12);
     assert!((c.with_opening(Some(1.0)).opening() - GRIPPER_MAX_OPENING).abs() < 1e-12);
 }
+
+#[test]
+fn exact_voxel_contacts_are_those_of_a_brute_force_shape_test_on_every_voxel() {
+    use parry3d_f64::query::intersection_test;
+    use parry3d_f64::shape::Cuboid;
+    use std::collections::BTreeSet;
+    let c = cm();
+    let m = c.model();
+    let cfg = IkConfig {
+        max_attempts: 4,
+        ..Default::default()
+    };
+    let all = CheckOptions {
+        skip_self: true,
+        all_contacts: true,
+        ..Default::default()
+    };
+    let mut rng = SplitMix64::new(11);
+    let (mut touching, mut free) = (0, 0);
+    for k in 0..6u64 {
+        let env = voxel_env(100 + k);
+        let v = env.voxels.as_ref().unwrap();
+        let g = *v.grid();
+        let cube = Cuboid::new(Vector3::repeat(g.resolution * 0.5));
+        for _ in 0..8 {
+            let target = Isometry3::from_parts(
+                nalgebra::Translation3::new(
+                    rng.uniform(0.7, 1.04),
+                    rng.uniform(-0.32, 0.32),
+                    rng.uniform(0.93, 1.1),
+                ),
+                UnitQuaternion::from_euler_angles(
+                    std::f64::consts::PI + rng.uniform(-0.6, 0.6),
+                    rng.uniform(-0.6, 0.6),
+                    rng.uniform(-3.0, 3.0),
+                ),
+            );
+            let Ok(sol) = m.solve_ik(&IkTarget::pose(target), Some(&START_CONFIG), &cfg) else {
+                continue;
+            };
+            let got: BTreeSet<[u32; 3]> = c
+                .exact_check_config(&env, &sol.q, &all)
+                .contacts
+                .iter()
+                .filter_map(|ct| match ct.obstacle {
+                    Obstacle::Voxel(ijk) => Some(ijk),
+                    _ => None,
+                })
+                .collect();
+            let shapes = c.with_opening(None).world_shapes(&sol.q);
+            let want: BTreeSet<[u32; 3]> = (0..g.len())
+                .filter(|&i| v.blocked()[i])
+                .map(|i| g.ijk(i))
+                .filter(|&ijk| {
+                    let cc = g.center(ijk);
+                    let at = Isometry3::translation(cc.x, cc.y, cc.z);
+                    shapes
+                        .iter()
+                        .any(|(s, p)| intersection_test(p, s.as_ref(), &at, &cube).unwrap())
+                })
+                .collect();
+            assert_eq!(got, want);
+            if want.is_empty() {
+                free += 1;
+            } else {
+                touching += 1;
+            }
+        }
+    }
+    assert!(touching > 5 && free > 5, "{touching} touching, {free} free");
+}
+
+#[test]
+fn only_the_gripper_meeting_the_scene_counts_as_the_gripper_blocked() {
+    let c = cm();
+    let m = c.model();
+    let q = top_down_at(0.85, 0.0, 1.05);
+    let mut poses = vec![Isometry3::identity(); m.link_count()];
+    let view = c.with_opening(None);
+    view.link_poses_into(&q, &mut poses);
+    let o = CheckOptions::default();
+    let cube_at = |l: &str| {
+        let p = poses[m.link_index(l).unwrap()].translation.vector;
+        let mut env = Environment::new();
+        env.add_object(EnvObject::new(
+            7,
+            Shape::Box {
+                size: [0.03, 0.03, 0.03],
+            },
+            &Pose::from_isometry(&Isometry3::translation(p.x, p.y, p.z)),
+        ));
+        env
+    };
+    // A cube at the gripper's base: blocked whatever the arm does.
+    let at_gripper = cube_at("gripper_base");
+    assert!(!c.exact_check_config(&at_gripper, &q, &o).is_free());
+    assert!(view.exact_gripper_meets_environment(&at_gripper, &q, &o));
+    // A cube at the elbow: the arm collides, the gripper does not.
+    let at_elbow = cube_at("arm_right_link_3_e");
+    assert!(!c.exact_check_config(&at_elbow, &q, &o).is_free());
+    assert!(!view.exact_gripper_meets_environment(&at_elbow, &q, &o));
+    // An object exempt for the gripper does not block it.
+    let gripper_exempt = CheckOptions {
+        exemptions: vec![Exemption {
+            object: 7,
+            scope: ExemptScope::Gripper,
+        }],
+        ..Default::default()
+    };
+    assert!(!view.exact_gripper_meets_environment(&at_gripper, &q, &gripper_exempt));
+}
