@@ -330,6 +330,10 @@ fn no_path(detail: impl Into<String>) -> PlanFailure {
 /// The fast motion check's own joint step (the robot crate's default).
 const MODEL_JOINT_STEP: f64 = 0.02;
 
+/// Largest joint change (rad) of a motion short enough that checking its
+/// far end first does not pay.
+const LONG_MOTION: f64 = 0.1;
+
 /// Fast conservative motion check, split so that no joint moves more than
 /// `max_step` between checked pieces when that is finer than the model's.
 fn motion_free(
@@ -352,6 +356,18 @@ fn motion_free(
     } else {
         1
     };
+    // The far end and the middle of a long motion first: a configuration
+    // check settles most blocked ones (RRT extensions into obstacles,
+    // shortcuts across one) in one step, where the motion check would
+    // advance up to the contact. Both belong to the motion, so the answer
+    // is the same.
+    if dmax > LONG_MOTION {
+        stats.config_checks += 2;
+        let mid: Vec<f64> = a.iter().zip(b).map(|(x, y)| 0.5 * (x + y)).collect();
+        if !cm.check_config(env, b, o).is_free() || !cm.check_config(env, &mid, o).is_free() {
+            return false;
+        }
+    }
     if pieces == 1 {
         stats.motion_checks += 1;
         return cm.check_motion(env, a, b, o).is_free();
@@ -1823,5 +1839,80 @@ pub fn held_from_robot(h: &HeldObject) -> HeldSpec {
         id: ObjectId(h.id),
         shape: h.shape,
         tool_to_object: h.tool_from_object,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rummage_geom::GridSpec;
+    use rummage_robot::environment::WorkspaceBox;
+    use rummage_robot::SplitMix64;
+
+    /// The table and blobs of blocked voxels over it.
+    fn cluttered_env() -> Environment {
+        let mut env = Environment::new();
+        env.add_box(WorkspaceBox::aabb([0.62, -0.4, 0.85], [1.12, 0.4, 0.9]));
+        let grid = GridSpec::covering([0.67, -0.35, 0.90], [1.07, 0.35, 1.25], 0.01).unwrap();
+        let mut rng = SplitMix64::new(3);
+        let blobs: Vec<[f64; 4]> = (0..10)
+            .map(|_| {
+                [
+                    rng.uniform(0.67, 1.07),
+                    rng.uniform(-0.35, 0.35),
+                    rng.uniform(0.9, 1.15),
+                    rng.uniform(0.03, 0.08),
+                ]
+            })
+            .collect();
+        let blocked = (0..grid.len())
+            .map(|i| {
+                let c = grid.center(grid.ijk(i));
+                blobs
+                    .iter()
+                    .any(|b| (c.x - b[0]).hypot(c.y - b[1]).hypot(c.z - b[2]) < b[3])
+            })
+            .collect();
+        env.set_voxels(grid, blocked);
+        env
+    }
+
+    #[test]
+    fn checking_the_far_end_and_middle_first_gives_the_motion_checks_answer() {
+        let cm = default_collision_model();
+        let view = cm.with_opening(None);
+        let env = cluttered_env();
+        let o = CheckOptions::default();
+        let mut rng = SplitMix64::new(9);
+        let model = cm.model();
+        let (mut free, mut blocked, mut settled_early) = (0, 0, 0);
+        for _ in 0..300 {
+            // A free start near home, an end anywhere within the limits.
+            let a: Vec<f64> = model
+                .home()
+                .iter()
+                .map(|h| h + rng.uniform(-0.3, 0.3))
+                .collect();
+            if !view.check_config(&env, &a, &o).is_free() {
+                continue;
+            }
+            let b = model.random_config(&mut rng);
+            let mut st = PlanStats::default();
+            let got = motion_free(view, &env, &a, &b, &o, 1.0, &mut st);
+            let want = view.check_motion(&env, &a, &b, &o).is_free();
+            assert_eq!(got, want, "{a:?} -> {b:?}");
+            if want {
+                free += 1;
+            } else {
+                blocked += 1;
+                if st.motion_checks == 0 {
+                    settled_early += 1;
+                }
+            }
+        }
+        assert!(
+            free > 10 && blocked > 10 && settled_early > 10,
+            "{free} free, {blocked} blocked, {settled_early} settled by a configuration"
+        );
     }
 }
