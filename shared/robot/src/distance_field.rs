@@ -146,7 +146,8 @@ impl DistanceField {
 
     /// A lower bound (m) on the distance from world point `p` to the centre
     /// of any blocked voxel: the field at the nearest voxel minus the
-    /// distance from `p` to that voxel's centre (triangle inequality).
+    /// distance from `p` to that voxel's centre (triangle inequality), or
+    /// the distance to the box of all voxel centres when that is larger.
     #[inline]
     pub fn lower_bound(&self, p: &nalgebra::Point3<f64>) -> f64 {
         let g = &self.grid;
@@ -158,7 +159,17 @@ impl DistanceField {
             ijk[a] = t.clamp(0, g.dims[a] as i64 - 1) as u32;
         }
         let c = g.center(ijk);
-        self.at(ijk) as f64 - (p - c).norm()
+        let through_field = self.at(ijk) as f64 - (p - c).norm();
+        // Outside the grid, the box of voxel centres bounds better.
+        let half = g.resolution * 0.5;
+        let mut out = 0.0;
+        for a in 0..3 {
+            let lo = g.origin[a] + half;
+            let hi = g.origin[a] + g.dims[a] as f64 * g.resolution - half;
+            let d = (lo - p[a]).max(p[a] - hi).max(0.0);
+            out += d * d;
+        }
+        through_field.max(out.sqrt())
     }
 }
 
@@ -196,5 +207,40 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn lower_bound_holds_inside_and_outside_the_grid() {
+        let grid = GridSpec {
+            origin: [0.1, -0.2, 0.0],
+            resolution: 0.01,
+            dims: [15, 11, 8],
+        };
+        let mut rng = SplitMix64::new(8);
+        let blocked: Vec<bool> = (0..grid.len()).map(|_| rng.next_f64() < 0.01).collect();
+        let df = DistanceField::compute(&grid, &blocked);
+        let centres: Vec<_> = (0..grid.len())
+            .filter(|&i| blocked[i])
+            .map(|i| grid.center(grid.ijk(i)))
+            .collect();
+        let mut far_outside = 0;
+        for _ in 0..2000 {
+            let p = nalgebra::Point3::new(
+                rng.uniform(-0.3, 0.6),
+                rng.uniform(-0.6, 0.3),
+                rng.uniform(-0.4, 0.5),
+            );
+            let truth = centres
+                .iter()
+                .map(|b| (b - p).norm())
+                .fold(f64::INFINITY, f64::min);
+            let lb = df.lower_bound(&p);
+            assert!(lb <= truth + 1e-9, "{p}: {lb} > {truth}");
+            if grid.locate(&p).is_none() && lb > 0.1 {
+                far_outside += 1;
+            }
+        }
+        // Far from the grid the bound is the distance to it, not negative.
+        assert!(far_outside > 200, "{far_outside}");
     }
 }
