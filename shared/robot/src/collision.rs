@@ -1262,8 +1262,224 @@ impl CollisionModel {
         let prep = Self::exact_prepare(env);
         let mut poses = vec![Isometry3::identity(); self.model.link_count()];
         let mut aabbs = Vec::new();
+        // Per-link and held-object displacement bounds over the motion.
+        let rates: Vec<f64> = self
+            .link_reach
+            .iter()
+            .map(|r| {
+                r.iter()
+                    .zip(q0.iter().zip(q1))
+                    .map(|(k, (a, b))| k * (b - a).abs())
+                    .sum()
+            })
+            .collect();
+        let held_rate = opts.held.as_ref().map_or(0.0, |h| {
+            let extra = held_extent(&self.model, h);
+            q0.iter()
+                .zip(q1)
+                .enumerate()
+                .map(|(i, (a, b))| (b - a).abs() * (self.tool_reach[i] + extra))
+                .sum()
+        });
+        // A pair of links moves relative to each other only through the
+        // joints that move one of them and not the other.
+        let pair_rates: Vec<f64> = self
+            .pairs
+            .iter()
+            .map(|&(a, b)| {
+                let (ra, rb) = (&self.link_reach[a], &self.link_reach[b]);
+                (0..q0.len())
+                    .filter(|&j| (ra[j] > 0.0) != (rb[j] > 0.0))
+                    .map(|j| (ra[j] + rb[j]) * (q1[j] - q0[j]).abs())
+                    .sum()
+            })
+            .collect();
+        let mut q = q0.to_vec();
+        let mut first: Option<(f64, Vec<f64>)> = None;
+        let mut all = CollisionReport::default();
+        let mut rep = CollisionReport::default();
+        // Samples on the dense grid k / n; a run of them is skipped only
+        // when the distances certify it free, so the answer (first contact
+        // and every contact) is the dense walk's.
+        let mut k = 0usize;
+        loop {
+            let t = k as f64 / n as f64;
+            for i in 0..q.len() {
+                q[i] = q0[i] + (q1[i] - q0[i]) * t;
+            }
+            self.poses_into(&q, shift, &mut poses);
+            rep.clear();
+            self.exact_at(env, &prep, &poses, opts, &mut aabbs, &mut rep);
+            let free = rep.is_free();
+            if !free {
+                if first.is_none() {
+                    first = Some((t, q.clone()));
+                }
+                for c in std::mem::take(&mut rep).contacts {
+                    all.push(c);
+                }
+                if !opts.all_contacts {
+                    break;
+                }
+            }
+            if k >= n {
+                break;
+            }
+            let skip = if free {
+                self.exact_time_to_contact(
+                    env,
+                    &prep,
+                    &poses,
+                    opts,
+                    (&rates, &pair_rates, held_rate),
+                )
+            } else {
+                0.0
+            };
+            let certified = (skip * n as f64 * (1.0 - 1e-9)).floor();
+            let certified = if certified.is_finite() {
+                certified.min(n as f64) as usize
+            } else {
+                n
+            };
+            k = (k + 1 + certified).min(n);
+        }
+        match first {
+            None => MotionCheck::Free,
+            Some((t, q)) => MotionCheck::Collision { t, q, report: all },
+        }
+    }
+
+    /// A lower bound on the motion time (parameter of the motion whose
+    /// per-link displacement bounds are `rates`, relative ones per checked
+    /// pair of links `pair_rates`, the held object's `held_rate`) before
+    /// any exact shape at `poses` can touch anything
+    /// the exact check looks at: the distances of the shapes' bounding
+    /// spheres to the boxes, the objects' bounding boxes and the voxels
+    /// (through the distance field), and exact distances between robot
+    /// shapes whose spheres meet. 0 when something is that close.
+    fn exact_time_to_contact(
+        &self,
+        env: &Environment,
+        prep: &ExactPrepared,
+        poses: &[Isometry3<f64>],
+        opts: &CheckOptions,
+        (rates, pair_rates, held_rate): (&[f64], &[f64], f64),
+    ) -> f64 {
+        let held_id = opts.held.as_ref().map(|h| h.id);
+        let half_diag = env
+            .voxels
+            .as_ref()
+            .map_or(0.0, |v| v.grid().resolution * 0.5 * 3f64.sqrt());
+        // Distance from a sphere to every static obstacle (lower bound).
+        let env_gap = |c: &Point3<f64>, r: f64, skip: Option<u32>| -> f64 {
+            let mut d = f64::INFINITY;
+            for (bp, cub, _) in &prep.boxes {
+                d = d.min(box_distance(&bp.inverse_transform_point(c), &cub.half_extents) - r);
+            }
+            for (range, ga) in &prep.groups {
+                let id = prep.objects[range.start].0;
+                if Some(id) == skip || Some(id) == held_id {
+                    continue;
+                }
+                d = d.min(aabb_point_distance(ga, c) - r);
+            }
+            if let Some(v) = &env.voxels {
+                d = d.min(v.field().lower_bound(c) - half_diag - r);
+            }
+            d
+        };
+        let mut time = f64::INFINITY;
+        let spheres = |l: usize| {
+            self.exact[l].iter().map(move |(s, local)| {
+                let bs = s.compute_bounding_sphere(&(poses[l] * local));
+                (bs.center, bs.radius)
+            })
+        };
+        for l in 0..self.model.link_count() {
+            if rates[l] <= 0.0 {
+                // A link that does not move keeps its distances; the
+                // samples check it.
+                continue;
+            }
+            for (c, r) in spheres(l) {
+                time = time.min(env_gap(&c, r, None).max(0.0) / rates[l]);
+                if time <= 0.0 {
+                    return 0.0;
+                }
+            }
+        }
+        if !opts.skip_self {
+            for (&(a, b), &rate) in self.pairs.iter().zip(pair_rates) {
+                if rate <= 0.0 {
+                    continue;
+                }
+                let mut g = f64::INFINITY;
+                for (ca, ra) in spheres(a) {
+                    for (cb, rb) in spheres(b) {
+                        g = g.min((ca - cb).norm() - ra - rb);
+                    }
+                }
+                if g <= 0.0 {
+                    g = self.exact_pair_distance(poses, a, b);
+                }
+                time = time.min(g.max(0.0) / rate);
+                if time <= 0.0 {
+                    return 0.0;
+                }
+            }
+        }
+        if let Some(h) = &opts.held {
+            let (s, local) = h.shape.to_parry();
+            let p =
+                poses[self.model.tip_link] * self.model.tool_offset * h.tool_from_object * local;
+            let bs = s.compute_bounding_sphere(&p);
+            let (hc, hr) = (bs.center, bs.radius);
+            if held_rate > 0.0 {
+                time = time.min(env_gap(&hc, hr, Some(h.id)).max(0.0) / held_rate);
+            }
+            for l in 0..self.model.link_count() {
+                let rate = held_rate + rates[l];
+                if rate <= 0.0
+                    || self.model.is_gripper_link(l)
+                    || self.exempt(opts, h.id, Body::Link(l))
+                {
+                    continue;
+                }
+                let mut g = f64::INFINITY;
+                for (c, r) in spheres(l) {
+                    g = g.min((c - hc).norm() - r - hr);
+                }
+                if g <= 0.0 {
+                    g = self.exact_held_distance(poses, h, l);
+                }
+                time = time.min(g.max(0.0) / rate);
+            }
+        }
+        if time.is_finite() {
+            time.max(0.0)
+        } else {
+            1.0
+        }
+    }
+
+    /// The dense walk at every sample `k / n` (what
+    /// [`CollisionModel::exact_check_motion`] answers, checked sample by
+    /// sample).
+    #[cfg(test)]
+    pub(crate) fn exact_check_motion_every_sample(
+        &self,
+        env: &Environment,
+        q0: &[f64],
+        q1: &[f64],
+        opts: &CheckOptions,
+    ) -> MotionCheck {
+        let (n, _) = self.steps(q0, q1, &self.cfg.exact_motion, opts.held.as_ref());
+        let prep = Self::exact_prepare(env);
+        let mut poses = vec![Isometry3::identity(); self.model.link_count()];
+        let mut aabbs = Vec::new();
         self.walk(q0, q1, n, opts, |q, rep| {
-            self.poses_into(q, shift, &mut poses);
+            self.poses_into(q, 0.0, &mut poses);
             self.exact_at(env, &prep, &poses, opts, &mut aabbs, rep)
         })
     }
@@ -1485,6 +1701,12 @@ impl CollisionModel {
             }
         }
     }
+}
+
+/// Distance from `p` to the box `a` (0 inside).
+fn aabb_point_distance(a: &Aabb, p: &Point3<f64>) -> f64 {
+    let d = Vector3::from_fn(|i, _| (a.mins[i] - p[i]).max(p[i] - a.maxs[i]).max(0.0));
+    d.norm()
 }
 
 /// Runs of consecutive objects of `env` with one id, each with a sphere

@@ -598,3 +598,82 @@ fn only_the_gripper_meeting_the_scene_counts_as_the_gripper_blocked() {
     };
     assert!(!view.exact_gripper_meets_environment(&at_gripper, &q, &gripper_exempt));
 }
+
+/// The exact motion check skips samples only where distances certify the
+/// motion free: its answer (first contact, every contact) is the walk's
+/// over every sample.
+#[test]
+fn the_exact_motion_check_answers_as_checking_every_sample() {
+    let c = cm();
+    let m = c.model();
+    let cfg = IkConfig {
+        max_attempts: 4,
+        ..Default::default()
+    };
+    let mut rng = SplitMix64::new(21);
+    let (mut free, mut hit, mut long) = (0, 0, 0);
+    for k in 0..6u64 {
+        let env = object_env(&mut rng, k % 2 == 0, 40 + k);
+        for _ in 0..12 {
+            let target = Isometry3::from_parts(
+                nalgebra::Translation3::new(
+                    rng.uniform(0.7, 1.04),
+                    rng.uniform(-0.32, 0.32),
+                    rng.uniform(0.95, 1.2),
+                ),
+                UnitQuaternion::from_euler_angles(
+                    std::f64::consts::PI + rng.uniform(-0.6, 0.6),
+                    rng.uniform(-0.6, 0.6),
+                    rng.uniform(-3.0, 3.0),
+                ),
+            );
+            let Ok(sol) = m.solve_ik(&IkTarget::pose(target), Some(&START_CONFIG), &cfg) else {
+                continue;
+            };
+            // Short random motions, and long ones back to the start pose.
+            let q1: Vec<f64> = if rng.next_f64() < 0.4 {
+                long += 1;
+                START_CONFIG.to_vec()
+            } else {
+                sol.q
+                    .iter()
+                    .zip(m.lower_limits().iter().zip(m.upper_limits()))
+                    .map(|(q, (lo, hi))| (q + rng.uniform(-0.4, 0.4)).clamp(*lo, *hi))
+                    .collect()
+            };
+            let held = (rng.next_f64() < 0.3).then(|| HeldObject {
+                id: 99,
+                shape: Shape::Box {
+                    size: [0.03, 0.03, 0.06],
+                },
+                tool_from_object: Isometry3::translation(0.0, 0.0, 0.02),
+            });
+            let exemptions = if rng.next_f64() < 0.3 {
+                vec![Exemption {
+                    object: SHELL_ID,
+                    scope: ExemptScope::Fingers,
+                }]
+            } else {
+                Vec::new()
+            };
+            let o = CheckOptions {
+                held,
+                exemptions,
+                all_contacts: rng.next_f64() < 0.3,
+                skip_self: rng.next_f64() < 0.2,
+            };
+            let got = c.exact_check_motion(&env, &sol.q, &q1, &o);
+            let want = c.exact_check_motion_every_sample(&env, &sol.q, &q1, &o);
+            assert_eq!(got, want, "{:?} -> {q1:?}", sol.q);
+            if got.is_free() {
+                free += 1;
+            } else {
+                hit += 1;
+            }
+        }
+    }
+    assert!(
+        free > 5 && hit > 5 && long > 5,
+        "{free} free, {hit} hit, {long} long"
+    );
+}
