@@ -749,12 +749,13 @@ impl CollisionModel {
         poses: &[Isometry3<f64>],
         margin: f64,
         links: &[usize],
-        rates: Option<(&[f64], f64)>,
+        rates: Option<(&[f64], &[f64], f64)>,
     ) -> Option<f64> {
         // Displacement bounds of each link and of the held object over the
         // motion: the result is a time (motion parameter) to contact.
-        let rate = |l: usize| rates.map_or(1.0, |(r, _)| r[l]).max(1e-12);
-        let held_rate = rates.map_or(1.0, |(_, h)| h).max(1e-12);
+        let rate = |l: usize| rates.map_or(1.0, |(r, _, _)| r[l]).max(1e-12);
+        let pair_rate = |k: usize| rates.map_or(2.0, |(_, p, _)| p[k]).max(1e-12);
+        let held_rate = rates.map_or(1.0, |(_, _, h)| h).max(1e-12);
         let mut min = f64::INFINITY;
         for &l in links {
             let p = &poses[l];
@@ -776,11 +777,11 @@ impl CollisionModel {
             min = min.min(d / rate(l));
         }
         if !opts.skip_self {
-            for &(a, b) in &self.pairs {
+            for (k, &(a, b)) in self.pairs.iter().enumerate() {
                 let (ca, ra) = self.spheres.link_bound(a);
                 let (cb, rb) = self.spheres.link_bound(b);
                 let g = (poses[a] * ca - poses[b] * cb).norm() - ra - rb;
-                let pr = rate(a) + rate(b);
+                let pr = pair_rate(k);
                 if g > 2.0 * margin {
                     min = min.min(g / pr);
                     continue;
@@ -1130,6 +1131,7 @@ impl CollisionModel {
             }
             None => 0.0,
         };
+        let pair_rates = self.pair_rates(q0, q1);
         let bound = rates.iter().fold(bound.max(held_rate), |a, b| a.max(*b));
         let mut t = 0.0f64;
         let slack = margin / bound.max(1e-12);
@@ -1147,7 +1149,7 @@ impl CollisionModel {
                 &poses,
                 margin,
                 &self.moving,
-                Some((&rates, held_rate)),
+                Some((&rates, &pair_rates, held_rate)),
             ) {
                 Some(tau) => tau + slack,
                 None => match self.clearance(
@@ -1157,7 +1159,7 @@ impl CollisionModel {
                     &poses,
                     0.0,
                     &self.moving,
-                    Some((&rates, held_rate)),
+                    Some((&rates, &pair_rates, held_rate)),
                 ) {
                     Some(tau) if tau >= slack * 0.05 => tau,
                     _ => return collision(t, &q, &poses, margin),
@@ -1281,19 +1283,7 @@ impl CollisionModel {
                 .map(|(i, (a, b))| (b - a).abs() * (self.tool_reach[i] + extra))
                 .sum()
         });
-        // A pair of links moves relative to each other only through the
-        // joints that move one of them and not the other.
-        let pair_rates: Vec<f64> = self
-            .pairs
-            .iter()
-            .map(|&(a, b)| {
-                let (ra, rb) = (&self.link_reach[a], &self.link_reach[b]);
-                (0..q0.len())
-                    .filter(|&j| (ra[j] > 0.0) != (rb[j] > 0.0))
-                    .map(|j| (ra[j] + rb[j]) * (q1[j] - q0[j]).abs())
-                    .sum()
-            })
-            .collect();
+        let pair_rates = self.pair_rates(q0, q1);
         let mut q = q0.to_vec();
         let mut first: Option<(f64, Vec<f64>)> = None;
         let mut all = CollisionReport::default();
@@ -1461,6 +1451,23 @@ impl CollisionModel {
         } else {
             1.0
         }
+    }
+
+    /// Per checked pair of links: a bound on how fast their points move
+    /// relative to each other over the motion `q0 → q1` (per unit motion
+    /// parameter). They move relative to each other only through the
+    /// joints that move one of them and not the other.
+    pub(crate) fn pair_rates(&self, q0: &[f64], q1: &[f64]) -> Vec<f64> {
+        self.pairs
+            .iter()
+            .map(|&(a, b)| {
+                let (ra, rb) = (&self.link_reach[a], &self.link_reach[b]);
+                (0..q0.len())
+                    .filter(|&j| (ra[j] > 0.0) != (rb[j] > 0.0))
+                    .map(|j| (ra[j] + rb[j]) * (q1[j] - q0[j]).abs())
+                    .sum()
+            })
+            .collect()
     }
 
     /// The dense walk at every sample `k / n` (what

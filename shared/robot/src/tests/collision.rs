@@ -677,3 +677,51 @@ fn the_exact_motion_check_answers_as_checking_every_sample() {
         "{free} free, {hit} hit, {long} long"
     );
 }
+
+/// The distance between a point of one link and a point of another
+/// changes no faster than their pair rate says (the motion checks'
+/// self-collision steps rely on it; a joint that moves both turns the pair
+/// rigidly and leaves the distance alone).
+#[test]
+fn links_move_relative_to_each_other_within_their_pair_rate() {
+    let c = cm();
+    let m = c.model();
+    let pairs = c.allowed_pairs().checked_pairs();
+    let mut rng = SplitMix64::new(4);
+    let mut poses_a = vec![Isometry3::identity(); m.link_count()];
+    let mut poses_b = vec![Isometry3::identity(); m.link_count()];
+    let view = c.with_opening(None);
+    let mut tightest: f64 = 0.0;
+    for _ in 0..40 {
+        let q0 = m.random_config(&mut rng);
+        let q1 = m.random_config(&mut rng);
+        let rates = c.pair_rates(&q0, &q1);
+        let at =
+            |t: f64| -> Vec<f64> { q0.iter().zip(&q1).map(|(a, b)| a + (b - a) * t).collect() };
+        let h = 0.01;
+        for s in 0..100 {
+            let t = s as f64 * h;
+            view.link_poses_into(&at(t), &mut poses_a);
+            view.link_poses_into(&at(t + h), &mut poses_b);
+            for (k, &(a, b)) in pairs.iter().enumerate() {
+                for sa in c.spheres().link_spheres(a) {
+                    for sb in c.spheres().link_spheres(b) {
+                        let before = poses_a[b] * sb.center - poses_a[a] * sa.center;
+                        let after = poses_b[b] * sb.center - poses_b[a] * sa.center;
+                        let moved = (after.norm() - before.norm()).abs();
+                        assert!(
+                            moved <= rates[k] * h * (1.0 + 1e-9) + 1e-12,
+                            "pair {a}-{b}: moved {moved} in {h}, rate {}",
+                            rates[k]
+                        );
+                        if rates[k] > 0.0 {
+                            tightest = tightest.max(moved / (rates[k] * h));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // The bound is not vacuous.
+    assert!(tightest > 0.3, "tightest {tightest}");
+}
