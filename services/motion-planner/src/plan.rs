@@ -647,9 +647,13 @@ impl<'a> Ctx<'a> {
     fn eval_grasp(&mut self, obj: &SceneObject, g: &Grasp) -> GraspEval {
         let start = self.req.start.clone();
         let first = self.eval_grasp_from(obj, g, &start);
-        if first.feasible() || !first.with_ik() || self.gripper_blocked(obj, &first) {
+        if first.feasible() || !first.with_ik() {
             return first;
         }
+        // Another arm posture cannot free a blocked gripper: its retries
+        // would all fail. Their seeds are still drawn, so that the rest of
+        // the request (RRT-Connect) sees the random stream it would have.
+        let futile = self.gripper_blocked(obj, &first);
         // The first posture collides (an elbow in the table or the
         // torso): other IK branches, from seeds of the request's stream.
         for _ in 0..self.p.cfg.ik_retries {
@@ -657,6 +661,9 @@ impl<'a> Ctx<'a> {
                 break;
             }
             let seed = self.random_config();
+            if futile {
+                continue;
+            }
             let alt = self.eval_grasp_from(obj, g, &seed);
             if alt.feasible() {
                 return alt;
