@@ -1241,7 +1241,11 @@ impl CollisionModel {
 
     /// Exact dense check of the straight joint-space motion `q0 → q1` at
     /// the exact-motion resolution (discrete: configurations between samples
-    /// are not checked).
+    /// are not checked). Runs of samples are skipped where distances
+    /// certify them free (bounding spheres of the exact shapes against the
+    /// obstacles, exact distances between close links, per-link and
+    /// per-pair displacement bounds), so the answer is the one of checking
+    /// every sample.
     pub fn exact_check_motion(
         &self,
         env: &Environment,
