@@ -54,7 +54,7 @@ use rummage_msgs::motion::PlanFailure;
 use rummage_msgs::objects::{ModelLibrary, ObjectStatus, PerceivedObjects};
 use rummage_msgs::{ModelId, ObjectId};
 use rummage_robot::collision::{Contact, ExemptScope, Obstacle};
-use rummage_robot::environment::{EnvObject, Environment, WorkspaceBox};
+use rummage_robot::environment::{EnvObject, Environment, VoxelObstacles, WorkspaceBox};
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -368,8 +368,12 @@ impl PlanningScene {
             return;
         };
         self.blocked_sum = VoxelCounts::new(&g, &blocked);
+        // Voxels only cleared (the robot's own space) keep the old field.
         let mut vox_env = Environment::new();
-        vox_env.set_voxels(g, blocked.clone());
+        vox_env.voxels = Some(match &self.env.voxels {
+            Some(v) => VoxelObstacles::subset_of(v, blocked.clone()),
+            None => VoxelObstacles::new(g, blocked.clone()),
+        });
         self.env.voxels = vox_env.voxels.clone();
         self.env_voxels = Some(vox_env);
         for (_, cells) in &mut self.shells {
@@ -566,8 +570,13 @@ impl PlanningScene {
                 pose: Isometry3::translation(c.x, c.y, c.z),
             });
         }
+        // The shell is taken out of the scene's blocked voxels: its
+        // distance field and counts still bound the rest.
         let mut voxels = Environment::new();
-        voxels.set_voxels(g, blocked);
+        voxels.voxels = Some(match &self.env.voxels {
+            Some(v) => VoxelObstacles::subset_of(v, blocked),
+            None => VoxelObstacles::new(g, blocked),
+        });
         let mut full = Environment::new();
         full.boxes = self.env.boxes.clone();
         full.objects = self.env.objects.clone();

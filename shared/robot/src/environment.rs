@@ -5,6 +5,7 @@
 use crate::distance_field::DistanceField;
 use nalgebra::{Isometry3, Point3, Vector3};
 use rummage_geom::{GridSpec, Pose, Shape, VoxelCounts};
+use std::sync::Arc;
 
 /// A static oriented box (table, shelf wall).
 #[derive(Clone, Debug, PartialEq)]
@@ -65,16 +66,19 @@ pub struct HeldObject {
 pub struct VoxelObstacles {
     grid: GridSpec,
     blocked: Vec<bool>,
-    counts: VoxelCounts,
-    field: DistanceField,
+    /// Counts of blocked voxels: exact, or of a superset (see
+    /// [`VoxelObstacles::subset_of`]); used only to skip empty regions.
+    counts: Arc<VoxelCounts>,
+    /// Distance field: exact, or of a superset; used only as a lower bound.
+    field: Arc<DistanceField>,
 }
 
 impl VoxelObstacles {
     /// Builds the obstacle grid and its distance field. Panics when
     /// `blocked.len() != grid.len()`.
     pub fn new(grid: GridSpec, blocked: Vec<bool>) -> Self {
-        let field = DistanceField::compute(&grid, &blocked);
-        let counts = VoxelCounts::new(&grid, &blocked);
+        let field = Arc::new(DistanceField::compute(&grid, &blocked));
+        let counts = Arc::new(VoxelCounts::new(&grid, &blocked));
         VoxelObstacles {
             grid,
             blocked,
@@ -83,7 +87,32 @@ impl VoxelObstacles {
         }
     }
 
-    /// Blocked voxels in the index box `[lo, hi)` (constant time).
+    /// Obstacles `blocked` (on `superset`'s grid) that share `superset`'s
+    /// distance field and counts when every voxel blocked here is blocked
+    /// there: distances to fewer blocked voxels are only larger, so the
+    /// field stays a lower bound and the counts an upper bound, and every
+    /// answer (which the blocked flags decide) is the same as with fields
+    /// of their own. Otherwise (or on another grid size) they get their own.
+    pub fn subset_of(superset: &VoxelObstacles, blocked: Vec<bool>) -> Self {
+        let within = blocked.len() == superset.blocked.len()
+            && blocked
+                .iter()
+                .zip(&superset.blocked)
+                .all(|(&b, &s)| s || !b);
+        if !within {
+            return VoxelObstacles::new(superset.grid, blocked);
+        }
+        VoxelObstacles {
+            grid: superset.grid,
+            blocked,
+            counts: superset.counts.clone(),
+            field: superset.field.clone(),
+        }
+    }
+
+    /// Blocked voxels in the index box `[lo, hi)` (constant time): at least
+    /// the true count (exactly it unless made by
+    /// [`VoxelObstacles::subset_of`]), so 0 means none.
     pub fn count_in(&self, lo: [u32; 3], hi: [u32; 3]) -> u32 {
         self.counts.count(lo, hi)
     }
@@ -98,7 +127,8 @@ impl VoxelObstacles {
         &self.blocked
     }
 
-    /// The distance field.
+    /// The distance field (a lower bound on the distances to these
+    /// blocked voxels; see [`VoxelObstacles::subset_of`]).
     pub fn field(&self) -> &DistanceField {
         &self.field
     }
@@ -136,6 +166,10 @@ impl VoxelObstacles {
         });
         if best <= touch {
             return 0.0;
+        }
+        if best >= outer * outer {
+            // Nothing within reach.
+            return reach;
         }
         (best.sqrt() - r).clamp(0.0, reach)
     }
@@ -322,5 +356,42 @@ mod tests {
             hits > 100 && misses > 100 && partial > 100,
             "{hits} {misses} {partial}"
         );
+    }
+
+    #[test]
+    fn a_subset_shares_the_field_and_answers_as_with_its_own() {
+        let grid = GridSpec {
+            origin: [0.0, 0.0, 0.0],
+            resolution: 0.01,
+            dims: [16, 12, 10],
+        };
+        let mut rng = SplitMix64::new(5);
+        let full: Vec<bool> = (0..grid.len()).map(|_| rng.next_f64() < 0.05).collect();
+        let sup = VoxelObstacles::new(grid, full.clone());
+        // Clear a block of voxels (a shell taken out).
+        let sub_blocked: Vec<bool> = (0..grid.len())
+            .map(|i| full[i] && !(grid.ijk(i)[0] < 8 && grid.ijk(i)[2] < 5))
+            .collect();
+        let sub = VoxelObstacles::subset_of(&sup, sub_blocked.clone());
+        let own = VoxelObstacles::new(grid, sub_blocked);
+        assert!(Arc::ptr_eq(&sub.field, &sup.field));
+        for _ in 0..2000 {
+            let c = Point3::new(
+                rng.uniform(-0.02, 0.18),
+                rng.uniform(-0.02, 0.14),
+                rng.uniform(-0.02, 0.12),
+            );
+            let r = rng.uniform(0.002, 0.03);
+            assert_eq!(sub.sphere_hit(&c, r), own.sphere_hit(&c, r));
+            assert_eq!(
+                sub.sphere_clearance(&c, r, 0.01),
+                own.sphere_clearance(&c, r, 0.01)
+            );
+            assert!(sub.field().lower_bound(&c) <= own.field().lower_bound(&c) + 1e-9);
+        }
+        // Not a subset: its own field.
+        let more: Vec<bool> = full.iter().map(|b| !b).collect();
+        let other = VoxelObstacles::subset_of(&sup, more);
+        assert!(!Arc::ptr_eq(&other.field, &sup.field));
     }
 }
