@@ -705,6 +705,13 @@ impl CollisionModel {
                     continue;
                 }
                 for (c, r) in sph.clone() {
+                    // A sphere whose gap to the object's bounding sphere is
+                    // already no less than the minimum cannot lower it (nor
+                    // reach `margin`, which the minimum exceeds).
+                    let reach = min + r + or;
+                    if reach.is_finite() && (c - oc).norm_squared() >= reach * reach {
+                        continue;
+                    }
                     let d = shape_distance(&o.shape, &o.pose.inverse_transform_point(&c)) - r;
                     if d <= margin {
                         return None;
