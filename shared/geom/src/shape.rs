@@ -2,7 +2,7 @@
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use parry3d_f64::bounding_volume::Aabb;
-use parry3d_f64::shape::{Cuboid, Cylinder, SharedShape};
+use parry3d_f64::shape::{Cuboid, Cylinder, Shape as ParryShape, SharedShape};
 use serde::{Deserialize, Serialize};
 
 /// A primitive shape in its local frame: centred on the origin, z up.
@@ -144,16 +144,60 @@ impl Shape {
         }
     }
 
+    /// Calls `f` with the shape as a parry shape and its local frame (as
+    /// [`Shape::to_parry`] gives them), built on the stack: for checks
+    /// that would otherwise allocate a shared shape each time.
+    pub fn with_parry<R>(&self, f: impl FnOnce(&dyn ParryShape, &Isometry3<f64>) -> R) -> R {
+        match *self {
+            Shape::Box { .. } => f(&Cuboid::new(self.half_extents()), &Isometry3::identity()),
+            Shape::Cylinder { radius, height } => {
+                let local = Isometry3::from_parts(
+                    Default::default(),
+                    UnitQuaternion::from_axis_angle(
+                        &Vector3::x_axis(),
+                        std::f64::consts::FRAC_PI_2,
+                    ),
+                );
+                f(&Cylinder::new(height * 0.5, radius), &local)
+            }
+        }
+    }
+
     /// World-space axis-aligned bounding box of the shape at `pose`.
     pub fn world_aabb(&self, pose: &Isometry3<f64>) -> Aabb {
-        let (s, local) = self.to_parry();
-        s.compute_aabb(&(pose * local))
+        self.with_parry(|s, local| s.compute_aabb(&(pose * local)))
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_stack_parry_shape_is_the_shared_one() {
+        let pose = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.3, -0.1, 0.9),
+            UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1),
+        );
+        for shape in [
+            Shape::Box {
+                size: [0.03, 0.05, 0.12],
+            },
+            Shape::Cylinder {
+                radius: 0.02,
+                height: 0.1,
+            },
+        ] {
+            let (shared, local) = shape.to_parry();
+            let want = shared.compute_aabb(&(pose * local));
+            let got = shape.with_parry(|s, l| {
+                assert_eq!(*l, local);
+                s.compute_aabb(&(pose * l))
+            });
+            assert_eq!(got, want);
+            assert_eq!(shape.world_aabb(&pose), want);
+        }
+    }
 
     #[test]
     fn cylinder_parry_axis_is_z() {

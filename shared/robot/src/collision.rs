@@ -291,7 +291,8 @@ struct Prepared {
 /// Exact obstacle shapes prepared once per query.
 struct ExactPrepared {
     boxes: Vec<(Isometry3<f64>, Cuboid, Aabb)>,
-    objects: Vec<(u32, SharedShape, Isometry3<f64>, Aabb)>,
+    /// Per object: id, shape, world pose of its parry shape, bounding box.
+    objects: Vec<(u32, rummage_geom::Shape, Isometry3<f64>, Aabb)>,
     /// Runs of consecutive objects with one id and the union of their boxes.
     groups: Vec<(std::ops::Range<usize>, Aabb)>,
 }
@@ -1518,10 +1519,10 @@ impl CollisionModel {
                 .objects
                 .iter()
                 .map(|o| {
-                    let (s, l) = o.shape.to_parry();
-                    let p = o.pose * l;
-                    let a = s.compute_aabb(&p);
-                    (o.id, s, p, a)
+                    o.shape.with_parry(|s, l| {
+                        let p = o.pose * l;
+                        (o.id, o.shape, p, s.compute_aabb(&p))
+                    })
                 })
                 .collect(),
         };
@@ -1657,7 +1658,9 @@ impl CollisionModel {
                 continue;
             }
             for (_, os, op, oa) in &prep.objects[range.clone()] {
-                if aabb.intersects(oa) && intersection_test(p, s, op, os.as_ref()).unwrap_or(true) {
+                if aabb.intersects(oa)
+                    && os.with_parry(|os, _| intersection_test(p, s, op, os).unwrap_or(true))
+                {
                     rep.push(Contact {
                         body,
                         obstacle: Obstacle::Object(id),
