@@ -126,21 +126,24 @@ impl Shape {
     /// cylinders are y-up, ours are z-up, so the returned isometry must be
     /// appended to the object's pose (`pose * local`).
     pub fn to_parry(&self) -> (SharedShape, Isometry3<f64>) {
-        match *self {
-            Shape::Box { .. } => (
-                SharedShape::new(Cuboid::new(self.half_extents())),
-                Isometry3::identity(),
-            ),
+        let shape = match *self {
+            Shape::Box { .. } => SharedShape::new(Cuboid::new(self.half_extents())),
             Shape::Cylinder { radius, height } => {
-                let local = Isometry3::from_parts(
-                    Default::default(),
-                    UnitQuaternion::from_axis_angle(
-                        &Vector3::x_axis(),
-                        std::f64::consts::FRAC_PI_2,
-                    ),
-                );
-                (SharedShape::new(Cylinder::new(height * 0.5, radius)), local)
+                SharedShape::new(Cylinder::new(height * 0.5, radius))
             }
+        };
+        (shape, self.parry_local())
+    }
+
+    /// The frame of the parry shape in the shape's frame: parry's
+    /// cylinders stand on y, ours on z.
+    fn parry_local(&self) -> Isometry3<f64> {
+        match self {
+            Shape::Box { .. } => Isometry3::identity(),
+            Shape::Cylinder { .. } => Isometry3::from_parts(
+                Default::default(),
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+            ),
         }
     }
 
@@ -148,18 +151,10 @@ impl Shape {
     /// [`Shape::to_parry`] gives them), built on the stack: for checks
     /// that would otherwise allocate a shared shape each time.
     pub fn with_parry<R>(&self, f: impl FnOnce(&dyn ParryShape, &Isometry3<f64>) -> R) -> R {
+        let local = self.parry_local();
         match *self {
-            Shape::Box { .. } => f(&Cuboid::new(self.half_extents()), &Isometry3::identity()),
-            Shape::Cylinder { radius, height } => {
-                let local = Isometry3::from_parts(
-                    Default::default(),
-                    UnitQuaternion::from_axis_angle(
-                        &Vector3::x_axis(),
-                        std::f64::consts::FRAC_PI_2,
-                    ),
-                );
-                f(&Cylinder::new(height * 0.5, radius), &local)
-            }
+            Shape::Box { .. } => f(&Cuboid::new(self.half_extents()), &local),
+            Shape::Cylinder { radius, height } => f(&Cylinder::new(height * 0.5, radius), &local),
         }
     }
 

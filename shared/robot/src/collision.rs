@@ -1116,29 +1116,13 @@ impl CollisionModel {
             return collision(0.0, q0, &poses, 0.0);
         }
         // Per-link displacement bounds over the whole motion.
-        let rates: Vec<f64> = self
-            .link_reach
-            .iter()
-            .map(|r| {
-                r.iter()
-                    .zip(q0.iter().zip(q1))
-                    .map(|(k, (a, b))| k * (b - a).abs())
-                    .sum()
-            })
-            .collect();
-        let held_rate = match &opts.held {
-            Some(h) => {
-                // The cover's spheres may reach slightly past the shape.
-                let extra = held_extent(&self.model, h)
-                    .max(h.tool_from_object.translation.vector.norm() + prep.cover_bound.1);
-                q0.iter()
-                    .zip(q1)
-                    .enumerate()
-                    .map(|(i, (a, b))| (b - a).abs() * (self.tool_reach[i] + extra))
-                    .sum()
-            }
-            None => 0.0,
-        };
+        let rates = self.link_rates(q0, q1);
+        let held_rate = opts.held.as_ref().map_or(0.0, |h| {
+            // The cover's spheres may reach slightly past the shape.
+            let extra = held_extent(&self.model, h)
+                .max(h.tool_from_object.translation.vector.norm() + prep.cover_bound.1);
+            self.tool_rate(q0, q1, extra)
+        });
         let pair_rates = self.pair_rates(q0, q1);
         let bound = rates.iter().fold(bound.max(held_rate), |a, b| a.max(*b));
         let mut t = 0.0f64;
@@ -1277,24 +1261,11 @@ impl CollisionModel {
         let mut poses = vec![Isometry3::identity(); self.model.link_count()];
         let mut aabbs = Vec::new();
         // Per-link and held-object displacement bounds over the motion.
-        let rates: Vec<f64> = self
-            .link_reach
-            .iter()
-            .map(|r| {
-                r.iter()
-                    .zip(q0.iter().zip(q1))
-                    .map(|(k, (a, b))| k * (b - a).abs())
-                    .sum()
-            })
-            .collect();
-        let held_rate = opts.held.as_ref().map_or(0.0, |h| {
-            let extra = held_extent(&self.model, h);
-            q0.iter()
-                .zip(q1)
-                .enumerate()
-                .map(|(i, (a, b))| (b - a).abs() * (self.tool_reach[i] + extra))
-                .sum()
-        });
+        let rates = self.link_rates(q0, q1);
+        let held_rate = opts
+            .held
+            .as_ref()
+            .map_or(0.0, |h| self.tool_rate(q0, q1, held_extent(&self.model, h)));
         let pair_rates = self.pair_rates(q0, q1);
         let mut q = q0.to_vec();
         let mut first: Option<(f64, Vec<f64>)> = None;
@@ -1463,6 +1434,30 @@ impl CollisionModel {
         } else {
             1.0
         }
+    }
+
+    /// Per link: a bound on the displacement of its points over the motion
+    /// `q0 → q1` (per unit motion parameter).
+    fn link_rates(&self, q0: &[f64], q1: &[f64]) -> Vec<f64> {
+        self.link_reach
+            .iter()
+            .map(|r| {
+                r.iter()
+                    .zip(q0.iter().zip(q1))
+                    .map(|(k, (a, b))| k * (b - a).abs())
+                    .sum()
+            })
+            .collect()
+    }
+
+    /// A bound on the displacement over the motion `q0 → q1` of points up
+    /// to `extra` from the tool frame's origin (a held object).
+    fn tool_rate(&self, q0: &[f64], q1: &[f64], extra: f64) -> f64 {
+        q0.iter()
+            .zip(q1)
+            .enumerate()
+            .map(|(i, (a, b))| (b - a).abs() * (self.tool_reach[i] + extra))
+            .sum()
     }
 
     /// Per checked pair of links: a bound on how fast their points move

@@ -227,6 +227,52 @@ fn held_object_moves_with_the_tool() {
     assert!(c.exact_check_config(&env, &q_up, &o).is_free());
 }
 
+/// A configuration with the tool at a random position over the workspace
+/// (height within `z`), its orientation near top-down, by IK from the
+/// start pose; `None` when IK finds none.
+fn random_reach(rng: &mut SplitMix64, z: (f64, f64)) -> Option<crate::IkSolution> {
+    let target = Isometry3::from_parts(
+        nalgebra::Translation3::new(
+            rng.uniform(0.7, 1.04),
+            rng.uniform(-0.32, 0.32),
+            rng.uniform(z.0, z.1),
+        ),
+        UnitQuaternion::from_euler_angles(
+            std::f64::consts::PI + rng.uniform(-0.6, 0.6),
+            rng.uniform(-0.6, 0.6),
+            rng.uniform(-3.0, 3.0),
+        ),
+    );
+    let cfg = IkConfig {
+        max_attempts: 4,
+        ..Default::default()
+    };
+    cm().model()
+        .solve_ik(&IkTarget::pose(target), Some(&START_CONFIG), &cfg)
+        .ok()
+}
+
+/// Sometimes a held box, sometimes the shell of [`object_env`] exempt for
+/// the fingers.
+fn random_held_and_exemptions(rng: &mut SplitMix64) -> (Option<HeldObject>, Vec<Exemption>) {
+    let held = (rng.next_f64() < 0.3).then(|| HeldObject {
+        id: 99,
+        shape: Shape::Box {
+            size: [0.03, 0.03, 0.06],
+        },
+        tool_from_object: Isometry3::translation(0.0, 0.0, 0.02),
+    });
+    let exemptions = if rng.next_f64() < 0.3 {
+        vec![Exemption {
+            object: SHELL_ID,
+            scope: ExemptScope::Fingers,
+        }]
+    } else {
+        Vec::new()
+    };
+    (held, exemptions)
+}
+
 /// Random blocked voxels over the workspace (blobs), 1 cm voxels.
 fn voxel_env(seed: u64) -> Environment {
     let grid = GridSpec::covering([0.67, -0.35, 0.90], [1.07, 0.35, 1.20], 0.01).unwrap();
@@ -257,11 +303,6 @@ fn voxel_env(seed: u64) -> Environment {
 #[test]
 fn voxel_fast_check_is_never_less_conservative_than_exact() {
     let c = cm();
-    let m = c.model();
-    let cfg = IkConfig {
-        max_attempts: 4,
-        ..Default::default()
-    };
     let o = CheckOptions {
         skip_self: true,
         ..Default::default()
@@ -273,19 +314,7 @@ fn voxel_fast_check_is_never_less_conservative_than_exact() {
         let env = voxel_env(k);
         for _ in 0..25 {
             // Tool positions over the grid, random orientation near top-down.
-            let target = Isometry3::from_parts(
-                nalgebra::Translation3::new(
-                    rng.uniform(0.7, 1.04),
-                    rng.uniform(-0.32, 0.32),
-                    rng.uniform(0.93, 1.1),
-                ),
-                UnitQuaternion::from_euler_angles(
-                    std::f64::consts::PI + rng.uniform(-0.6, 0.6),
-                    rng.uniform(-0.6, 0.6),
-                    rng.uniform(-3.0, 3.0),
-                ),
-            );
-            let Ok(sol) = m.solve_ik(&IkTarget::pose(target), Some(&START_CONFIG), &cfg) else {
+            let Some(sol) = random_reach(&mut rng, (0.93, 1.1)) else {
                 continue;
             };
             let t = Instant::now();
@@ -377,29 +406,13 @@ const SHELL_ID: u32 = 77;
 fn fast_checks_are_conservative_at_any_finger_opening() {
     let c = cm();
     let m = c.model();
-    let cfg = IkConfig {
-        max_attempts: 4,
-        ..Default::default()
-    };
     let mut rng = SplitMix64::new(11);
     let (mut fast_free, mut exact_hit, mut motions_free) = (0, 0, 0);
     let (mut fast_s, mut n_fast) = (0.0, 0);
     for k in 0..8u64 {
         let env = object_env(&mut rng, k % 2 == 0, k);
         for _ in 0..30 {
-            let target = Isometry3::from_parts(
-                nalgebra::Translation3::new(
-                    rng.uniform(0.7, 1.04),
-                    rng.uniform(-0.32, 0.32),
-                    rng.uniform(0.93, 1.1),
-                ),
-                UnitQuaternion::from_euler_angles(
-                    std::f64::consts::PI + rng.uniform(-0.6, 0.6),
-                    rng.uniform(-0.6, 0.6),
-                    rng.uniform(-3.0, 3.0),
-                ),
-            );
-            let Ok(sol) = m.solve_ik(&IkTarget::pose(target), Some(&START_CONFIG), &cfg) else {
+            let Some(sol) = random_reach(&mut rng, (0.93, 1.1)) else {
                 continue;
             };
             let opening = if rng.next_f64() < 0.2 {
@@ -407,21 +420,7 @@ fn fast_checks_are_conservative_at_any_finger_opening() {
             } else {
                 Some(rng.uniform(0.03, GRIPPER_MAX_OPENING))
             };
-            let held = (rng.next_f64() < 0.3).then(|| HeldObject {
-                id: 99,
-                shape: Shape::Box {
-                    size: [0.03, 0.03, 0.06],
-                },
-                tool_from_object: Isometry3::translation(0.0, 0.0, 0.02),
-            });
-            let exemptions = if rng.next_f64() < 0.3 {
-                vec![Exemption {
-                    object: SHELL_ID,
-                    scope: ExemptScope::Fingers,
-                }]
-            } else {
-                Vec::new()
-            };
+            let (held, exemptions) = random_held_and_exemptions(&mut rng);
             let o = CheckOptions {
                 held,
                 exemptions,
@@ -494,11 +493,6 @@ fn exact_voxel_contacts_are_those_of_a_brute_force_shape_test_on_every_voxel() {
     use parry3d_f64::shape::Cuboid;
     use std::collections::BTreeSet;
     let c = cm();
-    let m = c.model();
-    let cfg = IkConfig {
-        max_attempts: 4,
-        ..Default::default()
-    };
     let all = CheckOptions {
         skip_self: true,
         all_contacts: true,
@@ -512,19 +506,7 @@ fn exact_voxel_contacts_are_those_of_a_brute_force_shape_test_on_every_voxel() {
         let g = *v.grid();
         let cube = Cuboid::new(Vector3::repeat(g.resolution * 0.5));
         for _ in 0..8 {
-            let target = Isometry3::from_parts(
-                nalgebra::Translation3::new(
-                    rng.uniform(0.7, 1.04),
-                    rng.uniform(-0.32, 0.32),
-                    rng.uniform(0.93, 1.1),
-                ),
-                UnitQuaternion::from_euler_angles(
-                    std::f64::consts::PI + rng.uniform(-0.6, 0.6),
-                    rng.uniform(-0.6, 0.6),
-                    rng.uniform(-3.0, 3.0),
-                ),
-            );
-            let Ok(sol) = m.solve_ik(&IkTarget::pose(target), Some(&START_CONFIG), &cfg) else {
+            let Some(sol) = random_reach(&mut rng, (0.93, 1.1)) else {
                 continue;
             };
             let got: BTreeSet<[u32; 3]> = c
@@ -606,28 +588,12 @@ fn only_the_gripper_meeting_the_scene_counts_as_the_gripper_blocked() {
 fn the_exact_motion_check_answers_as_checking_every_sample() {
     let c = cm();
     let m = c.model();
-    let cfg = IkConfig {
-        max_attempts: 4,
-        ..Default::default()
-    };
     let mut rng = SplitMix64::new(21);
     let (mut free, mut hit, mut long) = (0, 0, 0);
     for k in 0..6u64 {
         let env = object_env(&mut rng, k % 2 == 0, 40 + k);
         for _ in 0..12 {
-            let target = Isometry3::from_parts(
-                nalgebra::Translation3::new(
-                    rng.uniform(0.7, 1.04),
-                    rng.uniform(-0.32, 0.32),
-                    rng.uniform(0.95, 1.2),
-                ),
-                UnitQuaternion::from_euler_angles(
-                    std::f64::consts::PI + rng.uniform(-0.6, 0.6),
-                    rng.uniform(-0.6, 0.6),
-                    rng.uniform(-3.0, 3.0),
-                ),
-            );
-            let Ok(sol) = m.solve_ik(&IkTarget::pose(target), Some(&START_CONFIG), &cfg) else {
+            let Some(sol) = random_reach(&mut rng, (0.95, 1.2)) else {
                 continue;
             };
             // Short random motions, and long ones back to the start pose.
@@ -641,21 +607,7 @@ fn the_exact_motion_check_answers_as_checking_every_sample() {
                     .map(|(q, (lo, hi))| (q + rng.uniform(-0.4, 0.4)).clamp(*lo, *hi))
                     .collect()
             };
-            let held = (rng.next_f64() < 0.3).then(|| HeldObject {
-                id: 99,
-                shape: Shape::Box {
-                    size: [0.03, 0.03, 0.06],
-                },
-                tool_from_object: Isometry3::translation(0.0, 0.0, 0.02),
-            });
-            let exemptions = if rng.next_f64() < 0.3 {
-                vec![Exemption {
-                    object: SHELL_ID,
-                    scope: ExemptScope::Fingers,
-                }]
-            } else {
-                Vec::new()
-            };
+            let (held, exemptions) = random_held_and_exemptions(&mut rng);
             let o = CheckOptions {
                 held,
                 exemptions,
