@@ -146,8 +146,8 @@ impl std::fmt::Debug for DerivedCache {
     }
 }
 
-/// The pick environments of a scene, built on first use: each one has its
-/// own distance field, which costs milliseconds to compute, and a worker
+/// The pick environments of a scene, built on first use: each one copies
+/// the blocked voxels and turns the object's shell into boxes, and a worker
 /// answers many requests against one scene. A clone of the scene starts
 /// empty, and so does a scene whose blocked voxels change.
 #[derive(Default)]
