@@ -1095,7 +1095,8 @@ impl CollisionModel {
             let (n, step) = self.steps(q0, q1, &self.cfg.motion, opts.held.as_ref());
             return self.walk(q0, q1, n, opts, |q, rep| {
                 self.poses_into(q, shift, &mut poses);
-                self.report_at(env, opts, step * 0.5, &poses, rep)
+                self.report_at(env, opts, step * 0.5, &poses, rep);
+                0
             });
         }
         let prep = self.prepare(env, opts);
@@ -1168,25 +1169,30 @@ impl CollisionModel {
         }
     }
 
+    /// Checks the samples `k / n` of the motion `q0 → q1` with `check`,
+    /// which reports the contacts at a sample and returns how many of the
+    /// following samples are certified free (skipped; 0 to check every
+    /// one). Stops at the first contact unless all are asked for.
     fn walk(
         &self,
         q0: &[f64],
         q1: &[f64],
         n: usize,
         opts: &CheckOptions,
-        mut check: impl FnMut(&[f64], &mut CollisionReport),
+        mut check: impl FnMut(&[f64], &mut CollisionReport) -> usize,
     ) -> MotionCheck {
         let mut q = q0.to_vec();
         let mut first: Option<(f64, Vec<f64>)> = None;
         let mut all = CollisionReport::default();
         let mut rep = CollisionReport::default();
-        for k in 0..=n {
+        let mut k = 0usize;
+        loop {
             let t = k as f64 / n as f64;
             for i in 0..q.len() {
                 q[i] = q0[i] + (q1[i] - q0[i]) * t;
             }
             rep.clear();
-            check(&q, &mut rep);
+            let skip = check(&q, &mut rep);
             if !rep.is_free() {
                 if first.is_none() {
                     first = Some((t, q.clone()));
@@ -1198,6 +1204,10 @@ impl CollisionModel {
                     break;
                 }
             }
+            if k >= n {
+                break;
+            }
+            k = (k + 1 + skip).min(n);
         }
         match first {
             None => MotionCheck::Free,
@@ -1267,60 +1277,29 @@ impl CollisionModel {
             .as_ref()
             .map_or(0.0, |h| self.tool_rate(q0, q1, held_extent(&self.model, h)));
         let pair_rates = self.pair_rates(q0, q1);
-        let mut q = q0.to_vec();
-        let mut first: Option<(f64, Vec<f64>)> = None;
-        let mut all = CollisionReport::default();
-        let mut rep = CollisionReport::default();
         // Samples on the dense grid k / n; a run of them is skipped only
         // when the distances certify it free, so the answer (first contact
         // and every contact) is the dense walk's.
-        let mut k = 0usize;
-        loop {
-            let t = k as f64 / n as f64;
-            for i in 0..q.len() {
-                q[i] = q0[i] + (q1[i] - q0[i]) * t;
+        self.walk(q0, q1, n, opts, |q, rep| {
+            self.poses_into(q, shift, &mut poses);
+            self.exact_at(env, &prep, &poses, opts, &mut aabbs, rep);
+            if !rep.is_free() {
+                return 0;
             }
-            self.poses_into(&q, shift, &mut poses);
-            rep.clear();
-            self.exact_at(env, &prep, &poses, opts, &mut aabbs, &mut rep);
-            let free = rep.is_free();
-            if !free {
-                if first.is_none() {
-                    first = Some((t, q.clone()));
-                }
-                for c in std::mem::take(&mut rep).contacts {
-                    all.push(c);
-                }
-                if !opts.all_contacts {
-                    break;
-                }
-            }
-            if k >= n {
-                break;
-            }
-            let skip = if free {
-                self.exact_time_to_contact(
-                    env,
-                    &prep,
-                    &poses,
-                    opts,
-                    (&rates, &pair_rates, held_rate),
-                )
-            } else {
-                0.0
-            };
+            let skip = self.exact_time_to_contact(
+                env,
+                &prep,
+                &poses,
+                opts,
+                (&rates, &pair_rates, held_rate),
+            );
             let certified = (skip * n as f64 * (1.0 - 1e-9)).floor();
-            let certified = if certified.is_finite() {
+            if certified.is_finite() {
                 certified.min(n as f64) as usize
             } else {
                 n
-            };
-            k = (k + 1 + certified).min(n);
-        }
-        match first {
-            None => MotionCheck::Free,
-            Some((t, q)) => MotionCheck::Collision { t, q, report: all },
-        }
+            }
+        })
     }
 
     /// A lower bound on the motion time (parameter of the motion whose
@@ -1494,7 +1473,8 @@ impl CollisionModel {
         let mut aabbs = Vec::new();
         self.walk(q0, q1, n, opts, |q, rep| {
             self.poses_into(q, 0.0, &mut poses);
-            self.exact_at(env, &prep, &poses, opts, &mut aabbs, rep)
+            self.exact_at(env, &prep, &poses, opts, &mut aabbs, rep);
+            0
         })
     }
 
