@@ -29,6 +29,10 @@ pub struct IkConfig {
     pub max_step: f64,
     /// Seed of the restart PRNG.
     pub rng_seed: u64,
+    /// Refuse at once a target whose wrist centre lies beyond the chain's
+    /// reach ([`crate::ReachBound`]); such a target has no solution, so
+    /// this only saves the descents.
+    pub reach_check: bool,
 }
 
 impl Default for IkConfig {
@@ -42,6 +46,7 @@ impl Default for IkConfig {
             nullspace_gain: 0.05,
             max_step: 0.25,
             rng_seed: 0x5EED_1C0D,
+            reach_check: true,
         }
     }
 }
@@ -100,6 +105,15 @@ pub enum IkError {
         /// Orientation error at that point.
         best_orientation_error: f64,
     },
+    /// The target puts the wrist centre beyond the chain's reach, so no
+    /// configuration meets it (no descent was run).
+    #[error("IK target out of reach: the wrist centre would be {excess:.3} m beyond the arm's {reach:.3} m shoulder-to-wrist reach")]
+    OutOfReach {
+        /// Distance beyond the reach, tolerances allowed for (m).
+        excess: f64,
+        /// The chain's shoulder-to-wrist reach (m).
+        reach: f64,
+    },
     /// The seed has the wrong length.
     #[error("IK seed has {got} values, the model has {expected} active joints")]
     BadSeed {
@@ -135,7 +149,8 @@ fn pose_error(cur: &Isometry3<f64>, target: &IkTarget) -> (Vector3<f64>, Vector3
 
 impl RobotModel {
     /// Solves IK for `target`, trying `seed` (if any), the home
-    /// configuration, then deterministic random seeds.
+    /// configuration, then deterministic random seeds; a target beyond the
+    /// chain's reach is refused first (see [`IkConfig::reach_check`]).
     pub fn solve_ik(
         &self,
         target: &IkTarget,
@@ -148,6 +163,22 @@ impl RobotModel {
                 return Err(IkError::BadSeed {
                     expected: n,
                     got: s.len(),
+                });
+            }
+        }
+        if let (true, Some(rb)) = (cfg.reach_check, &self.reach) {
+            let excess = rb.excess(
+                &self.base_pose,
+                &self.tool_offset,
+                &target.pose,
+                target.free_z_rotation,
+                cfg.position_tolerance,
+                cfg.orientation_tolerance,
+            );
+            if let Some(excess) = excess.filter(|&e| e > 0.0) {
+                return Err(IkError::OutOfReach {
+                    excess,
+                    reach: rb.reach,
                 });
             }
         }

@@ -7,7 +7,7 @@ use crate::model::{Motion, RobotModel, Source};
 use nalgebra::{Isometry3, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vector6};
 
 #[inline]
-fn motion_transform(motion: &crate::model::Motion, v: f64) -> Option<Isometry3<f64>> {
+pub(crate) fn motion_transform(motion: &crate::model::Motion, v: f64) -> Option<Isometry3<f64>> {
     match motion {
         Motion::Fixed => None,
         Motion::Revolute(axis) => Some(Isometry3::from_parts(

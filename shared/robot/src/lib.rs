@@ -13,7 +13,9 @@
 //!   active joints and fixed values for the rest; it does FK
 //!   ([`RobotModel::link_poses_into`], [`RobotModel::tool_pose`]), the
 //!   geometric Jacobian ([`RobotModel::jacobian`]) and IK
-//!   ([`RobotModel::solve_ik`]).
+//!   ([`RobotModel::solve_ik`]), which refuses at once a target whose
+//!   wrist centre lies beyond the chain's shoulder-to-wrist reach
+//!   ([`reach_bound`]).
 //! - [`RobotModel::default_sda10f`] is the project's robot (embedded URDF,
 //!   see [`sda10f`]).
 //! - [`collision::CollisionModel`] checks configurations and motions against
@@ -66,6 +68,7 @@ pub mod ik;
 pub mod inspect;
 pub mod kinematics;
 pub mod model;
+pub mod reach_bound;
 pub mod rng;
 pub mod sda10f;
 pub mod self_collision;
@@ -81,6 +84,7 @@ pub use geometry::{CollisionGeom, LinkShape};
 pub use ik::{IkConfig, IkError, IkSolution, IkTarget};
 pub use inspect::{inspect_file, InspectReport};
 pub use model::{ModelSpec, RobotModel};
+pub use reach_bound::ReachBound;
 pub use rng::SplitMix64;
 pub use urdf_load::{
     load_urdf_file, load_urdf_str, Joint, JointKind, Link, LoadOptions, Mimic, RobotTree,

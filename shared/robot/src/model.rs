@@ -136,6 +136,8 @@ pub struct RobotModel {
     pub(crate) home: Vec<f64>,
     /// Position of every joint when all active joints are 0 (fixed joints 0).
     pub(crate) joint_fixed: Vec<f64>,
+    /// The chain's shoulder-to-wrist reach (IK's quick refusal).
+    pub(crate) reach: Option<crate::reach_bound::ReachBound>,
 }
 
 impl RobotModel {
@@ -304,7 +306,7 @@ impl RobotModel {
                 .map(|i| 0.0f64.clamp(lower[i], upper[i]))
                 .collect(),
         };
-        Ok(RobotModel {
+        let mut model = RobotModel {
             tree,
             steps,
             chain_steps,
@@ -321,7 +323,10 @@ impl RobotModel {
             fingers,
             home,
             joint_fixed: fixed,
-        })
+            reach: None,
+        };
+        model.reach = model.reach_bound();
+        Ok(model)
     }
 
     /// Parses URDF text and builds a model from it.

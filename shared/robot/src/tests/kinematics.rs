@@ -5,7 +5,8 @@ use crate::{LoadOptions, ModelSpec, RobotModel};
 use nalgebra::{Isometry3, Vector6};
 use std::time::Instant;
 
-fn models() -> Vec<RobotModel> {
+/// The default SDA10F and, when the third-party folder is present, the Panda.
+pub(super) fn models() -> Vec<RobotModel> {
     let mut v = vec![RobotModel::default_sda10f()];
     if let Some(p) = super::panda_path() {
         let tree = crate::load_urdf_file(p, &LoadOptions::default()).unwrap();
@@ -119,11 +120,17 @@ fn ik_with_given_seed_converges_near_it_and_free_z_works() {
     let far = IkTarget::pose(Isometry3::translation(5.0, 0.0, 1.0));
     let quick = IkConfig {
         max_attempts: 3,
-        ..cfg
+        reach_check: false,
+        ..cfg.clone()
     };
     assert!(matches!(
         m.solve_ik(&far, None, &quick),
         Err(crate::IkError::NoSolution { attempts: 3, .. })
+    ));
+    // With the reach check (the default) it is refused without a descent.
+    assert!(matches!(
+        m.solve_ik(&far, None, &cfg),
+        Err(crate::IkError::OutOfReach { .. })
     ));
 }
 

@@ -4,6 +4,7 @@ mod collision;
 mod kinematics;
 mod panda;
 mod reach;
+mod reach_bound;
 mod urdf;
 
 use std::path::PathBuf;
