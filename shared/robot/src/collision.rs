@@ -26,6 +26,7 @@ use parry3d_f64::query::{distance, intersection_test};
 use parry3d_f64::shape::{Cuboid, Shape as ParryShape, SharedShape};
 use serde::Serialize;
 use std::collections::HashSet;
+use std::hash::{BuildHasherDefault, Hasher};
 
 /// Resolution of a motion check.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -151,6 +152,54 @@ pub struct Contact {
     pub obstacle: Obstacle,
 }
 
+/// A multiply-rotate hasher for the contact set: contacts are a few small
+/// integers, and the default SipHash cost a fifth of an all-contacts check.
+#[derive(Clone, Copy, Debug, Default)]
+struct ContactHasher(u64);
+
+impl ContactHasher {
+    #[inline]
+    fn add(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+impl Hasher for ContactHasher {
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        let mut chunks = bytes.chunks_exact(8);
+        for c in &mut chunks {
+            self.add(u64::from_le_bytes(c.try_into().unwrap_or_default()));
+        }
+        let mut last = [0u8; 8];
+        let rest = chunks.remainder();
+        if !rest.is_empty() {
+            last[..rest.len()].copy_from_slice(rest);
+            self.add(u64::from_le_bytes(last));
+        }
+    }
+    #[inline]
+    fn write_u8(&mut self, v: u8) {
+        self.add(v as u64);
+    }
+    #[inline]
+    fn write_u32(&mut self, v: u32) {
+        self.add(v as u64);
+    }
+    #[inline]
+    fn write_u64(&mut self, v: u64) {
+        self.add(v);
+    }
+    #[inline]
+    fn write_usize(&mut self, v: usize) {
+        self.add(v as u64);
+    }
+    #[inline]
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
 /// Result of a configuration check.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct CollisionReport {
@@ -160,7 +209,7 @@ pub struct CollisionReport {
     /// The contacts, for constant-time de-duplication (a report of every
     /// contact can list thousands of voxels).
     #[serde(skip)]
-    seen: HashSet<Contact>,
+    seen: HashSet<Contact, BuildHasherDefault<ContactHasher>>,
 }
 
 impl PartialEq for CollisionReport {
@@ -1861,4 +1910,47 @@ fn motion_bounds(
         }
     }
     (reach, tool_reach, link_reach)
+}
+
+#[cfg(test)]
+mod report_tests {
+    use super::*;
+
+    #[test]
+    fn a_report_keeps_each_contact_once_in_the_order_found() {
+        let mut rep = CollisionReport::default();
+        let mut expected = Vec::new();
+        let mut seen = std::collections::BTreeSet::new();
+        let mut x = 12345u64;
+        for _ in 0..20_000 {
+            // Many repeats among voxels, objects, boxes and links.
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let v = (x >> 33) as u32;
+            let body = if v % 7 == 0 {
+                Body::Held(v % 3)
+            } else {
+                Body::Link((v % 5) as usize)
+            };
+            let obstacle = match v % 4 {
+                0 => Obstacle::Voxel([v % 9, (v / 9) % 9, (v / 81) % 5]),
+                1 => Obstacle::Object(v % 11),
+                2 => Obstacle::WorkspaceBox((v % 3) as usize),
+                _ => Obstacle::Link((v % 13) as usize),
+            };
+            let c = Contact { body, obstacle };
+            let key = format!("{c:?}");
+            if seen.insert(key) {
+                expected.push(c);
+            }
+            rep.push(c);
+        }
+        assert!(expected.len() > 500);
+        assert_eq!(rep.contacts, expected);
+        rep.clear();
+        assert!(rep.is_free());
+        rep.push(expected[0]);
+        assert_eq!(rep.contacts, vec![expected[0]]);
+    }
 }
