@@ -287,18 +287,23 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
         BenchCommand::Parallel(a) => {
             let f = super::bench_motion::parallel_bench(&a)?;
             println!(
-                "{} plan requests through the worker pool over Zenoh",
-                f.requests
+                "{} plan requests through the worker pool over Zenoh, {} rounds (medians)",
+                f.requests, f.rounds
             );
             println!(
-                "  1 worker:  {:.2} s (median latency {:.2} ms)",
-                f.one_worker_s, f.latency_ms_median_1
+                "  1 worker:  {:.2} s (median latency {:.2} ms, {:.2} s of planning)",
+                f.one_worker_s, f.latency_ms_median_1, f.planning_s_1
             );
             println!(
-                "  2 workers: {:.2} s (median latency {:.2} ms)",
-                f.two_workers_s, f.latency_ms_median_2
+                "  2 workers: {:.2} s (median latency {:.2} ms, {:.2} s of planning)",
+                f.two_workers_s, f.latency_ms_median_2, f.planning_s_2
             );
-            println!("  speedup with 2 workers: {:.2}x", f.speedup_2_workers);
+            let each: Vec<String> = f.speedup_rounds.iter().map(|v| format!("{v:.2}")).collect();
+            println!(
+                "  speedup with 2 workers: {:.2}x (rounds: {})",
+                f.speedup_2_workers,
+                each.join(", ")
+            );
             if a.json {
                 println!("{}", serde_json::to_string(&f)?);
             }

@@ -37,6 +37,10 @@ pub struct ParallelBenchArgs {
     /// Scenes (each contributes one grasp check and one pick per object).
     #[arg(long, default_value_t = 3)]
     pub scenes: u64,
+    /// Rounds of (1 worker, 2 workers), the order alternating; the figures
+    /// are the rounds' medians (this machine's timings vary from run to run).
+    #[arg(long, default_value_t = 3)]
+    pub rounds: usize,
     /// Print one JSON object as the last line.
     #[arg(long)]
     pub json: bool,
@@ -89,126 +93,177 @@ pub fn motion_bench(a: &MotionBenchArgs) -> Result<MotionFigures> {
 pub struct ParallelFigures {
     /// Requests in the batch.
     pub requests: usize,
-    /// Batch wall time with one worker process (s).
+    /// Rounds measured.
+    pub rounds: usize,
+    /// Batch wall time with one worker process (s), median of the rounds.
     pub one_worker_s: f64,
-    /// Batch wall time with two worker processes (s).
+    /// Batch wall time with two worker processes (s), median of the rounds.
     pub two_workers_s: f64,
-    /// Throughput ratio (one-worker time ÷ two-worker time).
+    /// Throughput ratio (one-worker time ÷ two-worker time), median of the
+    /// rounds' ratios.
     pub speedup_2_workers: f64,
+    /// Each round's throughput ratio.
+    pub speedup_rounds: Vec<f64>,
     /// Median request latency with one worker (ms).
     pub latency_ms_median_1: f64,
     /// Median request latency with two workers (ms).
     pub latency_ms_median_2: f64,
+    /// The workers' summed planning time per batch with one worker (s),
+    /// median of the rounds: the batch's work.
+    pub planning_s_1: f64,
+    /// The same with two workers: above `planning_s_1` when two requests
+    /// planned at once slow each other down (shared cores and caches).
+    pub planning_s_2: f64,
 }
 
 /// Runs `bench parallel`: the same batch through the pool with 1 and 2
-/// worker processes (`rummage serve motion-planner`) over Zenoh.
+/// worker processes (`rummage serve motion-planner`) over Zenoh, `rounds`
+/// times, the order of the two alternating from round to round; the
+/// figures are the rounds' medians.
 pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
     let problems = sensed_problems(a.objects, a.scenes)?;
     let exe = std::env::current_exe().context("locating the rummage binary")?;
+    let rounds = a.rounds.max(1);
     crate::serve::runtime()?.block_on(async move {
-        let mut times = Vec::new();
-        let mut lat = Vec::new();
+        let (mut one, mut two, mut speedups) = (vec![], vec![], vec![]);
+        let (mut lat1, mut lat2) = (vec![], vec![]);
+        let (mut busy1, mut busy2) = (vec![], vec![]);
         let mut requests = 0;
-        for workers in [1usize, 2] {
-            let router = Router::start_local().await?;
-            let cfg = BusConfig::client_of(router.endpoint(), &format!("bench{workers}"));
-            let bus = Bus::open(&cfg).await?;
-            let keys = bus.keys().clone();
-            let mut children = Vec::new();
-            for w in 0..workers {
-                children.push(
-                    tokio::process::Command::new(&exe)
-                        .args([
-                            "serve",
-                            "motion-planner",
-                            "--connect",
-                            router.endpoint(),
-                            "--cell",
-                            &cfg.cell,
-                            "--worker-id",
-                            &format!("b{w}"),
-                        ])
-                        .env("RUST_LOG", "warn")
-                        .kill_on_drop(true)
-                        .spawn()
-                        .context("starting a worker process")?,
-                );
-            }
-            let pool = WorkerPool::new(&bus, Duration::from_secs(60)).await?;
-            let mut batch_s = 0.0;
-            for (pi, p) in problems.iter().enumerate() {
-                // Serve the library and publish this problem's inputs.
-                let lib = p.library.clone();
-                let q = bus.queryable(&keys.models()).await?;
-                let serve = tokio::spawn(async move {
-                    while let Some(i) = q.recv().await {
-                        let _ = i.reply(&lib).await;
-                    }
-                });
-                anyhow::ensure!(
-                    pool.wait_for(workers, Duration::from_secs(30)).await >= workers,
-                    "workers did not come up"
-                );
-                bus.put(&keys.objects(), &p.objects).await?;
-                bus.put(&keys.map_voxels(), &p.map).await?;
-                tokio::time::sleep(Duration::from_millis(300)).await;
-                let reqs: Vec<PlanRequest> = p
-                    .objects
-                    .objects
-                    .iter()
-                    .flat_map(|o| {
-                        [
-                            PlanGoal::GraspCheck { object: o.id },
-                            PlanGoal::Pick { object: o.id },
-                        ]
-                    })
-                    .enumerate()
-                    .map(|(i, goal)| PlanRequest {
-                        request_id: (pi * 1000 + i) as u64,
-                        map_version: p.map.version,
-                        objects_version: p.objects.version,
-                        start: p.start.clone(),
-                        held: None,
-                        goal,
-                        resolution: PlanResolution::default(),
-                        seed: i as u64,
-                        budget_ms: 2000,
-                        strict_unseen: false,
-                    })
-                    .collect();
-                requests += if workers == 1 { reqs.len() } else { 0 };
-                let t = Instant::now();
-                let replies: Vec<Result<PlanReply, _>> = pool.request_all(reqs).await;
-                batch_s += t.elapsed().as_secs_f64();
-                for r in replies {
-                    lat.push((workers, r.map(|r| r.planning_ms).unwrap_or(f64::NAN)));
+        for round in 0..rounds {
+            let order = if round % 2 == 0 { [1, 2] } else { [2, 1] };
+            let mut t = [0.0; 2];
+            for workers in order {
+                let (s, n, lat) = run_batch(&exe, &problems, workers).await?;
+                requests = n;
+                t[workers - 1] = s;
+                let busy = lat.iter().sum::<f64>() / 1e3;
+                if workers == 1 {
+                    lat1.extend(lat);
+                    busy1.push(busy);
+                } else {
+                    lat2.extend(lat);
+                    busy2.push(busy);
                 }
-                serve.abort();
             }
-            times.push(batch_s);
-            for mut c in children {
-                let _ = c.kill().await;
-            }
-            bus.close().await.ok();
-            router.close().await.ok();
+            tracing::info!(
+                round,
+                one_worker_s = t[0],
+                two_workers_s = t[1],
+                speedup = t[0] / t[1].max(1e-9),
+                "bench parallel round"
+            );
+            one.push(t[0]);
+            two.push(t[1]);
+            speedups.push(t[0] / t[1].max(1e-9));
         }
-        let l = |w: usize| {
-            median_p95(
-                lat.iter()
-                    .filter(|x| x.0 == w && x.1.is_finite())
-                    .map(|x| x.1)
-                    .collect(),
-            )
-            .0
-        };
+        let med = |v: &[f64]| median_p95(v.to_vec()).0;
         Ok(ParallelFigures {
             requests,
-            one_worker_s: times[0],
-            two_workers_s: times[1],
-            speedup_2_workers: times[0] / times[1].max(1e-9),
-            latency_ms_median_1: l(1),
-            latency_ms_median_2: l(2),
+            rounds,
+            one_worker_s: med(&one),
+            two_workers_s: med(&two),
+            speedup_2_workers: med(&speedups),
+            speedup_rounds: speedups,
+            latency_ms_median_1: med(&lat1),
+            latency_ms_median_2: med(&lat2),
+            planning_s_1: med(&busy1),
+            planning_s_2: med(&busy2),
         })
     })
+}
+
+/// One batch of every problem's requests (a grasp check and a pick per
+/// object) through a fresh router and `workers` worker processes: the
+/// summed batch wall time (s), the request count and the workers'
+/// planning times (ms).
+async fn run_batch(
+    exe: &std::path::Path,
+    problems: &[MotionProblem],
+    workers: usize,
+) -> Result<(f64, usize, Vec<f64>)> {
+    let router = Router::start_local().await?;
+    let cfg = BusConfig::client_of(router.endpoint(), &format!("bench{workers}"));
+    let bus = Bus::open(&cfg).await?;
+    let keys = bus.keys().clone();
+    let mut children = Vec::new();
+    for w in 0..workers {
+        children.push(
+            tokio::process::Command::new(exe)
+                .args([
+                    "serve",
+                    "motion-planner",
+                    "--connect",
+                    router.endpoint(),
+                    "--cell",
+                    &cfg.cell,
+                    "--worker-id",
+                    &format!("b{w}"),
+                ])
+                .env("RUST_LOG", "warn")
+                .kill_on_drop(true)
+                .spawn()
+                .context("starting a worker process")?,
+        );
+    }
+    let pool = WorkerPool::new(&bus, Duration::from_secs(60)).await?;
+    let (mut batch_s, mut requests, mut lat) = (0.0, 0, Vec::new());
+    for (pi, p) in problems.iter().enumerate() {
+        // Serve the library and publish this problem's inputs.
+        let lib = p.library.clone();
+        let q = bus.queryable(&keys.models()).await?;
+        let serve = tokio::spawn(async move {
+            while let Some(i) = q.recv().await {
+                let _ = i.reply(&lib).await;
+            }
+        });
+        anyhow::ensure!(
+            pool.wait_for(workers, Duration::from_secs(30)).await >= workers,
+            "workers did not come up"
+        );
+        bus.put(&keys.objects(), &p.objects).await?;
+        bus.put(&keys.map_voxels(), &p.map).await?;
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let reqs: Vec<PlanRequest> = p
+            .objects
+            .objects
+            .iter()
+            .flat_map(|o| {
+                [
+                    PlanGoal::GraspCheck { object: o.id },
+                    PlanGoal::Pick { object: o.id },
+                ]
+            })
+            .enumerate()
+            .map(|(i, goal)| PlanRequest {
+                request_id: (pi * 1000 + i) as u64,
+                map_version: p.map.version,
+                objects_version: p.objects.version,
+                start: p.start.clone(),
+                held: None,
+                goal,
+                resolution: PlanResolution::default(),
+                seed: i as u64,
+                budget_ms: 2000,
+                strict_unseen: false,
+            })
+            .collect();
+        requests += reqs.len();
+        let t = Instant::now();
+        let replies: Vec<Result<PlanReply, _>> = pool.request_all(reqs).await;
+        batch_s += t.elapsed().as_secs_f64();
+        lat.extend(
+            replies
+                .into_iter()
+                .filter_map(|r| r.ok())
+                .map(|r| r.planning_ms)
+                .filter(|v| v.is_finite()),
+        );
+        serve.abort();
+    }
+    for mut c in children {
+        let _ = c.kill().await;
+    }
+    bus.close().await.ok();
+    router.close().await.ok();
+    Ok((batch_s, requests, lat))
 }

@@ -213,6 +213,7 @@ pub fn all_bench(a: &AllBenchArgs) -> Result<AllFigures> {
     let parallel = super::bench_motion::parallel_bench(&ParallelBenchArgs {
         objects: 14,
         scenes: 2,
+        rounds: 1,
         json: false,
     })?;
     let transport = transport_bench(&TransportBenchArgs {

@@ -6,6 +6,12 @@
 //! objects and voxel maps (by version) from their publications, so requests
 //! name versions instead of carrying the map; a request naming a version it
 //! does not have (after a short wait for it to arrive) gets `StaleMap`.
+//!
+//! The planning scene of a (map, objects) pair is built once and shared by
+//! the requests naming it. With `prebuild_scene`, a worker builds it, with
+//! every object's pick environment, as soon as a map arrives (for the latest
+//! objects), so the requests that follow find it ready; a request that comes
+//! during the build waits for it instead of building a second one.
 
 use super::{fetch_library, Shutdown};
 use anyhow::Result;
@@ -30,6 +36,9 @@ pub struct MotionService {
     pub library_file: Option<PathBuf>,
     /// How long a request waits for the map or objects version it names (ms).
     pub version_wait_ms: u64,
+    /// Build the planning scene (and the pick environments) of each new map
+    /// with the latest objects when the map arrives, before requests name it.
+    pub prebuild_scene: bool,
     /// Planner settings.
     pub planner: PlannerConfig,
 }
@@ -40,6 +49,7 @@ impl Default for MotionService {
             worker_id: String::new(),
             library_file: None,
             version_wait_ms: 2000,
+            prebuild_scene: true,
             planner: crate::inprocess::default_motion_config(),
         }
     }
@@ -48,11 +58,18 @@ impl Default for MotionService {
 /// Versions kept of each input.
 const HISTORY: usize = 8;
 
+/// A planning scene, built once by whichever thread asks first.
+type SceneCell = std::sync::OnceLock<Result<Arc<PlanningScene>, PlanFailure>>;
+
+/// Scenes kept (the newest pair and the one before it, which requests in
+/// flight may still name).
+const SCENES: usize = 2;
+
 #[derive(Default)]
 struct Inputs {
-    objects: BTreeMap<u64, PerceivedObjects>,
-    maps: BTreeMap<u64, VoxelMap>,
-    scene: Option<((u64, u64), Arc<PlanningScene>)>,
+    objects: BTreeMap<u64, Arc<PerceivedObjects>>,
+    maps: BTreeMap<u64, Arc<VoxelMap>>,
+    scenes: Vec<((u64, u64), Arc<SceneCell>)>,
 }
 
 fn trim<T>(m: &mut BTreeMap<u64, T>) {
@@ -91,16 +108,39 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
     tokio::spawn(async move {
         while let Some((o, _)) = objs.recv().await {
             let mut g = i1.lock().unwrap_or_else(|e| e.into_inner());
-            g.objects.insert(o.version, o);
+            g.objects.insert(o.version, Arc::new(o));
             trim(&mut g.objects);
         }
     });
     let i2 = inputs.clone();
+    let (lib2, planner_cfg) = (library.clone(), cfg.planner.clone());
+    let prebuild = cfg.prebuild_scene;
     tokio::spawn(async move {
         while let Some((m, _)) = maps.recv().await {
-            let mut g = i2.lock().unwrap_or_else(|e| e.into_inner());
-            g.maps.insert(m.version, m);
-            trim(&mut g.maps);
+            let key = {
+                let mut g = i2.lock().unwrap_or_else(|e| e.into_inner());
+                let key = (m.version, g.objects.keys().next_back().copied());
+                g.maps.insert(m.version, Arc::new(m));
+                trim(&mut g.maps);
+                key
+            };
+            if let (true, (mv, Some(ov))) = (prebuild, key) {
+                let (i3, lib3, cfg3) = (i2.clone(), lib2.clone(), planner_cfg.clone());
+                tokio::task::spawn_blocking(move || {
+                    let t = Instant::now();
+                    if let Ok(scene) = scene_for(&i3, &lib3, &cfg3, mv, ov) {
+                        for o in scene.objects() {
+                            scene.pick_environment(o.id);
+                        }
+                        tracing::debug!(
+                            map = mv,
+                            objects = ov,
+                            ms = t.elapsed().as_secs_f64() * 1e3,
+                            "planning scene prebuilt"
+                        );
+                    }
+                });
+            }
         }
     });
     // Late joiners fetch the current inputs once.
@@ -112,7 +152,7 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .maps
-            .insert(m.version, m);
+            .insert(m.version, Arc::new(m));
     }
     if let Ok(o) = bus
         .query_empty::<PerceivedObjects>(&keys.objects(), Duration::from_secs(2))
@@ -122,7 +162,7 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .objects
-            .insert(o.version, o);
+            .insert(o.version, Arc::new(o));
     }
 
     let q = bus.queryable(&keys.motion_worker(&id)?).await?;
@@ -150,13 +190,15 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
         let t0 = Instant::now();
         let deadline = t0 + Duration::from_millis(cfg.version_wait_ms);
         let scene = loop {
-            let found = scene_for(
-                &inputs,
-                &library,
-                &cfg.planner,
-                req.map_version,
-                req.objects_version,
-            );
+            let found = tokio::task::block_in_place(|| {
+                scene_for(
+                    &inputs,
+                    &library,
+                    &cfg.planner,
+                    req.map_version,
+                    req.objects_version,
+                )
+            });
             match found {
                 Ok(s) => break Ok(s),
                 Err(f) if Instant::now() >= deadline => break Err(f),
@@ -183,6 +225,9 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
     Ok(())
 }
 
+/// The planning scene of the map and objects versions named, built on
+/// first use (a second caller waits for the first's build); `StaleMap`
+/// when either version is missing.
 fn scene_for(
     inputs: &Mutex<Inputs>,
     library: &rummage_msgs::objects::ModelLibrary,
@@ -190,26 +235,89 @@ fn scene_for(
     map_version: u64,
     objects_version: u64,
 ) -> Result<Arc<PlanningScene>, PlanFailure> {
-    let mut g = inputs.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some((k, s)) = &g.scene {
-        if *k == (map_version, objects_version) {
-            return Ok(s.clone());
-        }
-    }
-    let latest = g.maps.keys().next_back().copied().unwrap_or(0);
-    let (Some(map), Some(objs)) = (g.maps.get(&map_version), g.objects.get(&objects_version))
-    else {
-        return Err(PlanFailure::StaleMap {
-            requested: map_version,
-            latest,
-        });
+    let key = (map_version, objects_version);
+    let (cell, inputs) = {
+        let mut g = inputs.lock().unwrap_or_else(|e| e.into_inner());
+        let latest = g.maps.keys().next_back().copied().unwrap_or(0);
+        let (Some(map), Some(objs)) = (g.maps.get(&map_version), g.objects.get(&objects_version))
+        else {
+            return Err(PlanFailure::StaleMap {
+                requested: map_version,
+                latest,
+            });
+        };
+        let pair = (map.clone(), objs.clone());
+        let cell = match g.scenes.iter().find(|(k, _)| *k == key) {
+            Some((_, c)) => c.clone(),
+            None => {
+                let c = Arc::new(SceneCell::new());
+                g.scenes.push((key, c.clone()));
+                if g.scenes.len() > SCENES {
+                    g.scenes.remove(0);
+                }
+                c
+            }
+        };
+        (cell, pair)
     };
-    let scene = PlanningScene::build(library, objs, Some(map), cfg).map_err(|e| {
-        PlanFailure::BadRequest {
-            reason: format!("cannot build the planning scene: {e}"),
-        }
-    })?;
-    let scene = Arc::new(scene);
-    g.scene = Some(((map_version, objects_version), scene.clone()));
-    Ok(scene)
+    cell.get_or_init(|| {
+        PlanningScene::build(library, &inputs.1, Some(&inputs.0), cfg)
+            .map(Arc::new)
+            .map_err(|e| PlanFailure::BadRequest {
+                reason: format!("cannot build the planning scene: {e}"),
+            })
+    })
+    .clone()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Stores `p`'s inputs under map version `mv` and objects version `ov`.
+    fn store(
+        inputs: &Mutex<Inputs>,
+        p: &rummage_motion_planner::bench::MotionProblem,
+        mv: u64,
+        ov: u64,
+    ) {
+        let mut g = inputs.lock().unwrap();
+        let mut map = p.map.clone();
+        map.version = mv;
+        let mut objs = p.objects.clone();
+        objs.version = ov;
+        g.maps.insert(mv, Arc::new(map));
+        g.objects.insert(ov, Arc::new(objs));
+    }
+
+    #[test]
+    fn a_scene_is_built_once_per_version_pair_and_shared_by_concurrent_callers() {
+        let p = &crate::cli::bench_motion::sensed_problems(5, 1).unwrap()[0];
+        let cfg = crate::inprocess::default_motion_config();
+        let inputs = Mutex::new(Inputs::default());
+        let get = |mv, ov| scene_for(&inputs, &p.library, &cfg, mv, ov);
+        assert!(matches!(
+            get(1, 1),
+            Err(PlanFailure::StaleMap { requested: 1, .. })
+        ));
+        store(&inputs, p, 1, 1);
+        // Two callers at once: one builds, the other waits and shares it.
+        let (a, b) = std::thread::scope(|s| {
+            let h1 = s.spawn(|| get(1, 1).unwrap());
+            let h2 = s.spawn(|| get(1, 1).unwrap());
+            (h1.join().unwrap(), h2.join().unwrap())
+        });
+        assert!(Arc::ptr_eq(&a, &b));
+        assert_eq!(a.objects().len(), p.objects.objects.len());
+        // The pair before the newest stays; older ones are built anew.
+        store(&inputs, p, 2, 2);
+        let second = get(2, 2).unwrap();
+        assert!(Arc::ptr_eq(&get(1, 1).unwrap(), &a));
+        store(&inputs, p, 3, 3);
+        get(3, 3).unwrap();
+        assert!(Arc::ptr_eq(&get(2, 2).unwrap(), &second));
+        let rebuilt = get(1, 1).unwrap();
+        assert!(!Arc::ptr_eq(&rebuilt, &a));
+        assert_eq!(inputs.lock().unwrap().scenes.len(), SCENES);
+    }
 }
