@@ -887,6 +887,7 @@ impl<'a> Ctx<'a> {
     ) -> Vec<Blocker> {
         let o = CheckOptions {
             all_contacts: true,
+            one_voxel_per_group: true,
             ..o.clone()
         };
         let mut out = Vec::new();
@@ -1323,13 +1324,16 @@ impl<'a> Ctx<'a> {
                 rep.feasible += 1;
                 continue;
             }
+            // Only which objects block counts: one voxel per group.
             let all = self.pick_opts(CheckOptions {
                 all_contacts: true,
+                one_voxel_per_group: true,
                 ..Default::default()
             });
             let grasp_all = self.pick_opts(CheckOptions {
                 exemptions: Self::fingers(obj.id),
                 all_contacts: true,
+                one_voxel_per_group: true,
                 ..Default::default()
             });
             self.stats.exact_checks += 2;

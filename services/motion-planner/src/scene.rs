@@ -198,6 +198,10 @@ impl PickEnvironment {
 /// Bit that marks the environment id of an own-shadow shell.
 pub const SHELL_BIT: u32 = 0x8000_0000;
 
+/// The voxel group of blocked voxels attributed to no object (unseen
+/// space): [`Blocker::Environment`].
+pub const ENVIRONMENT_GROUP: u32 = u32::MAX;
+
 /// Environment object id of `object`'s own-shadow shell (module docs).
 pub fn shell_id(object: ObjectId) -> u32 {
     object.0 | SHELL_BIT
@@ -372,7 +376,15 @@ impl PlanningScene {
         let mut vox_env = Environment::new();
         vox_env.voxels = Some(match &self.env.voxels {
             Some(v) => VoxelObstacles::subset_of(v, blocked.clone()),
-            None => VoxelObstacles::new(g, blocked.clone()),
+            None => {
+                let v = VoxelObstacles::new(g, blocked.clone());
+                let groups = self.voxel_groups();
+                if groups.len() == blocked.len() {
+                    v.with_groups(Arc::new(groups))
+                } else {
+                    v
+                }
+            }
         });
         self.env.voxels = vox_env.voxels.clone();
         self.env_voxels = Some(vox_env);
@@ -704,6 +716,20 @@ impl PlanningScene {
         }
     }
 
+    /// Every voxel's group for the collision checks: the id of the object it
+    /// is attributed to, or [`ENVIRONMENT_GROUP`] (see
+    /// [`PlanningScene::attribute`]); voxels of one group are attributed
+    /// alike, so one contact per group names every blocker.
+    fn voxel_groups(&self) -> Vec<u32> {
+        (0..self.owner.len())
+            .map(|i| {
+                self.owner[i]
+                    .or(self.shadow[i])
+                    .map_or(ENVIRONMENT_GROUP, |o| o.0)
+            })
+            .collect()
+    }
+
     /// What the blocked voxel `ijk` is attributed to (see
     /// [`PlanningScene::attribute`]).
     fn voxel_blocker(&self, ijk: [u32; 3]) -> Blocker {
@@ -929,6 +955,33 @@ mod tests {
         };
         let scene = PlanningScene::build(&library, &objects, Some(&map), &cfg).unwrap();
         (scene, grid)
+    }
+
+    #[test]
+    fn voxel_groups_are_what_each_voxel_is_attributed_to() {
+        let (s, g) = scene();
+        let v = s.environment().voxels.as_ref().unwrap();
+        let groups = v.groups().expect("the scene gives its voxels groups");
+        let mut seen = std::collections::BTreeSet::new();
+        for i in (0..g.len()).filter(|&i| v.blocked()[i]) {
+            let c = Contact {
+                body: rummage_robot::collision::Body::Link(0),
+                obstacle: Obstacle::Voxel(g.ijk(i)),
+            };
+            let want = match s.attribute(&c) {
+                Blocker::Object(id) => id.0,
+                Blocker::Environment => ENVIRONMENT_GROUP,
+                other => panic!("a voxel attributed to {other:?}"),
+            };
+            assert_eq!(groups[i], want);
+            seen.insert(want);
+        }
+        // The box's shadow (this map has no unseen space).
+        assert_eq!(seen.into_iter().collect::<Vec<_>>(), vec![X.0]);
+        // Pick environments keep them.
+        if let Some(pe) = s.pick_environment(X) {
+            assert!(pe.voxels.voxels.as_ref().unwrap().groups().is_some());
+        }
     }
 
     fn blocked_at(s: &PlanningScene, p: [f64; 3]) -> bool {

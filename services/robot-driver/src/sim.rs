@@ -290,6 +290,7 @@ impl SimBackend {
                 .unwrap_or_default(),
             all_contacts: false,
             skip_self: false,
+            one_voxel_per_group: false,
         };
         let r = self
             .collision

@@ -115,6 +115,12 @@ pub struct CheckOptions {
     pub all_contacts: bool,
     /// Skip self-collision checks.
     pub skip_self: bool,
+    /// With `all_contacts`, the exact checks report at most one voxel per
+    /// body and voxel group ([`crate::environment::VoxelObstacles::with_groups`]),
+    /// the first found, and test no further voxel of a group already met:
+    /// for callers that only ask which groups each body meets. No effect
+    /// on voxels without groups.
+    pub one_voxel_per_group: bool,
 }
 
 /// The colliding body of the robot.
@@ -1705,6 +1711,22 @@ impl CollisionModel {
             }
             let cube = Cuboid::new(nalgebra::Vector3::repeat(g.resolution * 0.5));
             let half_diag = g.resolution * 0.5 * 3f64.sqrt();
+            // Groups this body already meets (one voxel per group asked).
+            let groups = v
+                .groups()
+                .filter(|_| opts.all_contacts && opts.one_voxel_per_group);
+            let mut met: Vec<u32> = match groups {
+                Some(gr) => rep
+                    .contacts
+                    .iter()
+                    .filter(|c| c.body == body)
+                    .filter_map(|c| match c.obstacle {
+                        Obstacle::Voxel(ijk) => Some(gr[g.linear(ijk)]),
+                        _ => None,
+                    })
+                    .collect(),
+                None => Vec::new(),
+            };
             // For a convex shape the distance from a voxel's centre settles
             // most voxels: farther than the cube's half diagonal, apart;
             // inside the shape, meeting it.
@@ -1713,7 +1735,8 @@ impl CollisionModel {
                 for j in lo[1]..hi[1] {
                     for i in lo[0]..hi[0] {
                         let ijk = [i, j, k];
-                        if !v.blocked()[g.linear(ijk)] {
+                        let idx = g.linear(ijk);
+                        if !v.blocked()[idx] || groups.is_some_and(|gr| met.contains(&gr[idx])) {
                             continue;
                         }
                         let c = g.center(ijk);
@@ -1733,6 +1756,9 @@ impl CollisionModel {
                                 .unwrap_or(true)
                         };
                         if meets {
+                            if let Some(gr) = groups {
+                                met.push(gr[idx]);
+                            }
                             rep.push(Contact {
                                 body,
                                 obstacle: Obstacle::Voxel(ijk),

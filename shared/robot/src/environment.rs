@@ -71,6 +71,9 @@ pub struct VoxelObstacles {
     counts: Arc<VoxelCounts>,
     /// Distance field: exact, or of a superset; used only as a lower bound.
     field: Arc<DistanceField>,
+    /// A group per voxel (what the voxel is attributed to), if given: see
+    /// [`crate::CheckOptions::one_voxel_per_group`].
+    groups: Option<Arc<Vec<u32>>>,
 }
 
 impl VoxelObstacles {
@@ -84,11 +87,25 @@ impl VoxelObstacles {
             blocked,
             counts,
             field,
+            groups: None,
         }
     }
 
+    /// These obstacles with a group for every voxel (indexed like the
+    /// grid). Panics when `groups.len()` is not the grid's voxel count.
+    pub fn with_groups(mut self, groups: Arc<Vec<u32>>) -> Self {
+        assert_eq!(groups.len(), self.blocked.len(), "one group per voxel");
+        self.groups = Some(groups);
+        self
+    }
+
+    /// The voxel groups, if given ([`VoxelObstacles::with_groups`]).
+    pub fn groups(&self) -> Option<&[u32]> {
+        self.groups.as_deref().map(|g| &g[..])
+    }
+
     /// Obstacles `blocked` (on `superset`'s grid) that share `superset`'s
-    /// distance field and counts when every voxel blocked here is blocked
+    /// distance field and counts (and its voxel groups) when every voxel blocked here is blocked
     /// there: distances to fewer blocked voxels are only larger, so the
     /// field stays a lower bound and the counts an upper bound, and every
     /// answer (which the blocked flags decide) is the same as with fields
@@ -99,14 +116,18 @@ impl VoxelObstacles {
                 .iter()
                 .zip(&superset.blocked)
                 .all(|(&b, &s)| s || !b);
+        let groups = superset.groups.clone().filter(|g| g.len() == blocked.len());
         if !within {
-            return VoxelObstacles::new(superset.grid, blocked);
+            let mut own = VoxelObstacles::new(superset.grid, blocked);
+            own.groups = groups;
+            return own;
         }
         VoxelObstacles {
             grid: superset.grid,
             blocked,
             counts: superset.counts.clone(),
             field: superset.field.clone(),
+            groups,
         }
     }
 

@@ -542,6 +542,68 @@ fn exact_voxel_contacts_are_those_of_a_brute_force_shape_test_on_every_voxel() {
 }
 
 #[test]
+fn one_voxel_per_group_names_the_same_groups_per_body_as_every_contact() {
+    use std::collections::{BTreeMap, BTreeSet};
+    let c = cm();
+    let mut rng = SplitMix64::new(23);
+    let (mut deduped, mut cases) = (0, 0);
+    for k in 0..6u64 {
+        let mut env = voxel_env(200 + k);
+        let v = env.voxels.take().unwrap();
+        // Groups in slabs along x, so that a link meets several.
+        let g = *v.grid();
+        let groups: Vec<u32> = (0..g.len()).map(|i| (g.ijk(i)[0] / 7) % 4).collect();
+        env.voxels = Some(v.with_groups(std::sync::Arc::new(groups.clone())));
+        for _ in 0..10 {
+            let Some(sol) = random_reach(&mut rng, (0.93, 1.1)) else {
+                continue;
+            };
+            let (held, exemptions) = random_held_and_exemptions(&mut rng);
+            let every = CheckOptions {
+                held,
+                exemptions,
+                all_contacts: true,
+                ..Default::default()
+            };
+            let one = CheckOptions {
+                one_voxel_per_group: true,
+                ..every.clone()
+            };
+            let pairs = |o: &CheckOptions| {
+                let mut per: BTreeMap<String, usize> = BTreeMap::new();
+                let mut rest = BTreeSet::new();
+                for ct in c.exact_check_config(&env, &sol.q, o).contacts {
+                    match ct.obstacle {
+                        Obstacle::Voxel(ijk) => {
+                            let key = format!("{:?} {}", ct.body, groups[g.linear(ijk)]);
+                            *per.entry(key).or_default() += 1;
+                        }
+                        other => {
+                            rest.insert(format!("{:?} {other:?}", ct.body));
+                        }
+                    }
+                }
+                (per, rest)
+            };
+            let (all_groups, all_rest) = pairs(&every);
+            let (one_groups, one_rest) = pairs(&one);
+            assert_eq!(
+                all_groups.keys().collect::<Vec<_>>(),
+                one_groups.keys().collect::<Vec<_>>()
+            );
+            assert!(one_groups.values().all(|&n| n == 1), "{one_groups:?}");
+            assert_eq!(all_rest, one_rest);
+            cases += !all_groups.is_empty() as usize;
+            deduped += all_groups.values().any(|&n| n > 1) as usize;
+        }
+    }
+    assert!(
+        cases > 5 && deduped > 3,
+        "{cases} cases, {deduped} with repeats"
+    );
+}
+
+#[test]
 fn only_the_gripper_meeting_the_scene_counts_as_the_gripper_blocked() {
     let c = cm();
     let m = c.model();
@@ -613,6 +675,7 @@ fn the_exact_motion_check_answers_as_checking_every_sample() {
                 exemptions,
                 all_contacts: rng.next_f64() < 0.3,
                 skip_self: rng.next_f64() < 0.2,
+                ..Default::default()
             };
             let got = c.exact_check_motion(&env, &sol.q, &q1, &o);
             let want = c.exact_check_motion_every_sample(&env, &sol.q, &q1, &o);
