@@ -158,6 +158,55 @@ pub struct Contact {
     pub obstacle: Obstacle,
 }
 
+/// Whether anything in `env` could meet a body inside the box `[lo, hi]`:
+/// a workspace box's bounding box, an object run's bounding sphere (not
+/// the held object's) or a blocked voxel cube overlaps it. `false` means
+/// no sphere within the box meets the environment.
+fn may_meet_environment(
+    env: &Environment,
+    prep: &Prepared,
+    body: Body,
+    lo: &Point3<f64>,
+    hi: &Point3<f64>,
+) -> bool {
+    let overlaps = |c: &Point3<f64>, h: &nalgebra::Vector3<f64>| {
+        (0..3).all(|a| c[a] - h[a] <= hi[a] && c[a] + h[a] >= lo[a])
+    };
+    for b in &env.boxes {
+        let r = b.pose.rotation.to_rotation_matrix();
+        let h = r.matrix().abs() * b.half_extents;
+        if overlaps(&Point3::from(b.pose.translation.vector), &h) {
+            return true;
+        }
+    }
+    for (range, gc, gr) in &prep.groups {
+        let id = env.objects[range.start].id;
+        if *gr < 0.0 || matches!(body, Body::Held(h) if h == id) {
+            continue;
+        }
+        let d2: f64 = (0..3)
+            .map(|a| (lo[a] - gc[a]).max(gc[a] - hi[a]).max(0.0).powi(2))
+            .sum();
+        if d2 <= gr * gr {
+            return true;
+        }
+    }
+    if let Some(v) = &env.voxels {
+        // Half a voxel more on each side: cubes that only touch count too.
+        let e = v.grid().resolution * 0.5;
+        let range = v.grid().index_range(
+            [lo.x - e, lo.y - e, lo.z - e],
+            [hi.x + e, hi.y + e, hi.z + e],
+        );
+        if let Some((a, b)) = range {
+            if v.count_in(a, b) > 0 {
+                return true;
+            }
+        }
+    }
+    false
+}
+
 /// A multiply-rotate hasher for the contact set: contacts are a few small
 /// integers, and the default SipHash cost a fifth of an all-contacts check.
 #[derive(Clone, Copy, Debug, Default)]
@@ -983,7 +1032,7 @@ impl CollisionModel {
             if self
                 .clearance(env, &prep, opts, &poses, 0.0, &self.moving, None)
                 .is_some()
-                && self.clearance_fixed(env, &prep, opts, &poses).is_some()
+                && self.fixed_links_clear(env, &prep, opts, &poses)
             {
                 return rep;
             }
@@ -992,28 +1041,41 @@ impl CollisionModel {
         rep
     }
 
-    /// Clearance of the fixed links against the environment (they do not move).
-    fn clearance_fixed(
+    /// True when no sphere of a fixed link meets the environment (they do
+    /// not move). A link whose spheres' bounding box meets no box, object
+    /// bounding sphere or blocked voxel cube is clear without testing its
+    /// spheres one by one.
+    fn fixed_links_clear(
         &self,
         env: &Environment,
         prep: &Prepared,
         opts: &CheckOptions,
         poses: &[Isometry3<f64>],
-    ) -> Option<f64> {
-        let mut min = f64::INFINITY;
-        for &l in &self.fixed {
+    ) -> bool {
+        self.fixed.iter().all(|&l| {
             let p = &poses[l];
-            let (c, r) = self.spheres.link_bound(l);
             let sph = self
                 .spheres
                 .link_spheres(l)
                 .iter()
                 .map(move |s| (p * s.center, s.radius));
-            let d =
-                self.spheres_env_clearance(env, prep, opts, Body::Link(l), (p * c, r), sph, 0.0)?;
-            min = min.min(d);
-        }
-        Some(min)
+            let (mut lo, mut hi) = (
+                Point3::from([f64::INFINITY; 3]),
+                Point3::from([f64::NEG_INFINITY; 3]),
+            );
+            for (c, r) in sph.clone() {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(c[a] - r);
+                    hi[a] = hi[a].max(c[a] + r);
+                }
+            }
+            if !may_meet_environment(env, prep, Body::Link(l), &lo, &hi) {
+                return true;
+            }
+            let (c, r) = self.spheres.link_bound(l);
+            self.spheres_env_clearance(env, prep, opts, Body::Link(l), (p * c, r), sph, 0.0)
+                .is_some()
+        })
     }
 
     /// The contacts of the sphere model at `poses` with spheres inflated by
@@ -1168,7 +1230,7 @@ impl CollisionModel {
             }
         };
         self.poses_into(q0, shift, &mut poses);
-        if self.clearance_fixed(env, &prep, opts, &poses).is_none() {
+        if !self.fixed_links_clear(env, &prep, opts, &poses) {
             return collision(0.0, q0, &poses, 0.0);
         }
         // Per-link displacement bounds over the whole motion.
@@ -1939,8 +2001,101 @@ fn motion_bounds(
 }
 
 #[cfg(test)]
-mod report_tests {
+mod unit_tests {
     use super::*;
+    #[test]
+    fn fixed_links_clear_answers_as_testing_every_sphere() {
+        use crate::environment::{EnvObject, WorkspaceBox};
+        use crate::rng::SplitMix64;
+        use nalgebra::UnitQuaternion;
+        use rummage_geom::{GridSpec, Shape};
+        let cm = CollisionModel::new(RobotModel::default_sda10f(), CollisionConfig::default());
+        let mut poses = vec![Isometry3::identity(); cm.model.link_count()];
+        cm.poses_into(cm.model.home(), 0.0, &mut poses);
+        // Obstacles scattered around the pedestal and the torso.
+        let (lo, hi) = cm.fixed.iter().fold(
+            ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+            |(mut lo, mut hi), &l| {
+                for s in cm.spheres.link_spheres(l) {
+                    let c = poses[l] * s.center;
+                    for a in 0..3 {
+                        lo[a] = lo[a].min(c[a] - 0.3);
+                        hi[a] = hi[a].max(c[a] + 0.3);
+                    }
+                }
+                (lo, hi)
+            },
+        );
+        let mut rng = SplitMix64::new(41);
+        let mut at = |rng: &mut SplitMix64| {
+            Point3::new(
+                rng.uniform(lo[0], hi[0]),
+                rng.uniform(lo[1], hi[1]),
+                rng.uniform(lo[2], hi[2]),
+            )
+        };
+        let (mut clear, mut met) = (0, 0);
+        for k in 0..400 {
+            let mut env = Environment::new();
+            match k % 3 {
+                0 => {
+                    let c = at(&mut rng);
+                    let mut b = WorkspaceBox::aabb(
+                        [c.x - 0.05, c.y - 0.05, c.z - 0.05],
+                        [c.x + 0.05, c.y + 0.05, c.z + 0.05],
+                    );
+                    b.pose.rotation =
+                        UnitQuaternion::from_euler_angles(0.3, rng.uniform(-1.0, 1.0), 0.7);
+                    env.boxes.push(b);
+                }
+                1 => {
+                    let c = at(&mut rng);
+                    env.objects.push(EnvObject {
+                        id: 3,
+                        shape: Shape::Box {
+                            size: [0.04, 0.06, 0.08],
+                        },
+                        pose: Isometry3::translation(c.x, c.y, c.z),
+                    });
+                }
+                _ => {
+                    let c = at(&mut rng);
+                    let grid = GridSpec::covering(
+                        [c.x - 0.1, c.y - 0.1, c.z - 0.1],
+                        [c.x + 0.1, c.y + 0.1, c.z + 0.1],
+                        0.01,
+                    )
+                    .unwrap();
+                    let blocked = (0..grid.len()).map(|_| rng.next_f64() < 0.01).collect();
+                    env.set_voxels(grid, blocked);
+                }
+            }
+            let opts = CheckOptions::default();
+            let prep = cm.prepare(&env, &opts);
+            let every = cm.fixed.iter().all(|&l| {
+                let p = &poses[l];
+                let sph = cm
+                    .spheres
+                    .link_spheres(l)
+                    .iter()
+                    .map(move |s| (p * s.center, s.radius));
+                let (c, r) = cm.spheres.link_bound(l);
+                cm.spheres_env_clearance(&env, &prep, &opts, Body::Link(l), (p * c, r), sph, 0.0)
+                    .is_some()
+            });
+            assert_eq!(
+                cm.fixed_links_clear(&env, &prep, &opts, &poses),
+                every,
+                "case {k}"
+            );
+            if every {
+                clear += 1;
+            } else {
+                met += 1;
+            }
+        }
+        assert!(clear > 50 && met > 50, "{clear} clear, {met} met");
+    }
 
     #[test]
     fn a_report_keeps_each_contact_once_in_the_order_found() {
