@@ -359,6 +359,8 @@ pub struct CollisionModel {
     allowed: AllowedPairs,
     pairs: Vec<(usize, usize)>,
     exact: Vec<Vec<(SharedShape, Isometry3<f64>)>>,
+    /// Bounding sphere (centre in the link frame, radius) of each `exact` shape.
+    exact_bounds: Vec<Vec<(Point3<f64>, f64)>>,
     /// Per active joint: bound on the displacement of any robot point per
     /// unit joint motion, without a held object.
     reach: Vec<f64>,
@@ -531,7 +533,7 @@ impl CollisionModel {
             cfg.seed,
         );
         let pairs = allowed.checked_pairs();
-        let exact = model
+        let exact: Vec<Vec<(SharedShape, Isometry3<f64>)>> = model
             .tree
             .links
             .iter()
@@ -541,6 +543,18 @@ impl CollisionModel {
                     .map(|g| {
                         let (s, local) = g.shape.to_parry();
                         (s, g.origin * local)
+                    })
+                    .collect()
+            })
+            .collect();
+        let exact_bounds = exact
+            .iter()
+            .map(|shapes| {
+                shapes
+                    .iter()
+                    .map(|(s, local)| {
+                        let bs = s.compute_bounding_sphere(local);
+                        (bs.center, bs.radius)
                     })
                     .collect()
             })
@@ -588,6 +602,7 @@ impl CollisionModel {
             allowed,
             pairs,
             exact,
+            exact_bounds,
             reach,
             tool_reach,
             link_reach,
@@ -1460,10 +1475,9 @@ impl CollisionModel {
         };
         let mut time = f64::INFINITY;
         let spheres = |l: usize| {
-            self.exact[l].iter().map(move |(s, local)| {
-                let bs = s.compute_bounding_sphere(&(poses[l] * local));
-                (bs.center, bs.radius)
-            })
+            self.exact_bounds[l]
+                .iter()
+                .map(move |(c, r)| (poses[l] * c, *r))
         };
         for l in 0..self.model.link_count() {
             if rates[l] <= 0.0 {
