@@ -2041,7 +2041,7 @@ mod unit_tests {
             },
         );
         let mut rng = SplitMix64::new(41);
-        let mut at = |rng: &mut SplitMix64| {
+        let at = |rng: &mut SplitMix64| {
             Point3::new(
                 rng.uniform(lo[0], hi[0]),
                 rng.uniform(lo[1], hi[1]),
