@@ -48,7 +48,8 @@ pub struct MotionFigures {
     pub pick_ik_ms_median: f64,
     /// Mean time of one IK solve (grasp poses and Cartesian waypoints), µs.
     pub ik_us_mean: f64,
-    /// Place requests (the picked object back at its pose, from the lift).
+    /// Place requests, from the lift: the picked object elsewhere on the
+    /// table (see [`place_candidates`]).
     pub places: usize,
     /// Places planned.
     pub places_planned: usize,
@@ -93,8 +94,43 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
     v[i]
 }
 
-/// Plans a pick of every recognised object of every problem (and a place
-/// back at its pose after each successful pick) and measures.
+/// Spacing of the place candidates (m).
+const PLACE_STEP: f64 = 0.06;
+/// Candidates this close to where the object stood are left out: that spot
+/// is unseen space once the object is lifted (m).
+const PLACE_AWAY: f64 = 0.12;
+
+/// Where the bench asks to put a lifted object (at `pose`) down: its pose
+/// moved across the workspace `grid` in x and y on a 6 cm lattice 5 cm
+/// inside the grid's edges, nearest first, none within 12 cm of `pose`.
+pub fn place_candidates(
+    grid: &rummage_geom::GridSpec,
+    pose: &nalgebra::Isometry3<f64>,
+) -> Vec<rummage_geom::Pose> {
+    let (lo, hi) = (grid.origin, grid.max_corner());
+    let at = pose.translation.vector;
+    let mut out = Vec::new();
+    let mut x = lo[0] + 0.05;
+    while x <= hi[0] - 0.05 {
+        let mut y = lo[1] + 0.05;
+        while y <= hi[1] - 0.05 {
+            let d = (x - at.x).hypot(y - at.y);
+            if d >= PLACE_AWAY {
+                let mut p = *pose;
+                p.translation.vector.x = x;
+                p.translation.vector.y = y;
+                out.push((d, rummage_geom::Pose::from_isometry(&p)));
+            }
+            y += PLACE_STEP;
+        }
+        x += PLACE_STEP;
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out.into_iter().map(|(_, p)| p).collect()
+}
+
+/// Plans a pick of every recognised object of every problem (and, after
+/// each successful pick, a place elsewhere on the table) and measures.
 pub fn bench_motion(
     planner: &Planner,
     problems: &[MotionProblem],
@@ -214,7 +250,7 @@ pub fn bench_motion(
             };
             let goal = PlanGoal::Place {
                 object: o.id,
-                candidates: vec![rummage_geom::Pose::from_isometry(&o.pose)],
+                candidates: place_candidates(&p.map.grid, &o.pose),
             };
             f.places += 1;
             let t = Instant::now();
@@ -278,4 +314,34 @@ pub fn bench_motion(
     }
     f.pick_phase_ms_mean = phases;
     f
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn place_candidates_cover_the_table_nearest_first_away_from_the_old_spot() {
+        let grid = crate::synthetic::paper_grid();
+        let pose = nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(0.80, 0.10, 0.95),
+            nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4),
+        );
+        let c = place_candidates(&grid, &pose);
+        assert!(c.len() > 20, "{}", c.len());
+        let hi = grid.max_corner();
+        let mut last = 0.0;
+        for p in &c {
+            let iso = p.to_isometry();
+            let t = iso.translation.vector;
+            let d = (t.x - 0.80).hypot(t.y - 0.10);
+            assert!(d >= PLACE_AWAY && d + 1e-12 >= last, "{d} after {last}");
+            last = d;
+            assert!(t.x >= grid.origin[0] + 0.05 - 1e-9 && t.x <= hi[0] - 0.05 + 1e-9);
+            assert!(t.y >= grid.origin[1] + 0.05 - 1e-9 && t.y <= hi[1] - 0.05 + 1e-9);
+            // Same height and orientation as where it stood.
+            assert!((t.z - 0.95).abs() < 1e-9);
+            assert!(iso.rotation.angle_to(&pose.rotation) < 1e-9);
+        }
+    }
 }
