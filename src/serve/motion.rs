@@ -9,8 +9,9 @@
 //!
 //! The planning scene of a (map, objects) pair is built once and shared by
 //! the requests naming it. With `prebuild_scene`, a worker builds it, with
-//! every object's pick environment, as soon as a map arrives (for the latest
-//! objects), so the requests that follow find it ready; a request that comes
+//! every object's pick environment, as soon as a map arrives (with the
+//! objects it was made with, else the latest), so the requests that follow
+//! find it ready; a request that comes
 //! during the build waits for it instead of building a second one.
 
 use super::{fetch_library, Shutdown};
@@ -119,7 +120,11 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
         while let Some((m, _)) = maps.recv().await {
             let key = {
                 let mut g = i2.lock().unwrap_or_else(|e| e.into_inner());
-                let key = (m.version, g.objects.keys().next_back().copied());
+                // The objects the map was made with, else the latest.
+                let ov = Some(m.objects_version)
+                    .filter(|v| g.objects.contains_key(v))
+                    .or_else(|| g.objects.keys().next_back().copied());
+                let key = (m.version, ov);
                 g.maps.insert(m.version, Arc::new(m));
                 trim(&mut g.maps);
                 key

@@ -1069,28 +1069,41 @@ impl CollisionModel {
     ) -> bool {
         self.fixed.iter().all(|&l| {
             let p = &poses[l];
-            let sph = self
-                .spheres
-                .link_spheres(l)
-                .iter()
-                .map(move |s| (p * s.center, s.radius));
             let (mut lo, mut hi) = (
                 Point3::from([f64::INFINITY; 3]),
                 Point3::from([f64::NEG_INFINITY; 3]),
             );
-            for (c, r) in sph.clone() {
+            for s in self.spheres.link_spheres(l) {
+                let c = p * s.center;
                 for a in 0..3 {
-                    lo[a] = lo[a].min(c[a] - r);
-                    hi[a] = hi[a].max(c[a] + r);
+                    lo[a] = lo[a].min(c[a] - s.radius);
+                    hi[a] = hi[a].max(c[a] + s.radius);
                 }
             }
-            if !may_meet_environment(env, prep, Body::Link(l), &lo, &hi) {
-                return true;
-            }
-            let (c, r) = self.spheres.link_bound(l);
-            self.spheres_env_clearance(env, prep, opts, Body::Link(l), (p * c, r), sph, 0.0)
-                .is_some()
+            !may_meet_environment(env, prep, Body::Link(l), &lo, &hi)
+                || self.link_spheres_clear(env, prep, opts, poses, l)
         })
+    }
+
+    /// True when no sphere of link `l` (at `poses`) meets the environment,
+    /// testing them one by one.
+    fn link_spheres_clear(
+        &self,
+        env: &Environment,
+        prep: &Prepared,
+        opts: &CheckOptions,
+        poses: &[Isometry3<f64>],
+        l: usize,
+    ) -> bool {
+        let p = &poses[l];
+        let sph = self
+            .spheres
+            .link_spheres(l)
+            .iter()
+            .map(move |s| (p * s.center, s.radius));
+        let (c, r) = self.spheres.link_bound(l);
+        self.spheres_env_clearance(env, prep, opts, Body::Link(l), (p * c, r), sph, 0.0)
+            .is_some()
     }
 
     /// The contacts of the sphere model at `poses` with spheres inflated by
@@ -2086,17 +2099,10 @@ mod unit_tests {
             }
             let opts = CheckOptions::default();
             let prep = cm.prepare(&env, &opts);
-            let every = cm.fixed.iter().all(|&l| {
-                let p = &poses[l];
-                let sph = cm
-                    .spheres
-                    .link_spheres(l)
-                    .iter()
-                    .map(move |s| (p * s.center, s.radius));
-                let (c, r) = cm.spheres.link_bound(l);
-                cm.spheres_env_clearance(&env, &prep, &opts, Body::Link(l), (p * c, r), sph, 0.0)
-                    .is_some()
-            });
+            let every = cm
+                .fixed
+                .iter()
+                .all(|&l| cm.link_spheres_clear(&env, &prep, &opts, &poses, l));
             assert_eq!(
                 cm.fixed_links_clear(&env, &prep, &opts, &poses),
                 every,

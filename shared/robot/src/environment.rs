@@ -104,9 +104,9 @@ impl VoxelObstacles {
         self.groups.as_deref().map(|g| &g[..])
     }
 
-    /// Obstacles `blocked` (on `superset`'s grid) that share `superset`'s
-    /// distance field and counts (and its voxel groups) when every voxel blocked here is blocked
-    /// there: distances to fewer blocked voxels are only larger, so the
+    /// Obstacles `blocked` (on `superset`'s grid, with its voxel groups)
+    /// that share `superset`'s distance field and counts when every voxel
+    /// blocked here is blocked there: distances to fewer blocked voxels are only larger, so the
     /// field stays a lower bound and the counts an upper bound, and every
     /// answer (which the blocked flags decide) is the same as with fields
     /// of their own. Otherwise (or on another grid size) they get their own.
