@@ -208,7 +208,7 @@ fn may_meet_environment(
 }
 
 /// A multiply-rotate hasher for the contact set: contacts are a few small
-/// integers, and the default SipHash cost a fifth of an all-contacts check.
+/// integers, and the default SipHash took about 15 % of a report's exact checks.
 #[derive(Clone, Copy, Debug, Default)]
 struct ContactHasher(u64);
 
