@@ -22,21 +22,13 @@ async fn killed_worker_loses_no_request() {
         }
     });
     let spawn = |id: &str| {
-        tokio::process::Command::new(env!("CARGO_BIN_EXE_rummage"))
-            .args([
-                "serve",
-                "motion-planner",
-                "--connect",
-                router.endpoint(),
-                "--cell",
-                &cfg.cell,
-                "--worker-id",
-                id,
-            ])
-            .env("RUST_LOG", "warn")
-            .kill_on_drop(true)
-            .spawn()
-            .unwrap()
+        rummage::cli::bench_motion::spawn_motion_worker(
+            std::path::Path::new(env!("CARGO_BIN_EXE_rummage")),
+            router.endpoint(),
+            &cfg.cell,
+            id,
+        )
+        .unwrap()
     };
     let mut victim = spawn("victim");
     let _survivor = spawn("survivor");

@@ -172,6 +172,30 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
     })
 }
 
+/// Starts `exe serve motion-planner` as worker `id` of `cell`, a client of
+/// the router at `endpoint`, logging warnings only; killed when dropped.
+pub fn spawn_motion_worker(
+    exe: &std::path::Path,
+    endpoint: &str,
+    cell: &str,
+    id: &str,
+) -> std::io::Result<tokio::process::Child> {
+    tokio::process::Command::new(exe)
+        .args([
+            "serve",
+            "motion-planner",
+            "--connect",
+            endpoint,
+            "--cell",
+            cell,
+            "--worker-id",
+            id,
+        ])
+        .env("RUST_LOG", "warn")
+        .kill_on_drop(true)
+        .spawn()
+}
+
 /// One batch of every problem's requests (a grasp check and a pick per
 /// object) through a fresh router and `workers` worker processes: the
 /// summed batch wall time (s), the request count and the workers'
@@ -188,20 +212,7 @@ async fn run_batch(
     let mut children = Vec::new();
     for w in 0..workers {
         children.push(
-            tokio::process::Command::new(exe)
-                .args([
-                    "serve",
-                    "motion-planner",
-                    "--connect",
-                    router.endpoint(),
-                    "--cell",
-                    &cfg.cell,
-                    "--worker-id",
-                    &format!("b{w}"),
-                ])
-                .env("RUST_LOG", "warn")
-                .kill_on_drop(true)
-                .spawn()
+            spawn_motion_worker(exe, router.endpoint(), &cfg.cell, &format!("b{w}"))
                 .context("starting a worker process")?,
         );
     }
