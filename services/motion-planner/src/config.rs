@@ -123,6 +123,10 @@ pub struct PlannerConfig {
     pub ik_attempts: usize,
     /// IK iterations per seed. Default 150.
     pub ik_iterations: usize,
+    /// Arm angles the closed-form IK screen samples on an S-R-S arm (the
+    /// SDA10F) before a grasp pose's remaining seeds run; 0 turns it off
+    /// (see `rummage_robot::srs_ik`). Default 180.
+    pub ik_arm_angle_samples: usize,
     /// RRT-Connect settings.
     pub rrt: RrtConfig,
     /// Fraction of the joint velocity limits used by the time
@@ -179,6 +183,7 @@ impl Default for PlannerConfig {
             retrieve_position: [0.55, -0.55, 1.25],
             ik_attempts: 6,
             ik_iterations: 150,
+            ik_arm_angle_samples: 180,
             rrt: RrtConfig::default(),
             velocity_scale: 0.5,
             fallback_velocity: 1.0,

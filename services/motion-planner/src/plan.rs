@@ -211,6 +211,7 @@ impl Planner {
             ik: IkConfig {
                 max_attempts: self.cfg.ik_attempts.max(1),
                 max_iterations: self.cfg.ik_iterations.max(1),
+                arm_angle_samples: self.cfg.ik_arm_angle_samples,
                 ..IkConfig::default()
             },
             geo: GraspGeometry::from_config(&self.cfg),

@@ -1,13 +1,14 @@
 //! Inverse kinematics: damped least squares with joint-limit clamping,
 //! null-space bias towards the preferred configuration and deterministic
-//! restarts.
+//! restarts; on S-R-S arms the closed form ([`crate::srs_ik`]) replaces the
+//! restarts once the descent from the caller's seed has failed.
 
 // Index loops over parallel per-link / per-joint arrays read clearer here.
 #![allow(clippy::needless_range_loop)]
 
 use crate::model::RobotModel;
 use crate::rng::SplitMix64;
-use nalgebra::{Isometry3, Matrix6, Vector3, Vector6};
+use nalgebra::{Isometry3, Matrix6, Point3, Vector3, Vector6};
 
 /// IK settings.
 #[derive(Clone, Debug)]
@@ -33,6 +34,19 @@ pub struct IkConfig {
     /// reach ([`crate::ReachBound`]); such a target has no solution, so
     /// this only saves the descents.
     pub reach_check: bool,
+    /// On a chain with a closed-form S-R-S structure ([`crate::SrsArm`]),
+    /// once the descent from the caller's seed has failed: the closed-form
+    /// solutions at this many arm angles replace the other seeds. The one
+    /// within the joint limits nearest to the caller's seed is polished by
+    /// a descent and returned; with none, the target is refused
+    /// ([`IkError::NoArmAngle`]) unless some lies within the limits
+    /// widened by `arm_angle_limit_slack`, when the other seeds run as
+    /// usual. 0 turns this off.
+    pub arm_angle_samples: usize,
+    /// Widening of the joint limits in the arm-angle screen (rad), so that
+    /// targets the descent meets within its tolerances just beyond a limit
+    /// are not refused.
+    pub arm_angle_limit_slack: f64,
 }
 
 impl Default for IkConfig {
@@ -47,6 +61,8 @@ impl Default for IkConfig {
             max_step: 0.25,
             rng_seed: 0x5EED_1C0D,
             reach_check: true,
+            arm_angle_samples: 180,
+            arm_angle_limit_slack: 0.05,
         }
     }
 }
@@ -114,6 +130,16 @@ pub enum IkError {
         /// The chain's shoulder-to-wrist reach (m).
         reach: f64,
     },
+    /// The descent from the caller's seed failed and the chain's closed
+    /// form has no branch within the joint limits at any sampled arm angle
+    /// ([`IkConfig::arm_angle_samples`]), so the other seeds were not run.
+    #[error("IK target has no closed-form solution within the joint limits at any of {samples} arm angles (best position error of the seeded descent {best_position_error:.4} m)")]
+    NoArmAngle {
+        /// Arm angles sampled.
+        samples: usize,
+        /// Position error reached by the seeded descent.
+        best_position_error: f64,
+    },
     /// The seed has the wrong length.
     #[error("IK seed has {got} values, the model has {expected} active joints")]
     BadSeed {
@@ -150,7 +176,9 @@ fn pose_error(cur: &Isometry3<f64>, target: &IkTarget) -> (Vector3<f64>, Vector3
 impl RobotModel {
     /// Solves IK for `target`, trying `seed` (if any), the home
     /// configuration, then deterministic random seeds; a target beyond the
-    /// chain's reach is refused first (see [`IkConfig::reach_check`]).
+    /// chain's reach is refused first (see [`IkConfig::reach_check`]). On
+    /// an S-R-S arm, the closed form decides after a failed descent from
+    /// `seed` (see [`IkConfig::arm_angle_samples`]).
     pub fn solve_ik(
         &self,
         target: &IkTarget,
@@ -208,12 +236,65 @@ impl RobotModel {
             if pe < best.0 {
                 best = (pe, oe);
             }
+            if let (1, Some(s)) = (attempt, seed) {
+                match self.closed_form(target, cfg, s) {
+                    ClosedForm::Nearest(qc) => {
+                        q.copy_from_slice(&qc);
+                        let (pe, oe) = self.dls(target, &mut q, cfg, &mut scratch);
+                        if pe <= cfg.position_tolerance && oe <= cfg.orientation_tolerance {
+                            return Ok(IkSolution {
+                                q,
+                                position_error: pe,
+                                orientation_error: oe,
+                                attempts: 2,
+                            });
+                        }
+                    }
+                    ClosedForm::Nothing => {
+                        return Err(IkError::NoArmAngle {
+                            samples: cfg.arm_angle_samples,
+                            best_position_error: best.0,
+                        })
+                    }
+                    ClosedForm::Unsure | ClosedForm::NotApplicable => {}
+                }
+            }
         }
         Err(IkError::NoSolution {
             attempts: attempt,
             best_position_error: best.0,
             best_orientation_error: best.1,
         })
+    }
+
+    /// The closed-form sweep of `target` (see [`IkConfig::arm_angle_samples`]).
+    fn closed_form(&self, target: &IkTarget, cfg: &IkConfig, seed: &[f64]) -> ClosedForm {
+        let Some(arm) = self.srs.as_ref() else {
+            return ClosedForm::NotApplicable;
+        };
+        if cfg.arm_angle_samples == 0 || target.free_z_rotation || cfg.max_attempts <= 1 {
+            return ClosedForm::NotApplicable;
+        }
+        let tip = self.base_pose.inverse() * target.pose * self.tool_offset.inverse();
+        // Within the tolerances the wrist centre may sit off the target's by
+        // the position tolerance plus the rotation's lever on it.
+        let lever = (tip.inverse() * (target.pose * Point3::origin()))
+            .coords
+            .norm()
+            + arm.wrist_lever();
+        let eps = cfg.position_tolerance + cfg.orientation_tolerance * lever;
+        let sw = arm.sweep(
+            &tip,
+            cfg.arm_angle_samples,
+            cfg.arm_angle_limit_slack,
+            eps,
+            seed,
+        );
+        match (sw.nearest, sw.within_slack) {
+            (Some(q), _) => ClosedForm::Nearest(q),
+            (None, true) => ClosedForm::Unsure,
+            (None, false) => ClosedForm::Nothing,
+        }
     }
 
     /// One DLS descent from `q` (modified in place); returns the final errors.
@@ -302,6 +383,18 @@ impl RobotModel {
         let (dp, dr) = pose_error(&self.tool_pose(q), target);
         (dp.norm(), dr.norm())
     }
+}
+
+/// What the closed-form sweep says about a target.
+enum ClosedForm {
+    /// No S-R-S structure, a free z rotation, or the sweep is off.
+    NotApplicable,
+    /// The solution within the limits nearest to the seed.
+    Nearest([f64; 7]),
+    /// Solutions only within the widened limits: let the descents decide.
+    Unsure,
+    /// No solution even within the widened limits.
+    Nothing,
 }
 
 struct IkScratch {

@@ -15,7 +15,10 @@
 //!   geometric Jacobian ([`RobotModel::jacobian`]) and IK
 //!   ([`RobotModel::solve_ik`]), which refuses at once a target whose
 //!   wrist centre lies beyond the chain's shoulder-to-wrist reach
-//!   ([`reach_bound`]).
+//!   ([`reach_bound`]), and, on a 7-joint S-R-S arm such as the SDA10F,
+//!   refuses a target with no closed-form solution within the joint
+//!   limits once the descent from the caller's seed has failed
+//!   ([`srs_ik`]).
 //! - [`RobotModel::default_sda10f`] is the project's robot (embedded URDF,
 //!   see [`sda10f`]).
 //! - [`collision::CollisionModel`] checks configurations and motions against
@@ -73,6 +76,7 @@ pub mod rng;
 pub mod sda10f;
 pub mod self_collision;
 pub mod spheres;
+pub mod srs_ik;
 pub mod urdf_load;
 
 pub use collision::{
@@ -86,6 +90,7 @@ pub use inspect::{inspect_file, InspectReport};
 pub use model::{ModelSpec, RobotModel};
 pub use reach_bound::ReachBound;
 pub use rng::SplitMix64;
+pub use srs_ik::SrsArm;
 pub use urdf_load::{
     load_urdf_file, load_urdf_str, Joint, JointKind, Link, LoadOptions, Mimic, RobotTree,
 };

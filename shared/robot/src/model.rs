@@ -138,6 +138,9 @@ pub struct RobotModel {
     pub(crate) joint_fixed: Vec<f64>,
     /// The chain's shoulder-to-wrist reach (IK's quick refusal).
     pub(crate) reach: Option<crate::reach_bound::ReachBound>,
+    /// The closed-form S-R-S structure, when the chain has one (IK's
+    /// screen of unsolvable targets).
+    pub(crate) srs: Option<crate::srs_ik::SrsArm>,
 }
 
 impl RobotModel {
@@ -324,8 +327,10 @@ impl RobotModel {
             home,
             joint_fixed: fixed,
             reach: None,
+            srs: None,
         };
         model.reach = model.reach_bound();
+        model.srs = crate::srs_ik::SrsArm::from_model(&model);
         Ok(model)
     }
 
@@ -341,6 +346,12 @@ impl RobotModel {
     /// The kinematic tree.
     pub fn tree(&self) -> &RobotTree {
         &self.tree
+    }
+
+    /// The chain's closed-form S-R-S structure, if it has one (see
+    /// [`crate::srs_ik`]).
+    pub fn srs_arm(&self) -> Option<&crate::srs_ik::SrsArm> {
+        self.srs.as_ref()
     }
 
     /// Number of active joints (degrees of freedom).

@@ -5,6 +5,7 @@ mod kinematics;
 mod panda;
 mod reach;
 mod reach_bound;
+mod srs_ik;
 mod urdf;
 
 use std::path::PathBuf;

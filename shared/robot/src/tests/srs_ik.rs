@@ -1,0 +1,142 @@
+//! The closed-form S-R-S solver and the IK screen built on it.
+
+use crate::ik::{IkConfig, IkError, IkTarget};
+use crate::rng::SplitMix64;
+use crate::RobotModel;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+fn root_tip(m: &RobotModel, q: &[f64]) -> Isometry3<f64> {
+    m.base_pose().inverse() * m.tip_pose(q)
+}
+
+fn close(a: &Isometry3<f64>, b: &Isometry3<f64>, tol: f64) -> bool {
+    (a.translation.vector - b.translation.vector).norm() <= tol
+        && a.rotation.angle_to(&b.rotation) <= tol
+}
+
+#[test]
+fn the_sda10f_is_an_srs_arm_and_the_panda_is_not() {
+    let m = RobotModel::default_sda10f();
+    let arm = m.srs_arm().expect("the SDA10F arm is S-R-S");
+    let mut rng = SplitMix64::new(3);
+    for _ in 0..200 {
+        let q = m.random_config(&mut rng);
+        assert!(close(&arm.tip_pose(&q), &root_tip(&m, &q), 1e-9));
+    }
+    if let Some(p) = super::panda_path() {
+        let tree = crate::load_urdf_file(p, &crate::LoadOptions::default()).unwrap();
+        let spec = crate::ModelSpec::new("panda_link0", "panda_link8");
+        let panda = RobotModel::new(tree, &spec).unwrap();
+        // Its elbow and wrist have offsets: no closed form.
+        assert!(panda.srs_arm().is_none());
+    }
+}
+
+#[test]
+fn every_closed_form_solution_reaches_the_target_and_one_is_the_configuration_it_came_from() {
+    let m = RobotModel::default_sda10f();
+    let arm = m.srs_arm().unwrap();
+    let mut rng = SplitMix64::new(11);
+    let mut recovered = 0;
+    let mut sols: Vec<[f64; 7]> = Vec::new();
+    for _ in 0..300 {
+        let q = m.random_config(&mut rng);
+        let target = root_tip(&m, &q);
+        // The arm angle of `q` is unknown: sample finely, every solution
+        // must reach the target within the limits.
+        let mut best = f64::INFINITY;
+        for k in 0..720 {
+            sols.clear();
+            let psi = -std::f64::consts::PI + k as f64 * std::f64::consts::PI / 360.0;
+            arm.solutions_at(&target, psi, 0.0, &mut sols);
+            for s in &sols {
+                assert!(m.within_limits(s, 1e-12), "{s:?}");
+                assert!(
+                    close(&arm.tip_pose(s), &target, 1e-8),
+                    "{s:?} misses {target:?}"
+                );
+                let d = s
+                    .iter()
+                    .zip(&q)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                best = best.min(d);
+            }
+        }
+        if best < 0.05 {
+            recovered += 1;
+        }
+    }
+    // Near singular postures the branch through `q` moves fast with the arm
+    // angle; nearly every configuration is found at half-degree steps.
+    assert!(recovered >= 290, "recovered {recovered} of 300");
+}
+
+#[test]
+fn the_screen_passes_every_target_the_descent_solves() {
+    let m = RobotModel::default_sda10f();
+    let full = IkConfig {
+        arm_angle_samples: 0,
+        max_attempts: 20,
+        ..IkConfig::default()
+    };
+    let cfg = IkConfig::default();
+    let mut rng = SplitMix64::new(7);
+    let (mut solved, mut refused) = (0, 0);
+    for _ in 0..300 {
+        // Reachable poses moved by up to 10 cm and tilted by up to 0.6 rad:
+        // targets on both sides of the edge of the solvable set. The screened
+        // solve runs 40 seeds when the screen passes, the unscreened 20.
+        let q = m.random_config(&mut rng);
+        let at = m.tool_pose(&q);
+        let u = |r: &mut SplitMix64| r.next_f64() * 2.0 - 1.0;
+        let t = Translation3::new(0.1 * u(&mut rng), 0.1 * u(&mut rng), 0.1 * u(&mut rng));
+        let r = UnitQuaternion::from_scaled_axis(Vector3::new(
+            0.35 * u(&mut rng),
+            0.35 * u(&mut rng),
+            0.35 * u(&mut rng),
+        ));
+        let pose = Isometry3::from_parts(t, r) * at;
+        let target = IkTarget::pose(pose);
+        let screened = m.solve_ik(&target, Some(m.home()), &cfg);
+        let refuses = matches!(screened, Err(IkError::NoArmAngle { .. }));
+        if m.solve_ik(&target, Some(m.home()), &full).is_ok() {
+            solved += 1;
+            assert!(
+                !refuses,
+                "the screen refuses a target the descent solves: {pose:?}"
+            );
+        }
+        refused += usize::from(refuses);
+    }
+    // Not vacuous: both kinds occur.
+    assert!(
+        solved > 100 && refused > 15,
+        "solved {solved}, refused {refused}"
+    );
+}
+
+#[test]
+fn the_sweep_starts_at_the_seeds_arm_angle() {
+    let m = RobotModel::default_sda10f();
+    let arm = m.srs_arm().unwrap();
+    let mut rng = SplitMix64::new(5);
+    let mut near = 0;
+    for _ in 0..300 {
+        let q = m.random_config(&mut rng);
+        let target = root_tip(&m, &q);
+        let sw = arm.sweep(&target, 180, 0.05, 0.0, &q);
+        let got = sw.nearest.expect("a reachable target has a solution");
+        assert!(sw.within_slack);
+        assert!(m.within_limits(&got, 1e-12));
+        assert!(close(&arm.tip_pose(&got), &target, 1e-8));
+        // The sample next to q's own arm angle is at most a degree away.
+        let d = got
+            .iter()
+            .zip(&q)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        near += usize::from(d < 0.2);
+    }
+    assert!(near >= 285, "{near} of 300 near their seed");
+}
