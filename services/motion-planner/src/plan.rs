@@ -371,7 +371,7 @@ fn motion_free(
     }
     if pieces == 1 {
         stats.motion_checks += 1;
-        return cm.check_motion(env, a, b, o).is_free();
+        return cm.motion_free(env, a, b, o);
     }
     let mut prev = a.to_vec();
     let mut next = a.to_vec();
@@ -381,7 +381,7 @@ fn motion_free(
             next[i] = a[i] + (b[i] - a[i]) * t;
         }
         stats.motion_checks += 1;
-        if !cm.check_motion(env, &prev, &next, o).is_free() {
+        if !cm.motion_free(env, &prev, &next, o) {
             return false;
         }
         std::mem::swap(&mut prev, &mut next);

@@ -454,7 +454,22 @@ impl<'a> GripperView<'a> {
         q1: &[f64],
         opts: &CheckOptions,
     ) -> MotionCheck {
-        self.cm.check_motion_shift(env, q0, q1, opts, self.shift)
+        self.cm
+            .check_motion_shift(env, q0, q1, opts, self.shift, true)
+    }
+
+    /// True when [`GripperView::check_motion`] finds the motion free (the
+    /// same check, without building a collision's report).
+    pub fn motion_free(
+        &self,
+        env: &Environment,
+        q0: &[f64],
+        q1: &[f64],
+        opts: &CheckOptions,
+    ) -> bool {
+        self.cm
+            .check_motion_shift(env, q0, q1, opts, self.shift, false)
+            .is_free()
     }
 
     /// Exact check of configuration `q`.
@@ -1042,17 +1057,16 @@ impl CollisionModel {
         let mut poses = vec![Isometry3::identity(); self.model.link_count()];
         self.poses_into(q, shift, &mut poses);
         let mut rep = CollisionReport::default();
-        if !opts.all_contacts {
-            let prep = self.prepare(env, opts);
-            if self
+        let prep = self.prepare(env, opts);
+        if !opts.all_contacts
+            && self
                 .clearance(env, &prep, opts, &poses, 0.0, &self.moving, None)
                 .is_some()
-                && self.fixed_links_clear(env, &prep, opts, &poses)
-            {
-                return rep;
-            }
+            && self.fixed_links_clear(env, &prep, opts, &poses)
+        {
+            return rep;
         }
-        self.report_at(env, opts, 0.0, &poses, &mut rep);
+        self.report_at(env, &prep, opts, 0.0, &poses, &mut rep);
         rep
     }
 
@@ -1111,12 +1125,12 @@ impl CollisionModel {
     fn report_at(
         &self,
         env: &Environment,
+        prep: &Prepared,
         opts: &CheckOptions,
         inflate: f64,
         poses: &[Isometry3<f64>],
         rep: &mut CollisionReport,
     ) {
-        let prep = self.prepare(env, opts);
         // Links against the environment.
         for l in 0..self.model.link_count() {
             let sph = self.spheres.link_spheres(l);
@@ -1125,7 +1139,7 @@ impl CollisionModel {
             }
             for s in sph {
                 let c = poses[l] * s.center;
-                if self.sphere_env(env, &prep, opts, Body::Link(l), &c, s.radius + inflate, rep) {
+                if self.sphere_env(env, prep, opts, Body::Link(l), &c, s.radius + inflate, rep) {
                     return;
                 }
             }
@@ -1152,7 +1166,7 @@ impl CollisionModel {
             let cover = cover_shape(&shape_as_link_shape(&h.shape), &pose);
             let body = Body::Held(h.id);
             for (c, r) in &cover {
-                if self.sphere_env(env, &prep, opts, body, c, r + inflate, rep) {
+                if self.sphere_env(env, prep, opts, body, c, r + inflate, rep) {
                     return;
                 }
             }
@@ -1224,9 +1238,12 @@ impl CollisionModel {
         q1: &[f64],
         opts: &CheckOptions,
     ) -> MotionCheck {
-        self.check_motion_shift(env, q0, q1, opts, 0.0)
+        self.check_motion_shift(env, q0, q1, opts, 0.0, true)
     }
 
+    /// [`CollisionModel::check_motion`] at finger shift `shift`; without
+    /// `report`, a collision's report stays empty (its time and
+    /// configuration are still given).
     fn check_motion_shift(
         &self,
         env: &Environment,
@@ -1234,23 +1251,26 @@ impl CollisionModel {
         q1: &[f64],
         opts: &CheckOptions,
         shift: f64,
+        report: bool,
     ) -> MotionCheck {
         let mut poses = vec![Isometry3::identity(); self.model.link_count()];
+        let prep = self.prepare(env, opts);
         if opts.all_contacts {
             let (n, step) = self.steps(q0, q1, &self.cfg.motion, opts.held.as_ref());
             return self.walk(q0, q1, n, opts, |q, rep| {
                 self.poses_into(q, shift, &mut poses);
-                self.report_at(env, opts, step * 0.5, &poses, rep);
+                self.report_at(env, &prep, opts, step * 0.5, &poses, rep);
                 0
             });
         }
-        let prep = self.prepare(env, opts);
         let bound = self.displacement_bound(q0, q1, opts.held.as_ref());
         let margin = (self.cfg.motion.max_cartesian_step * 0.5).min(bound * 0.5);
         let mut q = q0.to_vec();
         let collision = |t: f64, q: &[f64], poses: &[Isometry3<f64>], inflate: f64| {
             let mut rep = CollisionReport::default();
-            self.report_at(env, opts, inflate, poses, &mut rep);
+            if report {
+                self.report_at(env, &prep, opts, inflate, poses, &mut rep);
+            }
             MotionCheck::Collision {
                 t,
                 q: q.to_vec(),

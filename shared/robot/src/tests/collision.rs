@@ -447,7 +447,10 @@ fn fast_checks_are_conservative_at_any_finger_opening() {
                 .zip(m.lower_limits().iter().zip(m.upper_limits()))
                 .map(|(q, (lo, hi))| (q + rng.uniform(-0.4, 0.4)).clamp(*lo, *hi))
                 .collect();
-            if v.check_motion(&env, &sol.q, &q1, &o).is_free() {
+            let checked = v.check_motion(&env, &sol.q, &q1, &o);
+            // The boolean check is the same check without the report.
+            assert_eq!(v.motion_free(&env, &sol.q, &q1, &o), checked.is_free());
+            if checked.is_free() {
                 motions_free += 1;
                 assert!(
                     v.exact_check_motion(&env, &sol.q, &q1, &o).is_free(),
@@ -461,7 +464,7 @@ fn fast_checks_are_conservative_at_any_finger_opening() {
         "fast free {fast_free}, exact collides {exact_hit}, free motions {motions_free}; fast check {:.2} µs",
         fast_s / n_fast as f64 * 1e6
     );
-    assert!(fast_free > 10 && exact_hit > 10 && motions_free > 10);
+    assert!(fast_free > 10 && exact_hit > 10 && motions_free > 10 && motions_free < 200);
 }
 
 #[test]
