@@ -370,6 +370,10 @@ pub struct CollisionModel {
     /// Per link, per active joint: bound on the displacement of the link's
     /// points per unit joint motion.
     link_reach: Vec<Vec<f64>>,
+    /// Per active joint driving exactly one revolute step one-to-one: that
+    /// step's index and its axis in the link frame (the motion checks
+    /// tighten the reach bounds with the joint's axis at a motion's start).
+    joint_axes: Vec<Option<(usize, Vector3<f64>)>>,
     /// Links with spheres whose pose depends on some active joint.
     moving: Vec<usize>,
     /// Links with spheres that never move (base, pedestal, fixed torso).
@@ -611,6 +615,7 @@ impl CollisionModel {
             .collect();
         let (reach, tool_reach, link_reach) =
             motion_bounds(&model, &spheres, cfg.nominal_finger_opening);
+        let joint_axes = single_revolute_steps(&model);
         CollisionModel {
             model,
             spheres,
@@ -621,6 +626,7 @@ impl CollisionModel {
             reach,
             tool_reach,
             link_reach,
+            joint_axes,
             moving,
             fixed,
             finger_dir,
@@ -1263,8 +1269,6 @@ impl CollisionModel {
                 0
             });
         }
-        let bound = self.displacement_bound(q0, q1, opts.held.as_ref());
-        let margin = (self.cfg.motion.max_cartesian_step * 0.5).min(bound * 0.5);
         let mut q = q0.to_vec();
         let collision = |t: f64, q: &[f64], poses: &[Isometry3<f64>], inflate: f64| {
             let mut rep = CollisionReport::default();
@@ -1282,15 +1286,18 @@ impl CollisionModel {
             return collision(0.0, q0, &poses, 0.0);
         }
         // Per-link displacement bounds over the whole motion.
-        let rates = self.link_rates(q0, q1);
-        let held_rate = opts.held.as_ref().map_or(0.0, |h| {
+        let extra = opts.held.as_ref().map(|h| {
             // The cover's spheres may reach slightly past the shape.
-            let extra = held_extent(&self.model, h)
-                .max(h.tool_from_object.translation.vector.norm() + prep.cover_bound.1);
-            self.tool_rate(q0, q1, extra)
+            held_extent(&self.model, h)
+                .max(h.tool_from_object.translation.vector.norm() + prep.cover_bound.1)
         });
-        let pair_rates = self.pair_rates(q0, q1);
-        let bound = rates.iter().fold(bound.max(held_rate), |a, b| a.max(*b));
+        let MotionRates {
+            links: rates,
+            pairs: pair_rates,
+            held: held_rate,
+        } = self.motion_rates(q0, q1, &poses, extra);
+        let bound = rates.iter().fold(held_rate, |a, b| a.max(*b));
+        let margin = (self.cfg.motion.max_cartesian_step * 0.5).min(bound * 0.5);
         let mut t = 0.0f64;
         let slack = margin / bound.max(1e-12);
         loop {
@@ -1436,12 +1443,13 @@ impl CollisionModel {
         let mut poses = vec![Isometry3::identity(); self.model.link_count()];
         let mut aabbs = Vec::new();
         // Per-link and held-object displacement bounds over the motion.
-        let rates = self.link_rates(q0, q1);
-        let held_rate = opts
-            .held
-            .as_ref()
-            .map_or(0.0, |h| self.tool_rate(q0, q1, held_extent(&self.model, h)));
-        let pair_rates = self.pair_rates(q0, q1);
+        self.poses_into(q0, shift, &mut poses);
+        let extra = opts.held.as_ref().map(|h| held_extent(&self.model, h));
+        let MotionRates {
+            links: rates,
+            pairs: pair_rates,
+            held: held_rate,
+        } = self.motion_rates(q0, q1, &poses, extra);
         // Samples on the dense grid k / n; a run of them is skipped only
         // when the distances certify it free, so the answer (first contact
         // and every contact) is the dense walk's.
@@ -1580,8 +1588,10 @@ impl CollisionModel {
     }
 
     /// Per link: a bound on the displacement of its points over the motion
-    /// `q0 → q1` (per unit motion parameter).
-    fn link_rates(&self, q0: &[f64], q1: &[f64]) -> Vec<f64> {
+    /// `q0 → q1` (per unit motion parameter), from the reach bounds alone
+    /// (the tests' reference for [`CollisionModel::motion_rates`]).
+    #[cfg(test)]
+    pub(crate) fn link_rates(&self, q0: &[f64], q1: &[f64]) -> Vec<f64> {
         self.link_reach
             .iter()
             .map(|r| {
@@ -1593,9 +1603,95 @@ impl CollisionModel {
             .collect()
     }
 
+    /// Displacement bounds (per unit motion parameter) over the motion
+    /// `q0 → q1` of every link, every checked pair of links relative to
+    /// each other, and, with `held_extra`, of points up to that far from
+    /// the tool frame's origin (a held object); `poses0` are the link poses
+    /// at `q0`. Each is the sum over joints of the joint's motion times its
+    /// reach (the model's bound for any configuration), the reach replaced,
+    /// where smaller, by the distance of
+    /// the link's bounding sphere (or the tool's) from the joint's axis at
+    /// `q0` plus how far the joints after it can carry the link over the
+    /// motion (the distance to an axis changes only through them).
+    pub(crate) fn motion_rates(
+        &self,
+        q0: &[f64],
+        q1: &[f64],
+        poses0: &[Isometry3<f64>],
+        held_extra: Option<f64>,
+    ) -> MotionRates {
+        let dof = q0.len();
+        let dq: Vec<f64> = q0.iter().zip(q1).map(|(a, b)| (b - a).abs()).collect();
+        let axes: Vec<Option<(Point3<f64>, Vector3<f64>)>> = self
+            .joint_axes
+            .iter()
+            .map(|ja| {
+                ja.map(|(step, a)| {
+                    let p = &poses0[self.model.steps[step].link];
+                    (Point3::from(p.translation.vector), p.rotation * a)
+                })
+            })
+            .collect();
+        let off_axis = |x: &Point3<f64>, (p, w): &(Point3<f64>, Vector3<f64>)| {
+            let v = x - p;
+            (v - w * w.dot(&v)).norm()
+        };
+        // Per link and joint: the tightened reach.
+        let n_links = self.link_reach.len();
+        let mut eff = vec![0.0; n_links * dof];
+        for (l, k) in self.link_reach.iter().enumerate() {
+            let (c, r) = self.spheres.link_bound(l);
+            let has = !self.spheres.link_spheres(l).is_empty();
+            let c = poses0[l] * c;
+            let mut growth = 0.0;
+            for j in (0..dof).rev() {
+                eff[l * dof + j] = match &axes[j] {
+                    Some(ax) if has && k[j] > 0.0 => k[j].min(off_axis(&c, ax) + r + growth),
+                    _ => k[j],
+                };
+                growth += k[j] * dq[j];
+            }
+        }
+        let links = (0..n_links)
+            .map(|l| (0..dof).map(|j| eff[l * dof + j] * dq[j]).sum())
+            .collect();
+        let pairs = self
+            .pairs
+            .iter()
+            .map(|&(a, b)| {
+                let (ra, rb) = (&self.link_reach[a], &self.link_reach[b]);
+                (0..dof)
+                    .filter(|&j| (ra[j] > 0.0) != (rb[j] > 0.0))
+                    .map(|j| (eff[a * dof + j] + eff[b * dof + j]) * dq[j])
+                    .sum()
+            })
+            .collect();
+        let held = held_extra.map_or(0.0, |extra| {
+            let tool = poses0[self.model.tip_link] * self.model.tool_offset;
+            let t = Point3::from(tool.translation.vector);
+            let mut growth = 0.0;
+            let mut rate = 0.0;
+            for j in (0..dof).rev() {
+                let k = self.tool_reach[j] + extra;
+                let e = match &axes[j] {
+                    Some(ax) if self.tool_reach[j] > 0.0 => {
+                        k.min(off_axis(&t, ax) + extra + growth)
+                    }
+                    _ => k,
+                };
+                rate += e * dq[j];
+                growth += k * dq[j];
+            }
+            rate
+        });
+        MotionRates { links, pairs, held }
+    }
+
     /// A bound on the displacement over the motion `q0 → q1` of points up
-    /// to `extra` from the tool frame's origin (a held object).
-    fn tool_rate(&self, q0: &[f64], q1: &[f64], extra: f64) -> f64 {
+    /// to `extra` from the tool frame's origin (a held object), from the
+    /// reach bounds alone.
+    #[cfg(test)]
+    pub(crate) fn tool_rate(&self, q0: &[f64], q1: &[f64], extra: f64) -> f64 {
         q0.iter()
             .zip(q1)
             .enumerate()
@@ -1606,7 +1702,9 @@ impl CollisionModel {
     /// Per checked pair of links: a bound on how fast their points move
     /// relative to each other over the motion `q0 → q1` (per unit motion
     /// parameter). They move relative to each other only through the
-    /// joints that move one of them and not the other.
+    /// joints that move one of them and not the other. From the reach
+    /// bounds alone.
+    #[cfg(test)]
     pub(crate) fn pair_rates(&self, q0: &[f64], q1: &[f64]) -> Vec<f64> {
         self.pairs
             .iter()
@@ -1968,6 +2066,41 @@ fn spheres_gap(
 fn held_extent(_model: &RobotModel, h: &HeldObject) -> f64 {
     let e = h.shape.half_extents();
     h.tool_from_object.translation.vector.norm() + e.norm()
+}
+
+/// Displacement bounds of one motion (see [`CollisionModel::motion_rates`]).
+pub(crate) struct MotionRates {
+    /// Per link.
+    pub links: Vec<f64>,
+    /// Per checked pair of links.
+    pub pairs: Vec<f64>,
+    /// Of the held object's points (0 without one).
+    pub held: f64,
+}
+
+/// Per active joint: the step it drives and the step's axis (link frame),
+/// when it drives exactly one revolute step with multiplier ±1.
+fn single_revolute_steps(model: &RobotModel) -> Vec<Option<(usize, Vector3<f64>)>> {
+    let mut out: Vec<Option<(usize, Vector3<f64>)>> = vec![None; model.dof()];
+    let mut count = vec![0usize; model.dof()];
+    for (k, s) in model.steps.iter().enumerate() {
+        let Source::Active {
+            index, multiplier, ..
+        } = s.source
+        else {
+            continue;
+        };
+        count[index] += 1;
+        if let (Motion::Revolute(a), true) = (s.motion, (multiplier.abs() - 1.0).abs() < 1e-12) {
+            out[index] = Some((k, a.into_inner()));
+        }
+    }
+    for (o, c) in out.iter_mut().zip(count) {
+        if c != 1 {
+            *o = None;
+        }
+    }
+    out
 }
 
 /// Per active joint: (bound on point displacement per unit motion over all

@@ -5,7 +5,7 @@ use crate::environment::{EnvObject, Environment, HeldObject, WorkspaceBox};
 use crate::rng::SplitMix64;
 use crate::sda10f::{GRIPPER_MAX_OPENING, START_CONFIG};
 use crate::{IkConfig, IkTarget, RobotModel};
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use rummage_geom::{GridSpec, Pose, Shape};
 use std::sync::OnceLock;
 use std::time::Instant;
@@ -710,10 +710,26 @@ fn links_move_relative_to_each_other_within_their_pair_rate() {
     let mut poses_b = vec![Isometry3::identity(); m.link_count()];
     let view = c.with_opening(None);
     let mut tightest: f64 = 0.0;
-    for _ in 0..40 {
+    let (mut tighter, mut pairs_seen) = (0, 0);
+    for k in 0..60 {
         let q0 = m.random_config(&mut rng);
-        let q1 = m.random_config(&mut rng);
-        let rates = c.pair_rates(&q0, &q1);
+        // Long motions and short ones (where the start's distances to the
+        // axes tighten the bounds most).
+        let span = if k % 2 == 0 { 1.0 } else { 0.05 };
+        let q1: Vec<f64> = m
+            .random_config(&mut rng)
+            .iter()
+            .zip(&q0)
+            .map(|(b, a)| a + (b - a) * span)
+            .collect();
+        view.link_poses_into(&q0, &mut poses_a);
+        let rates = c.motion_rates(&q0, &q1, &poses_a, None).pairs;
+        let global = c.pair_rates(&q0, &q1);
+        for (r, g) in rates.iter().zip(&global) {
+            assert!(*r <= g * (1.0 + 1e-12));
+            tighter += usize::from(*r < 0.9 * g);
+            pairs_seen += 1;
+        }
         let at =
             |t: f64| -> Vec<f64> { q0.iter().zip(&q1).map(|(a, b)| a + (b - a) * t).collect() };
         let h = 0.01;
@@ -740,6 +756,94 @@ fn links_move_relative_to_each_other_within_their_pair_rate() {
             }
         }
     }
-    // The bound is not vacuous.
+    // The bound is not vacuous, and the start's distances tighten it.
     assert!(tightest > 0.3, "tightest {tightest}");
+    assert!(
+        tighter * 4 > pairs_seen,
+        "{tighter} of {pairs_seen} tighter"
+    );
+}
+
+/// Every link sphere and every point of a held object moves, over a
+/// motion, no farther than the motion's link and held rates allow.
+#[test]
+fn links_and_the_held_object_move_within_their_rates() {
+    let c = cm();
+    let m = c.model();
+    let mut rng = SplitMix64::new(9);
+    let mut poses_a = vec![Isometry3::identity(); m.link_count()];
+    let mut poses_b = vec![Isometry3::identity(); m.link_count()];
+    let view = c.with_opening(None);
+    // Held points 25 cm off the tool origin every way, the extra the rate
+    // allows.
+    let extra = 0.25;
+    let offs: Vec<Vector3<f64>> = (0..6)
+        .map(|i| {
+            let mut v = Vector3::zeros();
+            v[i % 3] = if i < 3 { extra } else { -extra };
+            v
+        })
+        .collect();
+    let (mut tightest, mut tighter, mut seen): (f64, usize, usize) = (0.0, 0, 0);
+    for k in 0..90 {
+        let q0 = m.random_config(&mut rng);
+        let span = if k % 3 == 0 { 1.0 } else { 0.05 };
+        let mut q1: Vec<f64> = m
+            .random_config(&mut rng)
+            .iter()
+            .zip(&q0)
+            .map(|(b, a)| a + (b - a) * span)
+            .collect();
+        if k % 3 == 2 {
+            // One joint alone: its points turn about its axis, the bound's
+            // tightest case.
+            q1.clone_from(&q0);
+            q1[k % m.dof()] += 0.05;
+        }
+        view.link_poses_into(&q0, &mut poses_a);
+        let r = c.motion_rates(&q0, &q1, &poses_a, Some(extra));
+        let global = c.link_rates(&q0, &q1);
+        for (t, g) in r.links.iter().zip(&global) {
+            assert!(*t <= g * (1.0 + 1e-12));
+            tighter += usize::from(*t < 0.9 * g);
+            seen += 1;
+        }
+        assert!(r.held <= c.tool_rate(&q0, &q1, extra) * (1.0 + 1e-12));
+        let at =
+            |t: f64| -> Vec<f64> { q0.iter().zip(&q1).map(|(a, b)| a + (b - a) * t).collect() };
+        let h = 0.01;
+        for s in 0..100 {
+            let t = s as f64 * h;
+            view.link_poses_into(&at(t), &mut poses_a);
+            view.link_poses_into(&at(t + h), &mut poses_b);
+            for l in 0..m.link_count() {
+                for sp in c.spheres().link_spheres(l) {
+                    let moved = (poses_b[l] * sp.center - poses_a[l] * sp.center).norm();
+                    assert!(
+                        moved <= r.links[l] * h * (1.0 + 1e-9) + 1e-12,
+                        "link {l}: moved {moved} in {h}, rate {}",
+                        r.links[l]
+                    );
+                    if r.links[l] > 0.0 {
+                        tightest = tightest.max(moved / (r.links[l] * h));
+                    }
+                }
+            }
+            let tip = m.chain_ends().1;
+            let held = |p: &[Isometry3<f64>], o: &Vector3<f64>| {
+                p[tip] * *m.tool_offset() * Point3::from(*o)
+            };
+            let moved = offs
+                .iter()
+                .map(|o| (held(&poses_b, o) - held(&poses_a, o)).norm())
+                .fold(0.0, f64::max);
+            assert!(
+                moved <= r.held * h * (1.0 + 1e-9) + 1e-12,
+                "held point moved {moved}, rate {}",
+                r.held
+            );
+        }
+    }
+    assert!(tightest > 0.3, "tightest {tightest}");
+    assert!(tighter * 4 > seen, "{tighter} of {seen} tighter");
 }
