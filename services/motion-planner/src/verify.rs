@@ -21,17 +21,21 @@
 //!   (only) may enter up to the end of the lift after the grasp, and the
 //!   held object during that lift (it rises through the column above its
 //!   old spot); the other voxels are checked without it.
-//! - A broad phase keeps only obstacles whose bounding box meets a bound
-//!   of the segment's swept volume (link bounding spheres at the segment's
-//!   start grown by the robot crate's displacement bound); blocked voxels
-//!   are checked only when some lie in that bound.
+//! - The workspace boxes and objects are prepared for the exact checks
+//!   once, and again only when a gripper event changes which objects are
+//!   held, stale or placed; the exact check's own bounding boxes cull what
+//!   a segment cannot reach. Blocked voxels are checked only when some lie
+//!   in a bound of the segment's swept volume (link bounding spheres at the
+//!   segment's start grown by the robot crate's displacement bound).
 
 use crate::scene::{PickEnvironment, PlanningScene};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rummage_geom::Shape;
 use rummage_msgs::robot::{GripperAction, GripperEvent};
 use rummage_msgs::ObjectId;
-use rummage_robot::collision::{CheckOptions, ExemptScope, Exemption, MotionCheck};
+use rummage_robot::collision::{
+    CheckOptions, ExemptScope, Exemption, MotionCheck, PreparedEnvironment,
+};
 use rummage_robot::environment::{EnvObject, Environment, HeldObject};
 use rummage_robot::CollisionModel;
 
@@ -183,8 +187,10 @@ pub fn verify_motion(
                         held: &mut Option<HeldSpec>,
                         stale: &mut Vec<ObjectId>,
                         placed: &mut Vec<EnvObject>|
-     -> Result<(), String> {
+     -> Result<bool, String> {
+        let mut any = false;
         for e in motion.events.iter().filter(|e| e.at_point as usize == k) {
+            any = true;
             match &e.action {
                 GripperAction::Attach {
                     object,
@@ -215,9 +221,14 @@ pub fn verify_motion(
                 }
             }
         }
-        Ok(())
+        Ok(any)
     };
     apply_events(0, &mut held, &mut stale, &mut placed)?;
+    // Every object the motion can meet, prepared once per change of the
+    // held, stale and placed objects; the exact check's own bounding boxes
+    // cull what a segment cannot reach.
+    let mut env_cache: Option<PreparedEnvironment> = None;
+    let venv = pick.map(|p| &p.voxels).or(scene.voxel_environment());
     for (s, mode) in motion.modes.iter().enumerate() {
         let (q0, q1) = (&motion.points[s], &motion.points[s + 1]);
         let robot_held = match (mode, &held) {
@@ -250,7 +261,7 @@ pub fn verify_motion(
             exemptions,
             ..Default::default()
         };
-        // Broad phase: a bound of the swept volume.
+        // A bound of the swept volume (for the voxel check).
         let d = cm.displacement_bound(q0, q1, robot_held.as_ref());
         view.link_poses_into(q0, &mut poses);
         let mut lo = Vector3::repeat(f64::INFINITY);
@@ -272,30 +283,8 @@ pub fn verify_motion(
                 h.shape.half_extents().norm() + d,
             );
         }
-        let meets = |aabb: &parry3d_f64::bounding_volume::Aabb| {
-            (0..3).all(|a| aabb.mins[a] <= hi[a] && aabb.maxs[a] >= lo[a])
-        };
-        let mut env = Environment::new();
-        env.boxes = scene.environment().boxes.clone();
-        for o in scene.objects() {
-            if !stale.contains(&o.id) && meets(&o.shape.world_aabb(&o.pose)) {
-                env.add_object(EnvObject {
-                    id: o.id.0,
-                    shape: o.shape,
-                    pose: o.pose,
-                });
-            }
-        }
-        for p in &placed {
-            if meets(&p.shape.world_aabb(&p.pose)) {
-                env.add_object(p.clone());
-            }
-        }
-        for b in pick.iter().flat_map(|p| &p.shell) {
-            if meets(&b.shape.world_aabb(&b.pose)) {
-                env.add_object(b.clone());
-            }
-        }
+        let env =
+            env_cache.get_or_insert_with(|| objects_environment(scene, &stale, &placed, pick));
         stats.segments += 1;
         let grasp_end = match mode {
             SegmentMode::Approach {
@@ -304,34 +293,38 @@ pub fn verify_motion(
             } => Some(*object),
             _ => None,
         };
-        let check = |env: &Environment, opts: &CheckOptions| -> Result<(), String> {
-            match view.exact_check_motion(env, q0, q1, opts) {
-                MotionCheck::Free => Ok(()),
-                MotionCheck::Collision { t, report, .. } => {
-                    if let (Some(obj), true) = (grasp_end, t >= 1.0 - 1e-12) {
-                        let mut o2 = opts.clone();
-                        o2.exemptions.push(Exemption {
-                            object: obj.0,
-                            scope: ExemptScope::Fingers,
-                        });
-                        let r = view.exact_check_config(env, q1, &o2);
-                        if r.is_free() {
-                            return Ok(());
+        let judge =
+            |res: MotionCheck, env: &Environment, opts: &CheckOptions| -> Result<(), String> {
+                match res {
+                    MotionCheck::Free => Ok(()),
+                    MotionCheck::Collision { t, report, .. } => {
+                        if let (Some(obj), true) = (grasp_end, t >= 1.0 - 1e-12) {
+                            let mut o2 = opts.clone();
+                            o2.exemptions.push(Exemption {
+                                object: obj.0,
+                                scope: ExemptScope::Fingers,
+                            });
+                            let r = view.exact_check_config(env, q1, &o2);
+                            if r.is_free() {
+                                return Ok(());
+                            }
+                            return Err(format!(
+                                "segment {s} ({mode:?}) at the grasp: {}",
+                                r.describe(model).join("; ")
+                            ));
                         }
-                        return Err(format!(
-                            "segment {s} ({mode:?}) at the grasp: {}",
-                            r.describe(model).join("; ")
-                        ));
+                        Err(format!(
+                            "segment {s} ({mode:?}) at t = {t:.3}: {}",
+                            report.describe(model).join("; ")
+                        ))
                     }
-                    Err(format!(
-                        "segment {s} ({mode:?}) at t = {t:.3}: {}",
-                        report.describe(model).join("; ")
-                    ))
                 }
-            }
-        };
-        check(&env, &opts)?;
-        let venv = pick.map(|p| &p.voxels).or(scene.voxel_environment());
+            };
+        judge(
+            view.exact_check_motion_prepared(env, q0, q1, &opts),
+            env.env(),
+            &opts,
+        )?;
         if let Some(venv) = venv {
             if scene.any_blocked_in(lo.into(), hi.into()) {
                 stats.voxel_segments += 1;
@@ -339,10 +332,42 @@ pub fn verify_motion(
                     skip_self: true,
                     ..opts.clone()
                 };
-                check(venv, &vopts)?;
+                judge(view.exact_check_motion(venv, q0, q1, &vopts), venv, &vopts)?;
             }
         }
-        apply_events(s + 1, &mut held, &mut stale, &mut placed)?;
+        if apply_events(s + 1, &mut held, &mut stale, &mut placed)? {
+            // The scene's objects changed: rebuild for the next segment.
+            env_cache = None;
+        }
     }
     Ok(stats)
+}
+
+/// The workspace boxes, the scene's objects but the `stale` ones, the
+/// `placed` ones and the pick environment's shell boxes, prepared for
+/// exact checks.
+fn objects_environment(
+    scene: &PlanningScene,
+    stale: &[ObjectId],
+    placed: &[EnvObject],
+    pick: Option<&PickEnvironment>,
+) -> PreparedEnvironment {
+    let mut env = Environment::new();
+    env.boxes = scene.environment().boxes.clone();
+    for o in scene.objects() {
+        if !stale.contains(&o.id) {
+            env.add_object(EnvObject {
+                id: o.id.0,
+                shape: o.shape,
+                pose: o.pose,
+            });
+        }
+    }
+    for p in placed {
+        env.add_object(p.clone());
+    }
+    for b in pick.iter().flat_map(|p| &p.shell) {
+        env.add_object(b.clone());
+    }
+    PreparedEnvironment::new(env)
 }

@@ -587,3 +587,96 @@ fn a_stand_off_only_the_exact_check_clears_is_entered_from_farther_back() {
     let s = planned(pl.plan(&p.scene, &request(PlanGoal::Pick { object: o5 }, 1)));
     truth_check(&cm(), &p.sim, &s.trajectory, None, 0.02).unwrap();
 }
+
+/// The final check refuses a motion into a scene object, and a motion
+/// through an object the motion itself put down (the objects it checks
+/// against follow the gripper events); the same motions without the
+/// contact pass.
+#[test]
+fn the_final_check_refuses_motions_into_scene_objects_and_into_what_they_released() {
+    use rummage_motion_planner::{verify_motion, HeldSpec, PlannedMotion, SegmentMode};
+    use rummage_msgs::robot::GripperEvent;
+    use rummage_robot::sda10f::START_CONFIG;
+    use rummage_robot::{IkConfig, IkTarget};
+    let p = problem(3, 8);
+    let model = cm();
+    let m = model.model();
+    let start = START_CONFIG.to_vec();
+    let motion = |points: Vec<Vec<f64>>, events: Vec<GripperEvent>| PlannedMotion {
+        modes: vec![SegmentMode::Transit; points.len() - 1],
+        points,
+        events,
+        finger_opening: None,
+    };
+    // Down into an object from above it: the tool at its centre.
+    let ik = IkConfig::default();
+    let tool = m.tool_pose(&start);
+    let solve = |x: &nalgebra::Translation3<f64>| {
+        let at = nalgebra::Isometry3::from_parts(*x, tool.rotation);
+        m.solve_ik(&IkTarget::pose(at), Some(&start), &ik)
+            .ok()
+            .map(|s| s.q)
+    };
+    let (id, above, inside) = p
+        .scene
+        .objects()
+        .iter()
+        .find_map(|o| {
+            let up = nalgebra::Translation3::from(
+                o.pose.translation.vector + nalgebra::Vector3::z() * 0.3,
+            );
+            let (above, inside) = (solve(&up)?, solve(&o.pose.translation)?);
+            let there = motion(vec![start.clone(), above.clone()], vec![]);
+            verify_motion(&model, &p.scene, None, &there, 0.005, None)
+                .is_ok()
+                .then_some((o.id, above, inside))
+        })
+        .expect("some object can be reached from above");
+    let down = motion(vec![start.clone(), above, inside], vec![]);
+    let err = verify_motion(&model, &p.scene, None, &down, 0.005, None)
+        .expect_err("a motion into an object");
+    assert!(
+        err.starts_with("segment 1") && err.contains("object"),
+        "{err} ({id})"
+    );
+    // Put down at a free configuration, then moved away: the gripper
+    // starts inside the released object.
+    let aside = [(1, -0.2), (1, 0.2), (3, 0.2), (3, -0.2), (0, -0.1)]
+        .iter()
+        .map(|&(j, d)| {
+            let mut q = start.clone();
+            q[j] += d;
+            q
+        })
+        .find(|q| {
+            let there = motion(vec![start.clone(), q.clone()], vec![]);
+            verify_motion(&model, &p.scene, None, &there, 0.005, None).is_ok()
+        })
+        .expect("a free motion from the start");
+    let obj = &p.scene.objects()[0];
+    let held = HeldSpec {
+        id: obj.id,
+        shape: Shape::Box {
+            size: [0.1, 0.1, 0.06],
+        },
+        tool_to_object: nalgebra::Isometry3::identity(),
+    };
+    let detach = GripperEvent {
+        at_point: 1,
+        action: GripperAction::Detach { object: obj.id },
+    };
+    let back = motion(
+        vec![start.clone(), aside.clone(), start.clone()],
+        vec![detach.clone()],
+    );
+    let err = verify_motion(&model, &p.scene, Some(held), &back, 0.005, None)
+        .expect_err("a motion through what it released");
+    assert!(err.starts_with("segment 1"), "{err}");
+    // Released at the end instead: nothing to meet.
+    let end = GripperEvent {
+        at_point: 2,
+        ..detach
+    };
+    let fine = motion(vec![start.clone(), aside, start], vec![end]);
+    assert!(verify_motion(&model, &p.scene, Some(held), &fine, 0.005, None).is_ok());
+}

@@ -399,12 +399,34 @@ struct Prepared {
 }
 
 /// Exact obstacle shapes prepared once per query.
+#[derive(Clone, Debug)]
 struct ExactPrepared {
     boxes: Vec<(Isometry3<f64>, Cuboid, Aabb)>,
     /// Per object: id, shape, world pose of its parry shape, bounding box.
     objects: Vec<(u32, rummage_geom::Shape, Isometry3<f64>, Aabb)>,
     /// Runs of consecutive objects with one id and the union of their boxes.
     groups: Vec<(std::ops::Range<usize>, Aabb)>,
+}
+
+/// An environment with the exact checks' bounding data computed once, for
+/// many checks against it (it cannot change afterwards).
+#[derive(Clone, Debug)]
+pub struct PreparedEnvironment {
+    env: Environment,
+    exact: ExactPrepared,
+}
+
+impl PreparedEnvironment {
+    /// Prepares `env`.
+    pub fn new(env: Environment) -> Self {
+        let exact = CollisionModel::exact_prepare(&env);
+        PreparedEnvironment { env, exact }
+    }
+
+    /// The environment.
+    pub fn env(&self) -> &Environment {
+        &self.env
+    }
 }
 
 /// Checks with the fingers at a given opening (see
@@ -535,8 +557,22 @@ impl<'a> GripperView<'a> {
         q1: &[f64],
         opts: &CheckOptions,
     ) -> MotionCheck {
+        let prep = CollisionModel::exact_prepare(env);
         self.cm
-            .exact_check_motion_shift(env, q0, q1, opts, self.shift)
+            .exact_check_motion_shift(env, &prep, q0, q1, opts, self.shift)
+    }
+
+    /// [`GripperView::exact_check_motion`] in a prepared environment
+    /// (its bounding data computed once for many checks).
+    pub fn exact_check_motion_prepared(
+        &self,
+        env: &PreparedEnvironment,
+        q0: &[f64],
+        q1: &[f64],
+        opts: &CheckOptions,
+    ) -> MotionCheck {
+        self.cm
+            .exact_check_motion_shift(&env.env, &env.exact, q0, q1, opts, self.shift)
     }
 }
 
@@ -1427,19 +1463,19 @@ impl CollisionModel {
         q1: &[f64],
         opts: &CheckOptions,
     ) -> MotionCheck {
-        self.exact_check_motion_shift(env, q0, q1, opts, 0.0)
+        self.exact_check_motion_shift(env, &Self::exact_prepare(env), q0, q1, opts, 0.0)
     }
 
     fn exact_check_motion_shift(
         &self,
         env: &Environment,
+        prep: &ExactPrepared,
         q0: &[f64],
         q1: &[f64],
         opts: &CheckOptions,
         shift: f64,
     ) -> MotionCheck {
         let (n, _) = self.steps(q0, q1, &self.cfg.exact_motion, opts.held.as_ref());
-        let prep = Self::exact_prepare(env);
         let mut poses = vec![Isometry3::identity(); self.model.link_count()];
         let mut aabbs = Vec::new();
         // Per-link and held-object displacement bounds over the motion.
@@ -1455,13 +1491,13 @@ impl CollisionModel {
         // and every contact) is the dense walk's.
         self.walk(q0, q1, n, opts, |q, rep| {
             self.poses_into(q, shift, &mut poses);
-            self.exact_at(env, &prep, &poses, opts, &mut aabbs, rep);
+            self.exact_at(env, prep, &poses, opts, &mut aabbs, rep);
             if !rep.is_free() {
                 return 0;
             }
             let skip = self.exact_time_to_contact(
                 env,
-                &prep,
+                prep,
                 &poses,
                 opts,
                 (&rates, &pair_rates, held_rate),
