@@ -700,6 +700,40 @@ fn the_exact_motion_check_answers_as_checking_every_sample() {
 /// changes no faster than their pair rate says (the motion checks'
 /// self-collision steps rely on it; a joint that moves both turns the pair
 /// rigidly and leaves the distance alone).
+/// The `k`-th test motion: long (every third), short, or one joint alone
+/// (its points turn about its axis: the bounds' tightest case). Short ones
+/// are where the start's distances to the axes tighten the bounds most.
+fn test_motion(m: &RobotModel, rng: &mut SplitMix64, k: usize) -> (Vec<f64>, Vec<f64>) {
+    let q0 = m.random_config(rng);
+    let span = if k % 3 == 0 { 1.0 } else { 0.05 };
+    let mut q1: Vec<f64> = m
+        .random_config(rng)
+        .iter()
+        .zip(&q0)
+        .map(|(b, a)| a + (b - a) * span)
+        .collect();
+    if k % 3 == 2 {
+        q1.clone_from(&q0);
+        q1[k % m.dof()] += 0.05;
+    }
+    (q0, q1)
+}
+
+/// Link poses at motion times `t` and `t + h` of the motion `q0 → q1`.
+fn poses_at_steps(
+    view: &crate::GripperView<'_>,
+    q0: &[f64],
+    q1: &[f64],
+    t: f64,
+    h: f64,
+    a: &mut [Isometry3<f64>],
+    b: &mut [Isometry3<f64>],
+) {
+    let at = |t: f64| -> Vec<f64> { q0.iter().zip(q1).map(|(x, y)| x + (y - x) * t).collect() };
+    view.link_poses_into(&at(t), a);
+    view.link_poses_into(&at(t + h), b);
+}
+
 #[test]
 fn links_move_relative_to_each_other_within_their_pair_rate() {
     let c = cm();
@@ -711,17 +745,8 @@ fn links_move_relative_to_each_other_within_their_pair_rate() {
     let view = c.with_opening(None);
     let mut tightest: f64 = 0.0;
     let (mut tighter, mut pairs_seen) = (0, 0);
-    for k in 0..60 {
-        let q0 = m.random_config(&mut rng);
-        // Long motions and short ones (where the start's distances to the
-        // axes tighten the bounds most).
-        let span = if k % 2 == 0 { 1.0 } else { 0.05 };
-        let q1: Vec<f64> = m
-            .random_config(&mut rng)
-            .iter()
-            .zip(&q0)
-            .map(|(b, a)| a + (b - a) * span)
-            .collect();
+    for k in 0..90 {
+        let (q0, q1) = test_motion(m, &mut rng, k);
         view.link_poses_into(&q0, &mut poses_a);
         let rates = c.motion_rates(&q0, &q1, &poses_a, None).pairs;
         let global = c.pair_rates(&q0, &q1);
@@ -730,13 +755,9 @@ fn links_move_relative_to_each_other_within_their_pair_rate() {
             tighter += usize::from(*r < 0.9 * g);
             pairs_seen += 1;
         }
-        let at =
-            |t: f64| -> Vec<f64> { q0.iter().zip(&q1).map(|(a, b)| a + (b - a) * t).collect() };
         let h = 0.01;
         for s in 0..100 {
-            let t = s as f64 * h;
-            view.link_poses_into(&at(t), &mut poses_a);
-            view.link_poses_into(&at(t + h), &mut poses_b);
+            poses_at_steps(&view, &q0, &q1, s as f64 * h, h, &mut poses_a, &mut poses_b);
             for (k, &(a, b)) in pairs.iter().enumerate() {
                 for sa in c.spheres().link_spheres(a) {
                     for sb in c.spheres().link_spheres(b) {
@@ -786,20 +807,7 @@ fn links_and_the_held_object_move_within_their_rates() {
         .collect();
     let (mut tightest, mut tighter, mut seen): (f64, usize, usize) = (0.0, 0, 0);
     for k in 0..90 {
-        let q0 = m.random_config(&mut rng);
-        let span = if k % 3 == 0 { 1.0 } else { 0.05 };
-        let mut q1: Vec<f64> = m
-            .random_config(&mut rng)
-            .iter()
-            .zip(&q0)
-            .map(|(b, a)| a + (b - a) * span)
-            .collect();
-        if k % 3 == 2 {
-            // One joint alone: its points turn about its axis, the bound's
-            // tightest case.
-            q1.clone_from(&q0);
-            q1[k % m.dof()] += 0.05;
-        }
+        let (q0, q1) = test_motion(m, &mut rng, k);
         view.link_poses_into(&q0, &mut poses_a);
         let r = c.motion_rates(&q0, &q1, &poses_a, Some(extra));
         let global = c.link_rates(&q0, &q1);
@@ -809,13 +817,9 @@ fn links_and_the_held_object_move_within_their_rates() {
             seen += 1;
         }
         assert!(r.held <= c.tool_rate(&q0, &q1, extra) * (1.0 + 1e-12));
-        let at =
-            |t: f64| -> Vec<f64> { q0.iter().zip(&q1).map(|(a, b)| a + (b - a) * t).collect() };
         let h = 0.01;
         for s in 0..100 {
-            let t = s as f64 * h;
-            view.link_poses_into(&at(t), &mut poses_a);
-            view.link_poses_into(&at(t + h), &mut poses_b);
+            poses_at_steps(&view, &q0, &q1, s as f64 * h, h, &mut poses_a, &mut poses_b);
             for l in 0..m.link_count() {
                 for sp in c.spheres().link_spheres(l) {
                     let moved = (poses_b[l] * sp.center - poses_a[l] * sp.center).norm();
