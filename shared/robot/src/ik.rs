@@ -277,11 +277,10 @@ impl RobotModel {
         }
         let tip = self.base_pose.inverse() * target.pose * self.tool_offset.inverse();
         // Within the tolerances the wrist centre may sit off the target's by
-        // the position tolerance plus the rotation's lever on it.
-        let lever = (tip.inverse() * (target.pose * Point3::origin()))
-            .coords
-            .norm()
-            + arm.wrist_lever();
+        // the position tolerance plus the rotation's lever on it: its
+        // distance from the tool origin (both in the tip frame).
+        let tool_origin = Point3::from(self.tool_offset.translation.vector);
+        let lever = (arm.wrist_in_tip() - tool_origin).norm();
         let eps = cfg.position_tolerance + cfg.orientation_tolerance * lever;
         let sw = arm.sweep(
             &tip,

@@ -328,10 +328,9 @@ impl SrsArm {
         })
     }
 
-    /// Distance of the wrist centre from the tip link's origin (m): how far
-    /// an orientation error of the tip moves it, per radian.
-    pub fn wrist_lever(&self) -> f64 {
-        self.wrist_in_tip.coords.norm()
+    /// The wrist centre in the tip link's frame.
+    pub fn wrist_in_tip(&self) -> Point3<f64> {
+        self.wrist_in_tip
     }
 
     /// A solution near `seed` (see [`SrsArm::feasible`] for `samples`,
