@@ -15,9 +15,10 @@
 //! - each shoulder and each wrist rotation splits into its three joint
 //!   angles in at most two ways (subproblems 2 and 1).
 //!
-//! [`SrsArm::feasible`] samples the arm angle and reports whether any
-//! branch at any sample lies within the joint limits (widened by a slack).
-//! It is a resolution-limited test: a target whose solutions all lie in an
+//! [`SrsArm::sweep`] samples the arm angle outwards from a seed's and
+//! returns the solution within the joint limits nearest the seed, or says
+//! whether any lies within the limits widened by a slack. It is a
+//! resolution-limited search: a target whose solutions all lie in an
 //! arm-angle interval narrower than the sampling step is missed, which is
 //! why [`RobotModel::solve_ik`](crate::RobotModel::solve_ik) runs it only
 //! after the descent from the caller's seed has failed, and why the tests
@@ -306,35 +307,16 @@ impl SrsArm {
         }
     }
 
-    /// True when some branch at one of `samples` evenly spaced arm angles
-    /// puts the tip link at `target` (root frame) within the joint limits
-    /// widened by `slack`; a target whose wrist centre lies up to `reach_eps`
-    /// (m) beyond the distances the elbow can make counts as at the nearest.
-    pub fn feasible(
-        &self,
-        target: &Isometry3<f64>,
-        samples: usize,
-        slack: f64,
-        reach_eps: f64,
-    ) -> bool {
-        let trig = arm_angles(samples);
-        let mut out = Vec::new();
-        self.elbows(target, slack, reach_eps).iter().any(|e| {
-            trig.iter().any(|&(sp, cp)| {
-                out.clear();
-                e.solutions(self, sp, cp, slack, &mut out);
-                !out.is_empty()
-            })
-        })
-    }
-
     /// The wrist centre in the tip link's frame.
     pub fn wrist_in_tip(&self) -> Point3<f64> {
         self.wrist_in_tip
     }
 
-    /// A solution near `seed` (see [`SrsArm::feasible`] for `samples`,
-    /// `slack` and `reach_eps`). The arm angles are visited outwards from
+    /// A solution of `target` (the tip link's pose, root frame) near
+    /// `seed`, over `samples` evenly spaced arm angles and within the joint
+    /// limits widened by `slack`; a target whose wrist centre lies up to
+    /// `reach_eps` (m) beyond the distances the elbow can make counts as at
+    /// the nearest of them. The arm angles are visited outwards from
     /// `seed`'s own (per elbow branch); at the first step where some
     /// solution lies within the joint limits, the one nearest to `seed`
     /// (squared joint distance) is taken. Without one, every sample is
@@ -469,50 +451,63 @@ impl Elbow {
     /// within the limits widened by `slack`, pushed onto `out`.
     fn solutions(&self, arm: &SrsArm, sp: f64, cp: f64, slack: f64, out: &mut Vec<[f64; 7]>) {
         let ax = &arm.axes;
-        let (lo, hi) = (&arm.lower, &arm.upper);
         let n = &self.n;
-        let mut shoulders = [[0.0; 3]; 2];
-        let mut count = 0;
-        let (pairs, np) = sp2(&ax[0], &ax[1], &ax[2], &turn(n, sp, cp, &self.a3));
-        for (a1, a2) in &pairs[..np] {
-            let (Some(t1), Some(t2)) = (
-                within(a1.t, lo[0], hi[0], slack),
-                within(a2.t, lo[1], hi[1], slack),
-            ) else {
-                continue;
-            };
-            // R3·u = R2ᵀ·R1ᵀ·(shoulder rotation)·u.
-            let x = turn(n, sp, cp, &self.au);
-            let x = turn(&ax[1], -a2.s, a2.c, &turn(&ax[0], -a1.s, a1.c, &x));
-            if let Some(t3) = within(sp1(&ax[2], &self.u, &x), lo[2], hi[2], slack) {
-                shoulders[count] = [t1, t2, t3];
-                count += 1;
-            }
-        }
+        // Shoulder: its rotation R(n, ψ)·r_min applied to axis 3 and to u.
+        let (shoulders, count) = spherical(
+            [&ax[0], &ax[1], &ax[2]],
+            (&arm.lower[..3], &arm.upper[..3], slack),
+            &turn(n, sp, cp, &self.a3),
+            (&self.u, &turn(n, sp, cp, &self.au)),
+        );
         if count == 0 {
             return;
         }
-        // The wrist rotation applied to axis 7 and to v: m·R(n, −ψ)·r_goal·(…).
+        // Wrist: its rotation m·R(n, −ψ)·r_goal applied to axis 7 and to v.
         let mn = self.m * n;
-        let w6 = turn(&mn, -sp, cp, &self.g6);
-        let wv = turn(&mn, -sp, cp, &self.gv);
-        let (pairs, np) = sp2(&ax[4], &ax[5], &ax[6], &w6);
-        for (a5, a6) in &pairs[..np] {
-            let (Some(t5), Some(t6)) = (
-                within(a5.t, lo[4], hi[4], slack),
-                within(a6.t, lo[5], hi[5], slack),
-            ) else {
-                continue;
-            };
-            let y = turn(&ax[5], -a6.s, a6.c, &turn(&ax[4], -a5.s, a5.c, &wv));
-            let Some(t7) = within(sp1(&ax[6], &self.v, &y), lo[6], hi[6], slack) else {
-                continue;
-            };
+        let (wrists, wcount) = spherical(
+            [&ax[4], &ax[5], &ax[6]],
+            (&arm.lower[4..], &arm.upper[4..], slack),
+            &turn(&mn, -sp, cp, &self.g6),
+            (&self.v, &turn(&mn, -sp, cp, &self.gv)),
+        );
+        for &[t5, t6, t7] in &wrists[..wcount] {
             for sh in &shoulders[..count] {
                 out.push([sh[0], sh[1], sh[2], self.t4, t5, t6, t7]);
             }
         }
     }
+}
+
+/// The angles of three joints whose unit axes `w` meet at a point (a
+/// spherical shoulder or wrist) that make the rotation `R = R1·R2·R3`,
+/// given by its images of the third axis (`w3_image`) and of a vector `u`
+/// normal to it (`u_image`), within the limits `(lo, hi)` widened by the
+/// slack: at most two.
+fn spherical(
+    w: [&Vector3<f64>; 3],
+    (lo, hi, slack): (&[f64], &[f64], f64),
+    w3_image: &Vector3<f64>,
+    (u, u_image): (&Vector3<f64>, &Vector3<f64>),
+) -> ([[f64; 3]; 2], usize) {
+    let mut out = [[0.0; 3]; 2];
+    let mut count = 0;
+    // R3 leaves axis 3 alone, so R1·R2 carries it to its image.
+    let (pairs, np) = sp2(w[0], w[1], w[2], w3_image);
+    for (a1, a2) in &pairs[..np] {
+        let (Some(t1), Some(t2)) = (
+            within(a1.t, lo[0], hi[0], slack),
+            within(a2.t, lo[1], hi[1], slack),
+        ) else {
+            continue;
+        };
+        // R3·u = R2ᵀ·R1ᵀ·R·u.
+        let x = turn(w[1], -a2.s, a2.c, &turn(w[0], -a1.s, a1.c, u_image));
+        if let Some(t3) = within(sp1(w[2], u, &x), lo[2], hi[2], slack) {
+            out[count] = [t1, t2, t3];
+            count += 1;
+        }
+    }
+    (out, count)
 }
 
 /// What [`SrsArm::sweep`] found.
@@ -522,14 +517,6 @@ pub struct Sweep {
     pub nearest: Option<[f64; 7]>,
     /// Some solution lies within the widened joint limits.
     pub within_slack: bool,
-}
-
-/// Sines and cosines of `samples` evenly spaced arm angles from −π.
-fn arm_angles(samples: usize) -> Vec<(f64, f64)> {
-    let n = samples.max(1);
-    (0..n)
-        .map(|k| (-PI + 2.0 * PI * k as f64 / n as f64).sin_cos())
-        .collect()
 }
 
 /// `v` turned about the unit axis `w` by the angle with sine `s` and
