@@ -343,11 +343,12 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
             );
             for (name, p) in [("with mask", &f.with_mask), ("depth only", &f.depth_only)] {
                 println!(
-                    "  {name:<10}  {:>4} objects  recognised {:>5.1} %  position {:.2} mm (p95 {:.2})  yaw {:.2}° (p95 {:.2})",
+                    "  {name:<10}  {:>4} objects  recognised {:>5.1} %  position {:.2} mm (p95 {:.2})  height ≤ {:.2} mm  yaw {:.2}° (p95 {:.2})",
                     p.well_seen,
                     p.recognition_rate * 100.0,
                     p.position_error_mm_mean,
                     p.position_error_mm_p95,
+                    p.height_error_mm_max,
                     p.yaw_error_deg_mean,
                     p.yaw_error_deg_p95
                 );

@@ -29,6 +29,9 @@ pub struct ObjectError {
     pub position_mm: Option<f64>,
     /// Yaw error (degrees, modulo the model's symmetry), when recognised.
     pub yaw_deg: Option<f64>,
+    /// Height error (mm, absolute, of the pose's z), when recognised.
+    #[serde(default)]
+    pub height_mm: Option<f64>,
 }
 
 /// Aggregated figures.
@@ -46,6 +49,11 @@ pub struct PerceptionFigures {
     pub yaw_error_deg_mean: f64,
     /// 95th percentile of the same (degrees).
     pub yaw_error_deg_p95: f64,
+    /// Largest height (z) error of a recognised well-seen object (mm): a
+    /// pose sunk below the top seen on the object, or floating above its
+    /// support, shows here.
+    #[serde(default)]
+    pub height_error_mm_max: f64,
 }
 
 /// Yaw error modulo the shape's symmetry (boxes 180°; cylinders: none).
@@ -99,12 +107,14 @@ pub fn evaluate_frame(
                 recognised: true,
                 position_mm: Some(d * 1e3),
                 yaw_deg: yaw_error_deg(&model.shape, o.pose.yaw(), t.pose.yaw()),
+                height_mm: Some((o.pose.position[2] - tp[2]).abs() * 1e3),
             },
             _ => ObjectError {
                 visible_fraction: vf,
                 recognised: false,
                 position_mm: None,
                 yaw_deg: None,
+                height_mm: None,
             },
         };
         out.push(e);
@@ -137,5 +147,9 @@ pub fn aggregate(errors: &[ObjectError]) -> PerceptionFigures {
         position_error_mm_p95: pp,
         yaw_error_deg_mean: ym,
         yaw_error_deg_p95: yp,
+        height_error_mm_max: errors
+            .iter()
+            .filter_map(|e| e.height_mm)
+            .fold(0.0, f64::max),
     }
 }

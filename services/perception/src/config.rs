@@ -51,6 +51,15 @@ pub struct PerceptionConfig {
     pub cluster_chroma: f64,
     /// Recognition cost above which a segment is only partially seen; default 3.0.
     pub max_match_cost: f64,
+    /// A segment point lying farther than this (m) outside the recognised
+    /// model at its estimated pose is unexplained by the pose; default
+    /// 0.005.
+    pub pose_tolerance: f64,
+    /// A recognised segment with more than this fraction of unexplained
+    /// points (see `pose_tolerance`) is only partially seen: its voxels
+    /// stay blocked rather than being replaced by a shape that misses what
+    /// the camera saw; default 0.02.
+    pub max_outside_fraction: f64,
     /// Tracks are associated with detections of the same model within this
     /// distance (m) of their last position, even when moved; default 0.05
     /// for a model seen several times, unlimited for unique models.
@@ -80,6 +89,8 @@ impl Default for PerceptionConfig {
             cluster_distance: 0.008,
             cluster_chroma: 0.08,
             max_match_cost: 3.0,
+            pose_tolerance: 0.005,
+            max_outside_fraction: 0.02,
             association_distance: 0.05,
             empty_fraction: 0.6,
             invalid_depth_range: Some(1.2),

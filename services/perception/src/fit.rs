@@ -2,7 +2,7 @@
 //! calipers), circle fits and a point-to-surface pose refinement.
 
 use nalgebra::{Point3, Vector2, Vector3};
-use rummage_geom::Shape;
+use rummage_geom::{Pose, Shape};
 
 /// Convex hull (counter-clockwise, monotone chain) of 2-D points.
 pub fn convex_hull(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
@@ -168,6 +168,37 @@ pub fn surface_distance(shape: &Shape, q: &Point3<f64>) -> f64 {
     }
 }
 
+/// Distance (m) of a local point outside `shape` (0 inside or on it).
+pub fn outside_distance(shape: &Shape, q: &Point3<f64>) -> f64 {
+    let h = shape.half_extents();
+    match *shape {
+        Shape::Box { .. } => Vector3::new(
+            (q.x.abs() - h.x).max(0.0),
+            (q.y.abs() - h.y).max(0.0),
+            (q.z.abs() - h.z).max(0.0),
+        )
+        .norm(),
+        Shape::Cylinder { radius, .. } => {
+            let dr = ((q.x * q.x + q.y * q.y).sqrt() - radius).max(0.0);
+            Vector2::new(dr, (q.z.abs() - h.z).max(0.0)).norm()
+        }
+    }
+}
+
+/// Fraction of `points` (world) lying farther than `tolerance` outside
+/// `shape` at `pose`: the points the pose does not explain.
+pub fn outside_fraction(shape: &Shape, pose: &Pose, points: &[Point3<f64>], tolerance: f64) -> f64 {
+    if points.is_empty() {
+        return 0.0;
+    }
+    let iso = pose.to_isometry();
+    let out = points
+        .iter()
+        .filter(|p| outside_distance(shape, &iso.inverse_transform_point(p)) > tolerance)
+        .count();
+    out as f64 / points.len() as f64
+}
+
 /// Refines `(x, y, yaw)` of an upright shape at height `z` by minimising
 /// the squared distances of `points` to its surface (Gauss-Newton with
 /// numeric derivatives; residuals beyond 1.5 cm are ignored as outliers).
@@ -282,5 +313,29 @@ mod tests {
         assert!((c - Vector2::new(1.0, -0.5)).norm() < 1e-6 && (r - 0.02).abs() < 1e-6);
         let c2 = circle_known_radius(&pts, c + Vector2::new(0.003, 0.0), 0.02);
         assert!((c2 - Vector2::new(1.0, -0.5)).norm() < 1e-7);
+    }
+
+    #[test]
+    fn a_pose_that_sinks_a_box_below_its_seen_top_leaves_points_unexplained() {
+        let shape = Shape::Box {
+            size: [0.036, 0.036, 0.0916],
+        };
+        let truth = Pose::from_xyz_yaw([0.92, -0.04, 1.08], 0.3);
+        let iso = truth.to_isometry();
+        // Points on the top face and on the two faces towards the camera.
+        let mut pts = Vec::new();
+        for i in 0..10 {
+            for j in 0..10 {
+                let (u, v) = (-0.018 + 0.004 * i as f64, -0.018 + 0.004 * j as f64);
+                pts.push(iso * Point3::new(u, v, 0.0458));
+                pts.push(iso * Point3::new(-0.018, u, -0.0458 + 0.0091 * j as f64));
+            }
+        }
+        assert_eq!(outside_fraction(&shape, &truth, &pts, 0.005), 0.0);
+        let sunk = Pose::from_xyz_yaw([0.92, -0.04, 1.066], 0.3);
+        let f = outside_fraction(&shape, &sunk, &pts, 0.005);
+        assert!(f > 0.4, "{f}");
+        let shifted = Pose::from_xyz_yaw([0.92, -0.043, 1.08], 0.3);
+        assert_eq!(outside_fraction(&shape, &shifted, &pts, 0.005), 0.0);
     }
 }

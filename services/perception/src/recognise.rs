@@ -9,16 +9,25 @@
 //! - footprint: the points' minimum-area rectangle may not exceed the
 //!   model's footprint by more than 4 mm (excess in units of 4 mm).
 //!
-//! The cheapest model wins when its cost is below `max_match_cost`. Poses
+//! The cheapest model wins when its cost is below `max_match_cost` and its
+//! estimated pose explains the points: at most `max_outside_fraction` of
+//! them may lie more than `pose_tolerance` outside it (else the segment is
+//! only partially seen). Poses
 //! are upright (yaw only): cylinders from a circle fit of their side points
 //! (Kåsa, then Gauss-Newton with the model's radius), boxes from the
 //! minimum-area rectangle of the points' top-down projection, the centre
 //! placed behind the visible faces using the model's footprint; both are
 //! refined by minimising point-to-surface distances. Height comes from the
-//! support: the bottom rests on it.
+//! support unless the measured top puts the bottom above it: the bottom
+//! rests on the support when the model's height puts it at most
+//! [`SUPPORT_SNAP`] above it (or anywhere below it: the top is partly
+//! hidden, say under another object); a bottom higher than that rests on
+//! something unseen (or the nearest support height belongs to an object
+//! elsewhere), and the top is the measured one, so the shape never sinks
+//! below the points seen on its top.
 
 use crate::config::PerceptionConfig;
-use crate::fit::{circle_known_radius, kasa_circle, min_area_rect, refine_pose};
+use crate::fit::{circle_known_radius, kasa_circle, min_area_rect, outside_fraction, refine_pose};
 use crate::segment::Segment;
 use crate::silhouette::render_model;
 use nalgebra::{Point3, Vector2};
@@ -215,7 +224,25 @@ fn estimate_cylinder(
     [r[0], r[1], 0.0]
 }
 
-/// Estimates the pose of `model` from a segment resting on `support`.
+/// Largest height (m) of the bottom that the measured top and the model's
+/// height give above a support for the bottom to be put on that support
+/// (the height cue's unit: a depth-noise-sized gap).
+pub const SUPPORT_SNAP: f64 = 0.006;
+
+/// Height of the centre of an upright object of height `h` whose measured
+/// top is `top`: on `support` unless the bottom this top gives lies more
+/// than [`SUPPORT_SNAP`] above it, then from the measured top.
+pub fn centre_height(h: f64, top: f64, support: f64) -> f64 {
+    let bottom = top - h;
+    if bottom - support <= SUPPORT_SNAP {
+        support + 0.5 * h
+    } else {
+        top - 0.5 * h
+    }
+}
+
+/// Estimates the pose of `model` from a segment with measured top `top`
+/// whose nearest support height is `support` (see [`centre_height`]).
 pub fn estimate_pose(
     model: &ObjectModel,
     seg: &Segment,
@@ -224,7 +251,7 @@ pub fn estimate_pose(
     camera_xy: Vector2<f64>,
 ) -> Pose {
     let h = model.shape.height();
-    let z = support + 0.5 * h;
+    let z = centre_height(h, top, support);
     let [x, y, yaw] = match model.shape {
         Shape::Box { size } => estimate_box(size, &seg.points, camera_xy, z),
         Shape::Cylinder { radius, height } => {
@@ -292,6 +319,13 @@ pub fn recognise(
                 return partial;
             }
             let pose = estimate_pose(model, seg, support, tops[i], camera_xy);
+            // A pose that leaves seen points outside the model would let
+            // the planner replace what the camera saw by a shape that
+            // misses it.
+            let outside = outside_fraction(&model.shape, &pose, &seg.points, cfg.pose_tolerance);
+            if outside > cfg.max_outside_fraction {
+                return partial;
+            }
             let full = render_model(&model.shape, &pose, &frame.intrinsics, &frame.camera_pose);
             let vf = (seg.pixels.len() as f64 / full.len().max(1) as f64).min(1.0);
             Detection {
@@ -306,4 +340,23 @@ pub fn recognise(
             }
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bottom_rests_on_a_support_only_when_the_seen_top_agrees() {
+        let h = 0.0916;
+        // Measured top 4 mm above what the support gives: snapped.
+        let z = centre_height(h, 1.02 + h + 0.004, 1.02);
+        assert!((z - (1.02 + 0.5 * h)).abs() < 1e-12);
+        // 14 mm: the support belongs to something else; the top decides.
+        let top = 1.02 + h + 0.014;
+        assert!((centre_height(h, top, 1.02) - (top - 0.5 * h)).abs() < 1e-12);
+        // Below the support (the top is partly hidden): on the support.
+        let z = centre_height(h, 1.02 + h - 0.01, 1.02);
+        assert!((z - (1.02 + 0.5 * h)).abs() < 1e-12);
+    }
 }

@@ -3,7 +3,7 @@
 use rummage_msgs::sensor::LABEL_OBJECT_BASE;
 use rummage_perception::bench::{aggregate, evaluate_frame, ObjectError, TruthObject};
 use rummage_perception::{Perception, PerceptionConfig};
-use rummage_sim::{generate, GenerateOptions, World};
+use rummage_sim::{generate, GenerateOptions, Scene, World};
 
 fn run(with_mask: bool, seeds: u64) -> Vec<ObjectError> {
     let mut errors = Vec::new();
@@ -15,31 +15,37 @@ fn run(with_mask: bool, seeds: u64) -> Vec<ObjectError> {
                 ..Default::default()
             })
             .unwrap();
-            let world = World::new(s.clone());
-            let view = world.render(320, 320, &[]);
-            let frame = view.to_frame(&s.camera, 1, 0, true, with_mask);
-            let mut p = Perception::new(PerceptionConfig::default(), s.library()).unwrap();
-            let out = p.process(&frame, None).unwrap();
-            let truth: Vec<TruthObject> = s
-                .objects
-                .iter()
-                .map(|o| TruthObject {
-                    model: o.model,
-                    pose: o.pose,
-                    visible_pixels: view.count_label(LABEL_OBJECT_BASE + o.id.0),
-                })
-                .collect();
-            errors.extend(evaluate_frame(
-                &out.objects,
-                &truth,
-                &s.library(),
-                &frame.intrinsics,
-                &frame.camera_pose,
-                0.3,
-            ));
+            errors.extend(errors_in(&s, with_mask, 0.3));
         }
     }
     errors
+}
+
+/// Perceives one rendered frame of `s` and evaluates every object with at
+/// least `min_visible` of its silhouette seen.
+fn errors_in(s: &Scene, with_mask: bool, min_visible: f64) -> Vec<ObjectError> {
+    let world = World::new(s.clone());
+    let view = world.render(320, 320, &[]);
+    let frame = view.to_frame(&s.camera, 1, 0, true, with_mask);
+    let mut p = Perception::new(PerceptionConfig::default(), s.library()).unwrap();
+    let out = p.process(&frame, None).unwrap();
+    let truth: Vec<TruthObject> = s
+        .objects
+        .iter()
+        .map(|o| TruthObject {
+            model: o.model,
+            pose: o.pose,
+            visible_pixels: view.count_label(LABEL_OBJECT_BASE + o.id.0),
+        })
+        .collect();
+    evaluate_frame(
+        &out.objects,
+        &truth,
+        &s.library(),
+        &frame.intrinsics,
+        &frame.camera_pose,
+        min_visible,
+    )
 }
 
 #[test]
@@ -60,4 +66,53 @@ fn depth_only_segmentation_finds_the_objects() {
     eprintln!("depth only: {f:?}");
     assert!(f.well_seen > 50);
     assert!(f.recognition_rate >= 0.8, "{f:?}");
+}
+
+/// Objects resting on supports the camera cannot see are common once the
+/// robot has taken objects away: the scenes here are generated ones with
+/// one object removed (every choice of it). A recognised object's height
+/// must follow the top seen on it, not the nearest support height found
+/// elsewhere (which once put a box 14 mm too low, so the planner's shape
+/// missed the top the camera saw and a lifted object grazed it), and such
+/// objects must still be recognised (not merely demoted to partially seen
+/// because their pose misses their points).
+#[test]
+fn recognised_objects_keep_the_height_their_top_shows() {
+    let mut worst: (f64, String) = (0.0, String::new());
+    let mut errors = Vec::new();
+    for (n, seed) in [(10usize, 4u64), (8, 1), (12, 2), (14, 0)] {
+        let s = generate(&GenerateOptions {
+            objects: n,
+            seed,
+            ..Default::default()
+        })
+        .unwrap();
+        for removed in 0..s.objects.len() {
+            let mut t = s.clone();
+            t.objects.remove(removed);
+            for e in errors_in(&t, true, 0.1) {
+                if e.height_mm.unwrap_or(0.0) > worst.0 {
+                    worst = (
+                        e.height_mm.unwrap_or(0.0),
+                        format!("{n} objects, seed {seed}, object {removed} removed"),
+                    );
+                }
+                errors.push(e);
+            }
+        }
+    }
+    let f = aggregate(&errors);
+    eprintln!(
+        "{} objects ≥ 10 % visible, {:.4} recognised; largest height error {:.2} mm ({})",
+        f.well_seen, f.recognition_rate, worst.0, worst.1
+    );
+    assert!(f.well_seen > 300, "{f:?}");
+    assert!(
+        worst.0 <= 7.0,
+        "height error {:.2} mm in {}",
+        worst.0,
+        worst.1
+    );
+    // 362 of 396 here; 353 when the sunk poses are demoted instead.
+    assert!(f.recognition_rate >= 0.9, "{f:?}");
 }
