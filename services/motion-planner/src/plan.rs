@@ -1381,7 +1381,7 @@ impl<'a> Ctx<'a> {
             }
         }
         if rep.feasible > 0 && self.p.cfg.lift_in_grasp_check {
-            self.check_lifts(obj, evals, &mut rep, &mut counts);
+            self.check_lifts(obj, grasps, evals, &mut rep, &mut counts);
         }
         rep.blocked_by = counts
             .into_iter()
@@ -1391,24 +1391,37 @@ impl<'a> Ctx<'a> {
     }
 
     /// The lifts of the grasps with a free approach, in order, until one is
-    /// free. When none is, no grasp is feasible after all: each one counts
-    /// as blocked by what blocks its lift (the environment when that is
-    /// only the object itself, unseen space or the workspace).
+    /// free; a grasp whose first arm posture cannot lift tries the
+    /// `ik_alternatives` postures a pick would. When none is free, no grasp
+    /// is feasible after all: each one counts as blocked by what blocks its
+    /// first posture's lift (the environment when that is only the object
+    /// itself, unseen space or the workspace).
     fn check_lifts(
         &mut self,
         obj: &SceneObject,
+        grasps: &[Grasp],
         evals: &[GraspEval],
         rep: &mut GraspReport,
         counts: &mut BTreeMap<ObjectId, u32>,
     ) {
         let mut blocked = Vec::new();
-        for ev in evals.iter().filter(|e| e.feasible()) {
-            let Some(qg) = &ev.q_grasp else { continue };
-            self.open = ev.open;
-            let held = held_at(obj, &self.model().tool_pose(qg));
-            match self.lift_from(obj, &held, qg) {
-                Ok(_) => return,
-                Err(b) => blocked.push(b),
+        for (g, ev) in grasps.iter().zip(evals).filter(|(_, e)| e.feasible()) {
+            let mut tries = 0;
+            let mut cand: Option<GraspEval> = None;
+            loop {
+                let c = cand.as_ref().unwrap_or(ev);
+                let Some(qg) = c.q_grasp.clone() else { break };
+                self.open = c.open;
+                let held = held_at(obj, &self.model().tool_pose(&qg));
+                match self.lift_from(obj, &held, &qg) {
+                    Ok(_) => return,
+                    Err(b) if cand.is_none() => blocked.push(b),
+                    Err(_) => {}
+                }
+                cand = self.alternative(obj, g, ev, &mut tries);
+                if cand.is_none() {
+                    break;
+                }
             }
         }
         rep.feasible = 0;

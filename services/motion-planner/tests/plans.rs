@@ -498,6 +498,7 @@ fn many_plans_are_all_collision_free() {
     let pl = planner();
     let model = cm();
     let (mut plans, mut returned, mut feasible, mut picked) = (0usize, 0usize, 0usize, 0usize);
+    let mut unexpected = Vec::new();
     let mut pick_ms = Vec::new();
     let t0 = Instant::now();
     let mut seed = 100;
@@ -528,6 +529,8 @@ fn many_plans_are_all_collision_free() {
             returned += 1;
             if rep.feasible > 0 {
                 picked += 1;
+            } else {
+                unexpected.push((seed, o.id));
             }
             truth_check(&model, &p.sim, &s.trajectory, None, 0.02)
                 .unwrap_or_else(|e| panic!("scene {seed} pick {}: {e}", o.id));
@@ -555,16 +558,19 @@ fn many_plans_are_all_collision_free() {
     }
     pick_ms.sort_by(f64::total_cmp);
     eprintln!(
-        "{plans} plans over {} scenes in {:.1} s: {returned} trajectories returned, all collision-free against ground truth; picks {picked}/{feasible} feasible planned; pick median {:.2} ms",
+        "{plans} plans over {} scenes in {:.1} s: {returned} trajectories returned, all collision-free against ground truth; picks {picked}/{feasible} feasible planned; pick median {:.2} ms; planned picks the grasp check called infeasible: {unexpected:?}",
         seed - 100,
         t0.elapsed().as_secs_f64(),
         pick_ms[pick_ms.len() / 2]
     );
-    // The issue's 95 % target is not met yet (see the crate report); keep a
-    // floor so regressions show (measured 70/104 at 300 plans, when grasps
-    // may use the own-shadow shell; 14/17 before).
+    // The grasp check tries the arm postures a pick tries: a pick it
+    // calls infeasible is not planned (the task planner's "grasp blocked
+    // by" edges come from it).
+    assert!(unexpected.is_empty(), "{unexpected:?}");
+    // The issue's 95 % success rate on picks with a feasible grasp
+    // (measured 93/93 at 300 plans; 70/104 in session 5).
     assert!(
-        picked as f64 >= 0.55 * feasible as f64 && picked >= 40,
+        picked as f64 >= 0.95 * feasible as f64 && picked >= 40,
         "{picked}/{feasible}"
     );
 }
