@@ -72,6 +72,7 @@ pub async fn run(bus: Bus, cfg: PerceptionService, mut shutdown: Shutdown) -> Re
     });
 
     tracing::info!("perception ready");
+    let mut last_release: Option<rummage_msgs::robot::Release> = None;
     loop {
         let frame = tokio::select! {
             f = rx.recv() => match f { Some(f) => f, None => break },
@@ -83,11 +84,19 @@ pub async fn run(bus: Bus, cfg: PerceptionService, mut shutdown: Shutdown) -> Re
             frame = newer;
         }
         let t = std::time::Instant::now();
-        let q = joints
+        let (q, release) = joints
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .as_ref()
-            .map(|j| j.positions.clone());
+            .map(|j| (Some(j.positions.clone()), j.last_release))
+            .unwrap_or_default();
+        // The driver publishes the joint state before the frame of an
+        // action, so a release is known before the frame that follows it.
+        if let Some(r) = release.filter(|r| Some(*r) != last_release) {
+            last_release = Some(r);
+            let known = perception.released(r.object, r.pose);
+            tracing::debug!(object = %r.object, known, "object released by the robot");
+        }
         let out = tokio::task::block_in_place(|| {
             let mask = match (&frame.segmentation, &q, cfg.self_filter) {
                 (None, Some(q), true) if q.len() == robot.dof() => {

@@ -57,6 +57,12 @@ impl Perception {
         &self.tracker
     }
 
+    /// The robot let `object` go at `pose` (see [`Tracker::released`]);
+    /// false for an object the belief does not know.
+    pub fn released(&mut self, object: rummage_msgs::ObjectId, pose: rummage_geom::Pose) -> bool {
+        self.tracker.released(object, pose)
+    }
+
     /// Segments a validated frame: from its instance mask when it has one,
     /// else from depth alone.
     pub fn segment(

@@ -23,6 +23,11 @@
 //!   silhouette is seen through (measured depth beyond the model) the old
 //!   place is visibly empty and the track becomes missing: no longer
 //!   published, remembered for revival.
+//! - When the robot lets an object go ([`Tracker::released`], from the
+//!   driver's joint state), its track (or missing record) takes the pose
+//!   the trajectory put it at and is published: an object put down where
+//!   the camera cannot see it stays in the belief while its place is
+//!   hidden, instead of vanishing (its old place is seen empty).
 
 use crate::config::PerceptionConfig;
 use crate::fit::surface_distance;
@@ -112,6 +117,33 @@ impl Tracker {
     /// reappearing one keeps its id.
     pub fn missing(&self) -> &[PerceivedObject] {
         &self.missing
+    }
+
+    /// The robot let `object` go at `pose` (where its trajectory put it):
+    /// the track, or the missing record of an object that was held out of
+    /// view, takes that pose and is published, so an object put where the
+    /// camera cannot see it is not lost. The next frames treat it as any
+    /// track: associated when detected, kept while its place is hidden,
+    /// missing when its place is seen empty. False for an unknown object.
+    pub fn released(&mut self, object: ObjectId, pose: rummage_geom::Pose) -> bool {
+        let tr = if let Some(k) = self.missing.iter().position(|o| o.id == object) {
+            let tr = self.missing.remove(k);
+            self.tracks.push(tr);
+            self.tracks.last_mut()
+        } else {
+            self.tracks.iter_mut().find(|o| o.id == object)
+        };
+        let Some(tr) = tr else {
+            return false;
+        };
+        // Points (of a partly seen object) move with it.
+        let moved = pose.to_isometry() * tr.pose.to_isometry().inverse();
+        for p in &mut tr.points {
+            let q = moved * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            *p = [q.x as f32, q.y as f32, q.z as f32];
+        }
+        tr.pose = pose;
+        true
     }
 
     fn fresh_id(&mut self) -> ObjectId {

@@ -221,3 +221,120 @@ fn a_partly_seen_object_seen_whole_keeps_its_track_and_leaves_no_ghost() {
     );
     assert!(b.discovered.contains(&partial_id), "{:?}", b.discovered);
 }
+
+/// An object the robot puts down where the camera cannot see it (behind a
+/// wall) would vanish from the belief: its old place is seen empty and its
+/// new one is hidden, so the planner would plan another object into it.
+/// The driver's release record (the pose the trajectory put it at) keeps
+/// it, at that pose, for as long as its place stays hidden.
+#[test]
+fn an_object_put_down_out_of_sight_stays_where_the_robot_put_it() {
+    use rummage_msgs::sensor::LABEL_OBJECT_BASE;
+    let mut tried = 0;
+    for seed in 0..40u64 {
+        let s = generate(&GenerateOptions {
+            objects: 8,
+            seed,
+            ..Default::default()
+        })
+        .unwrap();
+        let world = World::new(s.clone());
+        let lib = s.library();
+        let cam = s.camera.pose.position;
+        // A free-standing, well seen object other than the target.
+        let view = world.render(320, 320, &[]);
+        let Some(mover) = world
+            .objects()
+            .filter(|(id, _, _)| *id != s.target && world.supported_by(*id).is_empty())
+            .filter(|(id, _, _)| view.count_label(LABEL_OBJECT_BASE + id.0) > 200)
+            .map(|(id, _, _)| id)
+            .next()
+        else {
+            continue;
+        };
+        // A spot on the table right behind a tall object, as seen from
+        // the camera, clear of every other object.
+        let h = s
+            .library()
+            .get(s.object(mover).unwrap().model)
+            .unwrap()
+            .shape
+            .height();
+        let table = s.workspace.min[2];
+        let spots: Vec<Isometry3<f64>> = world
+            .objects()
+            .filter(|(id, _, _)| *id != mover)
+            .flat_map(|(_, _, w)| {
+                let away = (w.translation.vector.xy() - nalgebra::Vector2::new(cam[0], cam[1]))
+                    .normalize();
+                [0.05, 0.06, 0.07].map(|k| {
+                    let p = w.translation.vector.xy() + away * k;
+                    Isometry3::translation(p.x, p.y, table + 0.5 * h)
+                })
+            })
+            .filter(|spot| {
+                world.objects().all(|(id, _, o)| {
+                    id == mover
+                        || (o.translation.vector.xy() - spot.translation.vector.xy()).norm() > 0.045
+                })
+            })
+            .collect();
+        let perceive = |p: &mut Perception, w: &World, seq| {
+            p.process(&frame(w, seq, true), None).unwrap().objects
+        };
+        for spot in spots {
+            let mut w = world.clone();
+            w.attach(mover, Isometry3::identity()).unwrap();
+            if w.place(mover, &spot).is_err() {
+                continue; // meets another object
+            }
+            if w.render(320, 320, &[])
+                .count_label(LABEL_OBJECT_BASE + mover.0)
+                > 0
+            {
+                continue; // visible there
+            }
+            tried += 1;
+            let mut with = Perception::new(PerceptionConfig::default(), lib.clone()).unwrap();
+            let mut without = Perception::new(PerceptionConfig::default(), lib.clone()).unwrap();
+            let model = s.object(mover).unwrap().model;
+            let a = perceive(&mut with, &world, 1);
+            perceive(&mut without, &world, 1);
+            let Some(id) = a
+                .objects
+                .iter()
+                .find(|o| o.model == Some(model) && o.status == ObjectStatus::Recognised)
+                .map(|o| o.id)
+            else {
+                break;
+            };
+            // Picked (its old place is seen empty while it is held away),
+            // then put behind the wall.
+            let mut held = world.clone();
+            held.attach(mover, Isometry3::identity()).unwrap();
+            held.move_held(&Isometry3::translation(0.5, 0.0, 2.5));
+            perceive(&mut with, &held, 2);
+            perceive(&mut without, &held, 2);
+            let placed = rummage_geom::Pose::from_isometry(&spot);
+            assert!(with.released(id, placed));
+            for seq in 3..5 {
+                let b = perceive(&mut with, &w, seq);
+                let kept = b.objects.iter().find(|o| o.id == id);
+                let kept = kept.unwrap_or_else(|| panic!("scene {seed}: {id} lost: {b:?}"));
+                let d =
+                    (kept.pose.to_isometry().translation.vector - spot.translation.vector).norm();
+                assert!(d < 1e-9, "scene {seed}: at {:?}", kept.pose);
+                let c = perceive(&mut without, &w, seq);
+                assert!(
+                    c.objects.iter().all(|o| o.id != id),
+                    "scene {seed}: seen without the release"
+                );
+            }
+            break;
+        }
+        if tried >= 3 {
+            break;
+        }
+    }
+    assert!(tried >= 3, "only {tried} hidden spots found");
+}

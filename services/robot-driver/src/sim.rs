@@ -13,7 +13,8 @@
 
 use crate::backend::{BackendError, JointLimits, RobotBackend};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
-use rummage_msgs::robot::{GripperAction, JointState, JointTrajectory};
+use rummage_geom::Pose;
+use rummage_msgs::robot::{GripperAction, JointState, JointTrajectory, Release};
 use rummage_msgs::sensor::RgbdFrame;
 use rummage_msgs::ObjectId;
 use rummage_robot::collision::{CheckOptions, CollisionModel, ExemptScope, Exemption};
@@ -38,6 +39,11 @@ pub struct SimBackend {
     /// The planner's id of the held object (the attach event's), reported
     /// in joint states: the true id never leaves the simulator.
     held_as: Option<ObjectId>,
+    /// The held object's pose in the tool frame, as the attach event named
+    /// it (the planner's estimate).
+    held_grasp: Option<Isometry3<f64>>,
+    /// The last release (see [`Release`]).
+    last_release: Option<Release>,
 }
 
 impl SimBackend {
@@ -55,6 +61,8 @@ impl SimBackend {
             stamp_ns: 0,
             retrieved: false,
             held_as: None,
+            held_grasp: None,
+            last_release: None,
         }
     }
 
@@ -374,6 +382,7 @@ impl RobotBackend for SimBackend {
             positions: self.q.clone(),
             velocities: vec![0.0; self.q.len()],
             held: self.world.held().and(self.held_as),
+            last_release: self.last_release,
         }
     }
 
@@ -406,6 +415,7 @@ impl RobotBackend for SimBackend {
                             .attach(id, tf)
                             .map_err(|e| BackendError::Failed(e.to_string()))?;
                         self.held_as = Some(*object);
+                        self.held_grasp = Some(tool_to_object.to_isometry());
                     }
                     GripperAction::Detach { .. } => {
                         if let Some((id, tf)) = self.world.held() {
@@ -414,7 +424,17 @@ impl RobotBackend for SimBackend {
                                 .place(id, &rest)
                                 .map_err(|e| BackendError::Failed(e.to_string()))?;
                         }
+                        // Where the trajectory put it, as a real driver
+                        // knows it: the commanded tool pose and grasp.
+                        if let (Some(object), Some(grasp)) = (self.held_as, self.held_grasp) {
+                            self.last_release = Some(Release {
+                                object,
+                                pose: Pose::from_isometry(&(tool * grasp)),
+                                count: self.last_release.map_or(1, |r| r.count + 1),
+                            });
+                        }
                         self.held_as = None;
+                        self.held_grasp = None;
                     }
                 }
                 events.next();

@@ -937,6 +937,7 @@ pub(crate) fn scripted_joints(version: u64, held: Option<ObjectId>) -> JointStat
         positions: vec![0.0; 6],
         velocities: vec![],
         held,
+        last_release: None,
     }
 }
 

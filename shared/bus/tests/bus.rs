@@ -20,6 +20,7 @@ fn js(n: u64) -> JointState {
         positions: vec![n as f64],
         velocities: vec![],
         held: None,
+        last_release: None,
     }
 }
 

@@ -18,6 +18,25 @@ pub struct JointState {
     pub velocities: Vec<f64>,
     /// Object currently held by the gripper, if any.
     pub held: Option<ObjectId>,
+    /// The last object the gripper let go of, and where (see [`Release`]).
+    #[serde(default)]
+    pub last_release: Option<Release>,
+}
+
+/// An object the gripper let go of, where the executed trajectory put it:
+/// the tool pose at the release waypoint times the grasp the trajectory's
+/// attach event named (the planner's estimate, not a measurement). The
+/// camera may not see where the object went (behind another one), so
+/// perception keeps the object there until a frame shows otherwise.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(test, derive(proptest_derive::Arbitrary))]
+pub struct Release {
+    /// The released object.
+    pub object: ObjectId,
+    /// Its pose at the release.
+    pub pose: Pose,
+    /// Releases so far (1 for the first): a new release has a new number.
+    pub count: u64,
 }
 
 /// One waypoint of a timed joint trajectory.
