@@ -143,27 +143,16 @@ pub fn circle_known_radius(points: &[Vector2<f64>], init: Vector2<f64>, r: f64) 
 
 /// Distance from a local point to the surface of `shape` (0 on it).
 pub fn surface_distance(shape: &Shape, q: &Point3<f64>) -> f64 {
+    let outside = outside_distance(shape, q);
+    if outside > 0.0 {
+        return outside;
+    }
+    // Inside: the depth below the nearest face.
     let h = shape.half_extents();
     match *shape {
-        Shape::Box { .. } => {
-            let d = Vector3::new(q.x.abs() - h.x, q.y.abs() - h.y, q.z.abs() - h.z);
-            let outside = Vector3::new(d.x.max(0.0), d.y.max(0.0), d.z.max(0.0)).norm();
-            if outside > 0.0 {
-                outside
-            } else {
-                -d.x.max(d.y).max(d.z)
-            }
-        }
+        Shape::Box { .. } => -(q.x.abs() - h.x).max(q.y.abs() - h.y).max(q.z.abs() - h.z),
         Shape::Cylinder { radius, .. } => {
-            let rq = (q.x * q.x + q.y * q.y).sqrt();
-            let dr = rq - radius;
-            let dz = q.z.abs() - h.z;
-            let outside = Vector2::new(dr.max(0.0), dz.max(0.0)).norm();
-            if outside > 0.0 {
-                outside
-            } else {
-                -dr.max(dz)
-            }
+            -((q.x * q.x + q.y * q.y).sqrt() - radius).max(q.z.abs() - h.z)
         }
     }
 }
@@ -322,7 +311,7 @@ mod tests {
         };
         let truth = Pose::from_xyz_yaw([0.92, -0.04, 1.08], 0.3);
         let iso = truth.to_isometry();
-        // Points on the top face and on the two faces towards the camera.
+        // Points on the top face and on one side face.
         let mut pts = Vec::new();
         for i in 0..10 {
             for j in 0..10 {
