@@ -231,8 +231,16 @@ async fn run_batch(
             pool.wait_for(workers, Duration::from_secs(30)).await >= workers,
             "workers did not come up"
         );
-        bus.put(&keys.objects(), &p.objects).await?;
-        bus.put(&keys.map_voxels(), &p.map).await?;
+        // Each scene under its own versions, as the mapping service would
+        // publish them.
+        let version = pi as u64 + 1;
+        let mut objects = p.objects.clone();
+        objects.version = version;
+        let mut map = p.map.clone();
+        map.version = version;
+        map.objects_version = version;
+        bus.put(&keys.objects(), &objects).await?;
+        bus.put(&keys.map_voxels(), &map).await?;
         tokio::time::sleep(Duration::from_millis(300)).await;
         let reqs: Vec<PlanRequest> = p
             .objects
@@ -247,8 +255,8 @@ async fn run_batch(
             .enumerate()
             .map(|(i, goal)| PlanRequest {
                 request_id: (pi * 1000 + i) as u64,
-                map_version: p.map.version,
-                objects_version: p.objects.version,
+                map_version: version,
+                objects_version: version,
                 start: p.start.clone(),
                 held: None,
                 goal,

@@ -12,7 +12,9 @@
 //! every object's pick environment, as soon as a map arrives (with the
 //! objects it was made with, else the latest), so the requests that follow
 //! find it ready; a request that comes
-//! during the build waits for it instead of building a second one.
+//! during the build waits for it instead of building a second one. A
+//! version republished with other contents replaces the stored one and
+//! drops the scenes built on it.
 
 use super::{fetch_library, Shutdown};
 use anyhow::Result;
@@ -73,6 +75,35 @@ struct Inputs {
     scenes: Vec<((u64, u64), Arc<SceneCell>)>,
 }
 
+impl Inputs {
+    /// Keeps map `m`. A version already held with other contents (the
+    /// mapping service restarted and counts from 1 again, say) replaces
+    /// it and drops the scenes built on it: they would plan in the old
+    /// map. Returns true when that happened.
+    fn store_map(&mut self, m: VoxelMap) -> bool {
+        let v = m.version;
+        let replaced = self.maps.get(&v).is_some_and(|old| **old != m);
+        if replaced {
+            self.scenes.retain(|((mv, _), _)| *mv != v);
+        }
+        self.maps.insert(v, Arc::new(m));
+        trim(&mut self.maps);
+        replaced
+    }
+
+    /// Keeps objects `o`, like [`Inputs::store_map`].
+    fn store_objects(&mut self, o: PerceivedObjects) -> bool {
+        let v = o.version;
+        let replaced = self.objects.get(&v).is_some_and(|old| **old != o);
+        if replaced {
+            self.scenes.retain(|((_, ov), _)| *ov != v);
+        }
+        self.objects.insert(v, Arc::new(o));
+        trim(&mut self.objects);
+        replaced
+    }
+}
+
 fn trim<T>(m: &mut BTreeMap<u64, T>) {
     while m.len() > HISTORY {
         let first = *m.keys().next().unwrap_or(&0);
@@ -108,9 +139,14 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
     let i1 = inputs.clone();
     tokio::spawn(async move {
         while let Some((o, _)) = objs.recv().await {
+            let v = o.version;
             let mut g = i1.lock().unwrap_or_else(|e| e.into_inner());
-            g.objects.insert(o.version, Arc::new(o));
-            trim(&mut g.objects);
+            if g.store_objects(o) {
+                tracing::warn!(
+                    version = v,
+                    "objects version republished with other contents: its scenes are rebuilt"
+                );
+            }
         }
     });
     let i2 = inputs.clone();
@@ -125,8 +161,12 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
                     .filter(|v| g.objects.contains_key(v))
                     .or_else(|| g.objects.keys().next_back().copied());
                 let key = (m.version, ov);
-                g.maps.insert(m.version, Arc::new(m));
-                trim(&mut g.maps);
+                if g.store_map(m) {
+                    tracing::warn!(
+                        version = key.0,
+                        "map version republished with other contents: its scenes are rebuilt"
+                    );
+                }
                 key
             };
             if let (true, (mv, Some(ov))) = (prebuild, key) {
@@ -156,8 +196,7 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
         inputs
             .lock()
             .unwrap_or_else(|e| e.into_inner())
-            .maps
-            .insert(m.version, Arc::new(m));
+            .store_map(m);
     }
     if let Ok(o) = bus
         .query_empty::<PerceivedObjects>(&keys.objects(), Duration::from_secs(2))
@@ -166,8 +205,7 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
         inputs
             .lock()
             .unwrap_or_else(|e| e.into_inner())
-            .objects
-            .insert(o.version, Arc::new(o));
+            .store_objects(o);
     }
 
     let q = bus.queryable(&keys.motion_worker(&id)?).await?;
@@ -291,8 +329,37 @@ mod tests {
         map.version = mv;
         let mut objs = p.objects.clone();
         objs.version = ov;
-        g.maps.insert(mv, Arc::new(map));
-        g.objects.insert(ov, Arc::new(objs));
+        g.store_map(map);
+        g.store_objects(objs);
+    }
+
+    #[test]
+    fn a_version_republished_with_other_contents_is_planned_in_the_new_contents() {
+        let ps = crate::cli::bench_motion::sensed_problems(5, 2).unwrap();
+        let cfg = crate::inprocess::default_motion_config();
+        let inputs = Mutex::new(Inputs::default());
+        let get = |mv, ov| scene_for(&inputs, &ps[0].library, &cfg, mv, ov).unwrap();
+        store(&inputs, &ps[0], 1, 1);
+        let first = get(1, 1);
+        // The same inputs again (a late joiner's query and the publication,
+        // say): the scene stays.
+        store(&inputs, &ps[0], 1, 1);
+        assert!(Arc::ptr_eq(&get(1, 1), &first));
+        // Another scene under the same versions (a restarted mapping
+        // service counts from 1 again): first its map, then its objects;
+        // each is planned in at once.
+        let mut map = ps[1].map.clone();
+        (map.version, map.objects_version) = (1, 1);
+        assert!(inputs.lock().unwrap().store_map(map));
+        let second = get(1, 1);
+        assert!(!Arc::ptr_eq(&second, &first));
+        let mut objs = ps[1].objects.clone();
+        objs.version = 1;
+        assert!(inputs.lock().unwrap().store_objects(objs));
+        let third = get(1, 1);
+        assert!(!Arc::ptr_eq(&third, &second));
+        let poses = |s: &PlanningScene| -> Vec<_> { s.objects().iter().map(|o| o.pose).collect() };
+        assert_ne!(poses(&first), poses(&third));
     }
 
     #[test]
