@@ -33,6 +33,9 @@ pub struct TaskService {
     pub camera: String,
     /// Timeout of one plan request (s).
     pub plan_timeout_s: f64,
+    /// Plan requests of a batch that may wait in a busy worker's queue
+    /// (see [`WorkerPool::with_prefetch`]).
+    pub plan_prefetch: usize,
     /// Timeout of sensing: capture → map (s).
     pub sense_timeout_s: f64,
     /// When the map of the awaited frame has not arrived after this long,
@@ -49,6 +52,7 @@ impl Default for TaskService {
         TaskService {
             camera: rummage_msgs::keys::DEFAULT_CAMERA.into(),
             plan_timeout_s: 30.0,
+            plan_prefetch: 1,
             sense_timeout_s: 30.0,
             recapture_s: 3.0,
             execute_timeout_s: 60.0,
@@ -114,7 +118,9 @@ impl ZenohCell {
                 l.lock().unwrap_or_else(|e| e.into_inner()).joints = Some(j);
             }
         });
-        let pool = WorkerPool::new(bus, Duration::from_secs_f64(cfg.plan_timeout_s)).await?;
+        let pool = WorkerPool::new(bus, Duration::from_secs_f64(cfg.plan_timeout_s))
+            .await?
+            .with_prefetch(cfg.plan_prefetch);
         Ok(ZenohCell {
             bus: bus.clone(),
             rt: tokio::runtime::Handle::current(),

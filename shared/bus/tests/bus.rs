@@ -211,3 +211,82 @@ async fn pool_hands_the_next_request_to_the_worker_that_is_free() {
         "the worker busy with the long request got more: {served:?}"
     );
 }
+
+/// A worker like [`spawn_worker`] that also records the most requests it
+/// held at once (the one it answers and those waiting behind it).
+async fn spawn_counting_worker(
+    bus: Bus,
+    id: &str,
+    delay: Duration,
+) -> (
+    zenoh::liveliness::LivelinessToken,
+    std::sync::Arc<std::sync::atomic::AtomicUsize>,
+) {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Arc;
+    let q = bus
+        .queryable(&bus.keys().motion_worker(id).unwrap())
+        .await
+        .unwrap();
+    let token = bus
+        .session()
+        .liveliness()
+        .declare_token(bus.keys().motion_alive(id).unwrap())
+        .await
+        .unwrap();
+    let (held, most) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicUsize::new(0)));
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+    let (h, m) = (held.clone(), most.clone());
+    tokio::spawn(async move {
+        while let Some(incoming) = q.recv().await {
+            let now = h.fetch_add(1, Ordering::SeqCst) + 1;
+            m.fetch_max(now, Ordering::SeqCst);
+            if tx.send(incoming).is_err() {
+                break;
+            }
+        }
+    });
+    tokio::spawn(async move {
+        while let Some(incoming) = rx.recv().await {
+            let js: JointState = incoming.decode().unwrap();
+            tokio::time::sleep(delay).await;
+            let _ = incoming.reply(&js).await;
+            held.fetch_sub(1, Ordering::SeqCst);
+        }
+    });
+    (token, most)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_batch_keeps_the_next_request_waiting_at_a_busy_worker() {
+    use std::sync::atomic::Ordering;
+    let router = Router::start_local().await.unwrap();
+    let cfg = BusConfig::client_of(router.endpoint(), "t5");
+    let client = Bus::open(&cfg).await.unwrap();
+    for (prefetch, expected) in [(1, 2), (0, 1)] {
+        let bus = Bus::open(&cfg).await.unwrap();
+        let id = format!("p{prefetch}");
+        let (token, most) =
+            spawn_counting_worker(bus.clone(), &id, Duration::from_millis(150)).await;
+        let pool = rummage_bus::WorkerPool::new(&client, Duration::from_secs(5))
+            .await
+            .unwrap()
+            .with_prefetch(prefetch);
+        assert_eq!(pool.wait_for(1, Duration::from_secs(5)).await, 1);
+        let replies: Vec<Result<JointState, _>> = pool.request_all((0..5).map(js).collect()).await;
+        for (i, r) in replies.into_iter().enumerate() {
+            assert_eq!(r.unwrap().stamp_ns, i as u64);
+        }
+        assert_eq!(
+            most.load(Ordering::SeqCst),
+            expected,
+            "requests held at once by the worker with prefetch {prefetch}"
+        );
+        drop(token);
+        bus.close().await.unwrap();
+        // The next round's pool must not see this worker.
+        while pool.live().contains(&id) {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+}
