@@ -82,33 +82,33 @@ impl Inputs {
     /// map. Returns true when that happened.
     fn store_map(&mut self, m: VoxelMap) -> bool {
         let v = m.version;
-        let replaced = self.maps.get(&v).is_some_and(|old| **old != m);
+        let replaced = keep(&mut self.maps, v, m);
         if replaced {
             self.scenes.retain(|((mv, _), _)| *mv != v);
         }
-        self.maps.insert(v, Arc::new(m));
-        trim(&mut self.maps);
         replaced
     }
 
     /// Keeps objects `o`, like [`Inputs::store_map`].
     fn store_objects(&mut self, o: PerceivedObjects) -> bool {
         let v = o.version;
-        let replaced = self.objects.get(&v).is_some_and(|old| **old != o);
+        let replaced = keep(&mut self.objects, v, o);
         if replaced {
             self.scenes.retain(|((_, ov), _)| *ov != v);
         }
-        self.objects.insert(v, Arc::new(o));
-        trim(&mut self.objects);
         replaced
     }
 }
 
-fn trim<T>(m: &mut BTreeMap<u64, T>) {
+/// Keeps `item` as version `v` of `m` (the newest [`HISTORY`] versions
+/// stay); true when `m` held that version with other contents.
+fn keep<T: PartialEq>(m: &mut BTreeMap<u64, Arc<T>>, v: u64, item: T) -> bool {
+    let replaced = m.get(&v).is_some_and(|old| **old != item);
+    m.insert(v, Arc::new(item));
     while m.len() > HISTORY {
-        let first = *m.keys().next().unwrap_or(&0);
-        m.remove(&first);
+        m.pop_first();
     }
+    replaced
 }
 
 static NEXT_WORKER: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);

@@ -90,7 +90,9 @@ struct Batch<Rep> {
     /// Requests not sent (or to be sent again), in order.
     pending: VecDeque<usize>,
     /// This batch's requests at each worker, in the order they were sent
-    /// (the first is being planned, the others wait in its queue).
+    /// (the first is being planned, the others wait in its queue; requests
+    /// sent at once may reach the worker in the other order, so a copy
+    /// may go to the one being planned: the first answer still wins).
     at: BTreeMap<String, Vec<usize>>,
     /// Attempts in flight per request.
     copies: Vec<usize>,

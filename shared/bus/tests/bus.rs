@@ -112,12 +112,11 @@ async fn spawn_worker(bus: Bus, id: &str, delay: Duration) -> zenoh::liveliness:
     spawn_worker_with(bus, id, move |_| delay).await
 }
 
-/// [`spawn_worker`] whose answer delay depends on the request.
-async fn spawn_worker_with(
-    bus: Bus,
+/// Worker `id`'s queryable on its own key, then its liveliness token.
+async fn declare_worker(
+    bus: &Bus,
     id: &str,
-    delay: impl Fn(&JointState) -> Duration + Send + 'static,
-) -> zenoh::liveliness::LivelinessToken {
+) -> (rummage_bus::Queryable, zenoh::liveliness::LivelinessToken) {
     let q = bus
         .queryable(&bus.keys().motion_worker(id).unwrap())
         .await
@@ -128,6 +127,25 @@ async fn spawn_worker_with(
         .declare_token(bus.keys().motion_alive(id).unwrap())
         .await
         .unwrap();
+    (q, token)
+}
+
+/// Seconds since the Unix epoch (the test workers stamp their answers).
+fn now_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64()
+}
+
+/// [`spawn_worker`] whose answer delay depends on the request. A reply
+/// names the worker (`names`) and when it answered (`velocities`, [`now_s`]).
+async fn spawn_worker_with(
+    bus: Bus,
+    id: &str,
+    delay: impl Fn(&JointState) -> Duration + Send + 'static,
+) -> zenoh::liveliness::LivelinessToken {
+    let (q, token) = declare_worker(&bus, id).await;
     let id = id.to_string();
     tokio::spawn(async move {
         while let Some(incoming) = q.recv().await {
@@ -135,6 +153,7 @@ async fn spawn_worker_with(
             tokio::time::sleep(delay(&js)).await;
             let mut reply = js.clone();
             reply.names = vec![id.clone()];
+            reply.velocities = vec![now_s()];
             let _ = incoming.reply(&reply).await;
         }
     });
@@ -199,17 +218,23 @@ async fn pool_hands_the_next_request_to_the_worker_that_is_free() {
         .await
         .unwrap();
     assert_eq!(pool.wait_for(2, Duration::from_secs(5)).await, 2);
+    let start = now_s();
     let replies: Vec<Result<JointState, _>> = pool.request_all((0..9).map(js).collect()).await;
-    let served: Vec<String> = replies
-        .into_iter()
-        .map(|r| r.unwrap().names[0].clone())
-        .collect();
-    // Handing requests out by count would give the busy worker every other one.
-    let busy = &served[0];
-    assert!(
-        served[1..].iter().all(|w| w != busy),
-        "the worker busy with the long request got more: {served:?}"
-    );
+    let replies: Vec<JointState> = replies.into_iter().map(|r| r.unwrap()).collect();
+    // Handing requests out by count would leave every other one waiting
+    // behind the long request, and so would a request queued at that
+    // worker that the idle one did not take over. (Which of its first two
+    // requests the busy worker receives first is up to the network.)
+    for r in &replies[1..] {
+        let waited = r.velocities[0] - start;
+        assert!(
+            waited < 1.0,
+            "request {} was answered by {} after {waited:.2} s, behind the long one",
+            r.stamp_ns,
+            r.names[0]
+        );
+    }
+    assert!(replies[0].velocities[0] - start >= 1.5);
 }
 
 /// A worker like [`spawn_worker`] that also records the most requests it
@@ -224,16 +249,7 @@ async fn spawn_counting_worker(
 ) {
     use std::sync::atomic::{AtomicUsize, Ordering};
     use std::sync::Arc;
-    let q = bus
-        .queryable(&bus.keys().motion_worker(id).unwrap())
-        .await
-        .unwrap();
-    let token = bus
-        .session()
-        .liveliness()
-        .declare_token(bus.keys().motion_alive(id).unwrap())
-        .await
-        .unwrap();
+    let (q, token) = declare_worker(&bus, id).await;
     let (held, most) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicUsize::new(0)));
     let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
     let (h, m) = (held.clone(), most.clone());
