@@ -222,31 +222,16 @@ impl WorkerPool {
     }
 
     /// Sends `req` to a live worker as soon as one is free and returns its
-    /// reply, re-sending to another worker when the
-    /// first disappears or times out. The timeout counts from the send.
+    /// reply, re-sending to another worker when the first disappears or
+    /// times out. The timeout counts from the send.
     pub async fn request<Req: Message, Rep: Message>(&self, req: &Req) -> Result<Rep, PoolError> {
-        self.request_on(req, None).await
-    }
-
-    /// [`WorkerPool::request`], with the first attempt on an already
-    /// acquired slot when `first` is given.
-    async fn request_on<Req: Message, Rep: Message>(
-        &self,
-        req: &Req,
-        mut first: Option<Slot>,
-    ) -> Result<Rep, PoolError> {
         let mut tried: Vec<String> = Vec::new();
         let mut last = None;
         for _ in 0..self.max_attempts {
-            let slot = match first.take() {
-                Some(slot) => Some(slot),
-                None => {
-                    if self.live().is_empty() && self.wait_for(1, self.timeout).await == 0 {
-                        return Err(PoolError::NoWorkers);
-                    }
-                    self.acquire(&tried).await
-                }
-            };
+            if self.live().is_empty() && self.wait_for(1, self.timeout).await == 0 {
+                return Err(PoolError::NoWorkers);
+            }
+            let slot = self.acquire(&tried).await;
             let Some((id, mut alive)) = slot else {
                 continue;
             };
