@@ -21,15 +21,14 @@
 //!   (only) may enter up to the end of the lift after the grasp, and the
 //!   held object during that lift (it rises through the column above its
 //!   old spot); the other voxels are checked without it.
-//! - The workspace boxes and objects are prepared for the exact checks
-//!   once, and again only when a gripper event changes which objects are
-//!   held, stale or placed; the exact check's own bounding boxes cull what
-//!   a segment cannot reach. Blocked voxels are checked only when some lie
-//!   in a bound of the segment's swept volume (link bounding spheres at the
-//!   segment's start grown by the robot crate's displacement bound).
+//! - The workspace boxes, objects and blocked voxels are prepared for the
+//!   exact checks once, and again only when a gripper event changes which
+//!   objects are held, stale or placed; each segment is walked once against
+//!   all of them (the exact check's bounding boxes and distance field cull
+//!   what a segment cannot reach).
 
 use crate::scene::{PickEnvironment, PlanningScene};
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::Isometry3;
 use rummage_geom::Shape;
 use rummage_msgs::robot::{GripperAction, GripperEvent};
 use rummage_msgs::ObjectId;
@@ -157,8 +156,6 @@ impl HeldSpec {
 pub struct VerifyStats {
     /// Segments checked.
     pub segments: u64,
-    /// Segments whose voxel check could not be skipped.
-    pub voxel_segments: u64,
 }
 
 /// Checks `motion` densely and exactly; `Err` names the first collision.
@@ -182,7 +179,6 @@ pub fn verify_motion(
     let mut held = held_at_start;
     let mut stale: Vec<ObjectId> = held.iter().map(|h| h.id).collect();
     let mut placed: Vec<EnvObject> = Vec::new();
-    let mut poses = vec![Isometry3::identity(); model.link_count()];
     let apply_events = |k: usize,
                         held: &mut Option<HeldSpec>,
                         stale: &mut Vec<ObjectId>,
@@ -261,30 +257,8 @@ pub fn verify_motion(
             exemptions,
             ..Default::default()
         };
-        // A bound of the swept volume (for the voxel check).
-        let d = cm.displacement_bound(q0, q1, robot_held.as_ref());
-        view.link_poses_into(q0, &mut poses);
-        let mut lo = Vector3::repeat(f64::INFINITY);
-        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
-        let mut grow = |c: Point3<f64>, r: f64| {
-            lo = lo.inf(&(c.coords - Vector3::repeat(r)));
-            hi = hi.sup(&(c.coords + Vector3::repeat(r)));
-        };
-        for (l, p) in poses.iter().enumerate() {
-            let (c, r) = cm.spheres().link_bound(l);
-            if r > 0.0 {
-                grow(p * c, r + d);
-            }
-        }
-        if let Some(h) = &robot_held {
-            let p = model.tool_pose(q0) * h.tool_from_object;
-            grow(
-                Point3::from(p.translation.vector),
-                h.shape.half_extents().norm() + d,
-            );
-        }
-        let env =
-            env_cache.get_or_insert_with(|| objects_environment(scene, &stale, &placed, pick));
+        let env = env_cache
+            .get_or_insert_with(|| objects_environment(scene, &stale, &placed, pick, venv));
         stats.segments += 1;
         let grasp_end = match mode {
             SegmentMode::Approach {
@@ -325,16 +299,6 @@ pub fn verify_motion(
             env.env(),
             &opts,
         )?;
-        if let Some(venv) = venv {
-            if scene.any_blocked_in(lo.into(), hi.into()) {
-                stats.voxel_segments += 1;
-                let vopts = CheckOptions {
-                    skip_self: true,
-                    ..opts.clone()
-                };
-                judge(view.exact_check_motion(venv, q0, q1, &vopts), venv, &vopts)?;
-            }
-        }
         if apply_events(s + 1, &mut held, &mut stale, &mut placed)? {
             // The scene's objects changed: rebuild for the next segment.
             env_cache = None;
@@ -344,15 +308,17 @@ pub fn verify_motion(
 }
 
 /// The workspace boxes, the scene's objects but the `stale` ones, the
-/// `placed` ones and the pick environment's shell boxes, prepared for
-/// exact checks.
+/// `placed` ones, the pick environment's shell boxes and the blocked
+/// voxels of `voxels`, prepared for exact checks.
 fn objects_environment(
     scene: &PlanningScene,
     stale: &[ObjectId],
     placed: &[EnvObject],
     pick: Option<&PickEnvironment>,
+    voxels: Option<&Environment>,
 ) -> PreparedEnvironment {
     let mut env = Environment::new();
+    env.voxels = voxels.and_then(|v| v.voxels.clone());
     env.boxes = scene.environment().boxes.clone();
     for o in scene.objects() {
         if !stale.contains(&o.id) {

@@ -641,8 +641,10 @@ fn the_final_check_refuses_motions_into_scene_objects_and_into_what_they_release
     let down = motion(vec![start.clone(), above, inside], vec![]);
     let err = verify_motion(&model, &p.scene, None, &down, 0.005, None)
         .expect_err("a motion into an object");
+    // The walk checks objects and voxels together: the first contact on
+    // the way down may be the unseen space around the object.
     assert!(
-        err.starts_with("segment 1") && err.contains("object"),
+        err.starts_with("segment 1") && (err.contains("object") || err.contains("voxel")),
         "{err} ({id})"
     );
     // Put down at a free configuration, then moved away: the gripper

@@ -28,6 +28,9 @@ use serde::Serialize;
 use std::collections::HashSet;
 use std::hash::{BuildHasherDefault, Hasher};
 
+mod advance;
+mod exact_walk;
+
 /// Resolution of a motion check.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MotionResolution {
@@ -496,6 +499,24 @@ impl<'a> GripperView<'a> {
         self.cm
             .check_motion_shift(env, q0, q1, opts, self.shift, false)
             .is_free()
+    }
+
+    /// True when the sphere model at `q` clears everything by `margin`
+    /// (self pairs by twice that).
+    #[cfg(test)]
+    pub(crate) fn clear_by(
+        &self,
+        env: &Environment,
+        q: &[f64],
+        opts: &CheckOptions,
+        margin: f64,
+    ) -> bool {
+        let cm = self.cm;
+        let mut poses = vec![Isometry3::identity(); cm.model.link_count()];
+        cm.poses_into(q, self.shift, &mut poses);
+        let prep = cm.prepare(env, opts);
+        cm.clearance(env, &prep, opts, &poses, margin, &cm.moving, None)
+            .is_some()
     }
 
     /// Exact check of configuration `q`.
@@ -1268,10 +1289,10 @@ impl CollisionModel {
     }
 
     /// Fast conservative check of the straight joint-space motion `q0 → q1`
-    /// (both ends included). Conservative advancement: each checked
-    /// configuration is free with a margin of half the Cartesian step bound
-    /// and covers the motion for as long as its clearance lower bound
-    /// allows, so a free answer covers the continuous motion. With
+    /// (both ends included). Conservative advancement per body (see the
+    /// `advance` module): each piece of the check covers the motion for as
+    /// long as its clearance lower bound allows and is checked again where
+    /// that ends, so a free answer covers the continuous motion. With
     /// `all_contacts`, uniform steps with spheres inflated by half the step.
     pub fn check_motion(
         &self,
@@ -1305,75 +1326,17 @@ impl CollisionModel {
                 0
             });
         }
-        let mut q = q0.to_vec();
-        let collision = |t: f64, q: &[f64], poses: &[Isometry3<f64>], inflate: f64| {
-            let mut rep = CollisionReport::default();
-            if report {
-                self.report_at(env, &prep, opts, inflate, poses, &mut rep);
+        match self.advance(env, &prep, opts, q0, q1, shift, &mut poses) {
+            None => MotionCheck::Free,
+            Some((t, inflate)) => {
+                let q: Vec<f64> = q0.iter().zip(q1).map(|(a, b)| a + (b - a) * t).collect();
+                self.poses_into(&q, shift, &mut poses);
+                let mut rep = CollisionReport::default();
+                if report {
+                    self.report_at(env, &prep, opts, inflate, &poses, &mut rep);
+                }
+                MotionCheck::Collision { t, q, report: rep }
             }
-            MotionCheck::Collision {
-                t,
-                q: q.to_vec(),
-                report: rep,
-            }
-        };
-        self.poses_into(q0, shift, &mut poses);
-        if !self.fixed_links_clear(env, &prep, opts, &poses) {
-            return collision(0.0, q0, &poses, 0.0);
-        }
-        // Per-link displacement bounds over the whole motion.
-        let extra = opts.held.as_ref().map(|h| {
-            // The cover's spheres may reach slightly past the shape.
-            held_extent(&self.model, h)
-                .max(h.tool_from_object.translation.vector.norm() + prep.cover_bound.1)
-        });
-        let MotionRates {
-            links: rates,
-            pairs: pair_rates,
-            held: held_rate,
-        } = self.motion_rates(q0, q1, &poses, extra);
-        let bound = rates.iter().fold(held_rate, |a, b| a.max(*b));
-        let margin = (self.cfg.motion.max_cartesian_step * 0.5).min(bound * 0.5);
-        let mut t = 0.0f64;
-        let slack = margin / bound.max(1e-12);
-        loop {
-            // `tau`: motion time before anything can reach contact; each
-            // sample is free by `margin`, which also covers the time
-            // `margin / bound` before it. Closer than `margin` (two links
-            // passing a few millimetres apart, a held object just above its
-            // support), the step is the time to contact alone, as long as
-            // that is at least a twentieth of the usual slack.
-            let advance = match self.clearance(
-                env,
-                &prep,
-                opts,
-                &poses,
-                margin,
-                &self.moving,
-                Some((&rates, &pair_rates, held_rate)),
-            ) {
-                Some(tau) => tau + slack,
-                None => match self.clearance(
-                    env,
-                    &prep,
-                    opts,
-                    &poses,
-                    0.0,
-                    &self.moving,
-                    Some((&rates, &pair_rates, held_rate)),
-                ) {
-                    Some(tau) if tau >= slack * 0.05 => tau,
-                    _ => return collision(t, &q, &poses, margin),
-                },
-            };
-            if t >= 1.0 || bound <= 1e-12 {
-                return MotionCheck::Free;
-            }
-            t = (t + advance * (1.0 - 1e-9)).min(1.0);
-            for i in 0..q.len() {
-                q[i] = q0[i] + (q1[i] - q0[i]) * t;
-            }
-            self.poses_into(&q, shift, &mut poses);
         }
     }
 
@@ -1451,11 +1414,12 @@ impl CollisionModel {
 
     /// Exact dense check of the straight joint-space motion `q0 → q1` at
     /// the exact-motion resolution (discrete: configurations between samples
-    /// are not checked). Runs of samples are skipped where distances
-    /// certify them free (bounding spheres of the exact shapes against the
-    /// obstacles, exact distances between close links, per-link and
-    /// per-pair displacement bounds), so the answer is the one of checking
-    /// every sample.
+    /// are not checked). Each body (link, pair of links, held object)
+    /// skips the samples where its distances certify it free (bounding
+    /// spheres of the exact shapes against the obstacles it may touch,
+    /// exact distances between close links, per-link and per-pair
+    /// displacement bounds; see the `exact_walk` module), so the answer is
+    /// the one of checking every sample.
     pub fn exact_check_motion(
         &self,
         env: &Environment,
@@ -1464,163 +1428,6 @@ impl CollisionModel {
         opts: &CheckOptions,
     ) -> MotionCheck {
         self.exact_check_motion_shift(env, &Self::exact_prepare(env), q0, q1, opts, 0.0)
-    }
-
-    fn exact_check_motion_shift(
-        &self,
-        env: &Environment,
-        prep: &ExactPrepared,
-        q0: &[f64],
-        q1: &[f64],
-        opts: &CheckOptions,
-        shift: f64,
-    ) -> MotionCheck {
-        let (n, _) = self.steps(q0, q1, &self.cfg.exact_motion, opts.held.as_ref());
-        let mut poses = vec![Isometry3::identity(); self.model.link_count()];
-        let mut aabbs = Vec::new();
-        // Per-link and held-object displacement bounds over the motion.
-        self.poses_into(q0, shift, &mut poses);
-        let extra = opts.held.as_ref().map(|h| held_extent(&self.model, h));
-        let MotionRates {
-            links: rates,
-            pairs: pair_rates,
-            held: held_rate,
-        } = self.motion_rates(q0, q1, &poses, extra);
-        // Samples on the dense grid k / n; a run of them is skipped only
-        // when the distances certify it free, so the answer (first contact
-        // and every contact) is the dense walk's.
-        self.walk(q0, q1, n, opts, |q, rep| {
-            self.poses_into(q, shift, &mut poses);
-            self.exact_at(env, prep, &poses, opts, &mut aabbs, rep);
-            if !rep.is_free() {
-                return 0;
-            }
-            let skip = self.exact_time_to_contact(
-                env,
-                prep,
-                &poses,
-                opts,
-                (&rates, &pair_rates, held_rate),
-            );
-            let certified = (skip * n as f64 * (1.0 - 1e-9)).floor();
-            if certified.is_finite() {
-                certified.min(n as f64) as usize
-            } else {
-                n
-            }
-        })
-    }
-
-    /// A lower bound on the motion time (parameter of the motion whose
-    /// per-link displacement bounds are `rates`, relative ones per checked
-    /// pair of links `pair_rates`, the held object's `held_rate`) before
-    /// any exact shape at `poses` can touch anything
-    /// the exact check looks at: the distances of the shapes' bounding
-    /// spheres to the boxes, the objects' bounding boxes and the voxels
-    /// (through the distance field), and exact distances between robot
-    /// shapes whose spheres meet. 0 when something is that close.
-    fn exact_time_to_contact(
-        &self,
-        env: &Environment,
-        prep: &ExactPrepared,
-        poses: &[Isometry3<f64>],
-        opts: &CheckOptions,
-        (rates, pair_rates, held_rate): (&[f64], &[f64], f64),
-    ) -> f64 {
-        let held_id = opts.held.as_ref().map(|h| h.id);
-        let half_diag = env
-            .voxels
-            .as_ref()
-            .map_or(0.0, |v| v.grid().resolution * 0.5 * 3f64.sqrt());
-        // Distance from a sphere to every static obstacle (lower bound).
-        let env_gap = |c: &Point3<f64>, r: f64, skip: Option<u32>| -> f64 {
-            let mut d = f64::INFINITY;
-            for (bp, cub, _) in &prep.boxes {
-                d = d.min(box_distance(&bp.inverse_transform_point(c), &cub.half_extents) - r);
-            }
-            for (range, ga) in &prep.groups {
-                let id = prep.objects[range.start].0;
-                if Some(id) == skip || Some(id) == held_id {
-                    continue;
-                }
-                d = d.min(aabb_point_distance(ga, c) - r);
-            }
-            if let Some(v) = &env.voxels {
-                d = d.min(v.field().lower_bound(c) - half_diag - r);
-            }
-            d
-        };
-        let mut time = f64::INFINITY;
-        let spheres = |l: usize| {
-            self.exact_bounds[l]
-                .iter()
-                .map(move |(c, r)| (poses[l] * c, *r))
-        };
-        for l in 0..self.model.link_count() {
-            if rates[l] <= 0.0 {
-                // A link that does not move keeps its distances; the
-                // samples check it.
-                continue;
-            }
-            for (c, r) in spheres(l) {
-                time = time.min(env_gap(&c, r, None).max(0.0) / rates[l]);
-                if time <= 0.0 {
-                    return 0.0;
-                }
-            }
-        }
-        if !opts.skip_self {
-            for (&(a, b), &rate) in self.pairs.iter().zip(pair_rates) {
-                if rate <= 0.0 {
-                    continue;
-                }
-                let mut g = f64::INFINITY;
-                for (ca, ra) in spheres(a) {
-                    for (cb, rb) in spheres(b) {
-                        g = g.min((ca - cb).norm() - ra - rb);
-                    }
-                }
-                if g <= 0.0 {
-                    g = self.exact_pair_distance(poses, a, b);
-                }
-                time = time.min(g.max(0.0) / rate);
-                if time <= 0.0 {
-                    return 0.0;
-                }
-            }
-        }
-        if let Some(h) = &opts.held {
-            let (s, local) = h.shape.to_parry();
-            let p =
-                poses[self.model.tip_link] * self.model.tool_offset * h.tool_from_object * local;
-            let bs = s.compute_bounding_sphere(&p);
-            let (hc, hr) = (bs.center, bs.radius);
-            if held_rate > 0.0 {
-                time = time.min(env_gap(&hc, hr, Some(h.id)).max(0.0) / held_rate);
-            }
-            for l in 0..self.model.link_count() {
-                let rate = held_rate + rates[l];
-                if rate <= 0.0
-                    || self.model.is_gripper_link(l)
-                    || self.exempt(opts, h.id, Body::Link(l))
-                {
-                    continue;
-                }
-                let mut g = f64::INFINITY;
-                for (c, r) in spheres(l) {
-                    g = g.min((c - hc).norm() - r - hr);
-                }
-                if g <= 0.0 {
-                    g = self.exact_held_distance(poses, h, l);
-                }
-                time = time.min(g.max(0.0) / rate);
-            }
-        }
-        if time.is_finite() {
-            time.max(0.0)
-        } else {
-            1.0
-        }
     }
 
     /// Per link: a bound on the displacement of its points over the motion

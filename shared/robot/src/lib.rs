@@ -57,10 +57,15 @@
 //!   ([`collision::CollisionModel::with_opening`]; the plain methods use
 //!   the maximum opening); its default base pose is an assumption
 //!   ([`sda10f::default_base_pose`]).
-//! - The fast checks use conservative advancement: the sphere model's
-//!   clearance lower bound (per-link bounding spheres as the broad phase)
-//!   sets the next checked configuration; fixed links (pedestal, torso) are
-//!   checked against the environment once per motion.
+//! - The fast motion check uses conservative advancement per body: each
+//!   moving link, checked pair of links and held-object piece is certified
+//!   free for as long as its sphere model's clearance lower bound over its
+//!   displacement bound allows, and is checked again only where that
+//!   certificate ends (per-link bounding spheres as the broad phase); fixed
+//!   links (pedestal, torso) are checked against the environment once per
+//!   motion. The exact dense walk schedules the same pieces over its
+//!   samples, so it checks at a sample only the bodies its distances do
+//!   not certify there.
 
 pub mod collision;
 pub mod distance_field;

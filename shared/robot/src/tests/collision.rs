@@ -467,6 +467,86 @@ fn fast_checks_are_conservative_at_any_finger_opening() {
     assert!(fast_free > 10 && exact_hit > 10 && motions_free > 10 && motions_free < 200);
 }
 
+/// The fast motion check certifies the continuous motion: a motion it
+/// calls free is free for the sphere model (the fast configuration check,
+/// which reports a contact only where the spheres, or for two links their
+/// exact shapes, touch) at every one of hundreds of configurations along
+/// it, far finer than the steps it takes. Motions start in the clutter, so
+/// many pass within millimetres of something.
+#[test]
+fn a_fast_free_motion_is_free_at_every_configuration_along_it() {
+    let c = cm();
+    let m = c.model();
+    let mut rng = SplitMix64::new(77);
+    let (mut free, mut blocked, mut grazing) = (0, 0, 0);
+    for k in 0..8u64 {
+        let env = object_env(&mut rng, k % 2 == 0, 60 + k);
+        for _ in 0..25 {
+            let Some(sol) = random_reach(&mut rng, (0.93, 1.15)) else {
+                continue;
+            };
+            // Half the motions turn one joint alone: the displacement
+            // bounds are then nearly exact for the link's farthest points,
+            // and a certificate stretched too far shows.
+            let mut q1 = sol.q.clone();
+            if rng.next_f64() < 0.5 {
+                let j = (rng.next_f64() * m.dof() as f64) as usize % m.dof();
+                q1[j] = (q1[j] + rng.uniform(-0.8, 0.8))
+                    .clamp(m.lower_limits()[j], m.upper_limits()[j]);
+            } else {
+                let span = if rng.next_f64() < 0.3 { 0.8 } else { 0.25 };
+                for (j, q) in q1.iter_mut().enumerate() {
+                    *q = (*q + rng.uniform(-span, span))
+                        .clamp(m.lower_limits()[j], m.upper_limits()[j]);
+                }
+            }
+            let (held, exemptions) = random_held_and_exemptions(&mut rng);
+            let o = CheckOptions {
+                held,
+                exemptions,
+                skip_self: rng.next_f64() < 0.2,
+                ..Default::default()
+            };
+            let v = c.with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
+            if !v.motion_free(&env, &sol.q, &q1, &o) {
+                blocked += 1;
+                continue;
+            }
+            free += 1;
+            let n = 400;
+            let mut closest = f64::INFINITY;
+            for i in 0..=n {
+                let t = i as f64 / n as f64;
+                let q: Vec<f64> = sol
+                    .q
+                    .iter()
+                    .zip(&q1)
+                    .map(|(a, b)| a + (b - a) * t)
+                    .collect();
+                let r = v.check_config(&env, &q, &o);
+                assert!(
+                    r.is_free(),
+                    "free motion meets {:?} at t = {t} ({:?} -> {q1:?})",
+                    r.describe(m),
+                    sol.q
+                );
+                // How close the motion passes (the sphere check with a margin).
+                for d in [0.002, 0.005] {
+                    if d < closest && !v.clear_by(&env, &q, &o, d) {
+                        closest = d;
+                    }
+                }
+            }
+            grazing += (closest <= 0.005) as usize;
+        }
+    }
+    eprintln!("{free} free motions ({grazing} within 5 mm of something), {blocked} blocked");
+    assert!(
+        free > 30 && blocked > 30 && grazing > 5,
+        "{free} free, {grazing} grazing, {blocked} blocked"
+    );
+}
+
 #[test]
 fn narrower_fingers_move_inwards_only() {
     let c = cm();
@@ -672,7 +752,21 @@ fn the_exact_motion_check_answers_as_checking_every_sample() {
                     .map(|(q, (lo, hi))| (q + rng.uniform(-0.4, 0.4)).clamp(*lo, *hi))
                     .collect()
             };
-            let (held, exemptions) = random_held_and_exemptions(&mut rng);
+            let (held, mut exemptions) = random_held_and_exemptions(&mut rng);
+            // An object some bodies may touch: the walk does not let it
+            // limit their steps, and never reports it for them.
+            if rng.next_f64() < 0.4 {
+                let scopes = [
+                    ExemptScope::Fingers,
+                    ExemptScope::Gripper,
+                    ExemptScope::FingersAndHeld,
+                    ExemptScope::All,
+                ];
+                exemptions.push(Exemption {
+                    object: (rng.next_f64() * 10.0) as u32,
+                    scope: scopes[(rng.next_f64() * 4.0) as usize % 4],
+                });
+            }
             let o = CheckOptions {
                 held,
                 exemptions,
