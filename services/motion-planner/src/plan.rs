@@ -35,7 +35,9 @@ use rummage_msgs::motion::{
 };
 use rummage_msgs::robot::{GripperAction, GripperEvent, JointTrajectory};
 use rummage_msgs::ObjectId;
-use rummage_robot::collision::{CheckOptions, ExemptScope, Exemption, GripperView};
+use rummage_robot::collision::{
+    CheckOptions, CollisionReport, ExemptScope, Exemption, GripperView, PreparedEnvironment,
+};
 use rummage_robot::environment::{EnvObject, Environment, HeldObject};
 use rummage_robot::sda10f::{finger_opening_for, finger_opening_for_width};
 use rummage_robot::{CollisionConfig, CollisionModel, IkConfig, IkTarget, RobotModel};
@@ -195,10 +197,14 @@ impl Planner {
             .filter(|_| !req.strict_unseen)
             .and_then(|o| scene.pick_environment(o));
         let setup_s = t0.elapsed().as_secs_f64();
+        let prepared = pick_env
+            .as_ref()
+            .map_or_else(|| scene.prepared_environment(), |p| &p.full);
         let mut ctx = Ctx {
             p: self,
             scene,
-            env: pick_env.as_ref().map_or(scene.environment(), |p| &p.full),
+            env: prepared.env(),
+            prepared,
             shell: pick_env.as_ref().map(|p| (p.shell_id, p.scope)),
             pick_env: pick_env.as_deref(),
             req,
@@ -301,6 +307,8 @@ struct Ctx<'a> {
     /// The collision environment of this plan (the scene's, or its pick
     /// environment with the picked object's own-shadow shell).
     env: &'a Environment,
+    /// `env` prepared for exact checks.
+    prepared: &'a PreparedEnvironment,
     /// Environment id of the picked object's shell, when there is one, and
     /// the links that may enter it.
     shell: Option<(u32, ExemptScope)>,
@@ -574,6 +582,27 @@ impl<'a> Ctx<'a> {
         r
     }
 
+    /// The exact check of configuration `q` in `env` (the plan's own
+    /// environment through its prepared data).
+    fn exact_config(&self, env: &Environment, q: &[f64], o: &CheckOptions) -> CollisionReport {
+        if std::ptr::eq(env, self.env) {
+            self.view().exact_check_config_prepared(self.prepared, q, o)
+        } else {
+            self.view().exact_check_config(env, q, o)
+        }
+    }
+
+    /// The exact check of the motion `a → b` in `env` (as [`Ctx::exact_config`]).
+    fn exact_motion(&self, env: &Environment, a: &[f64], b: &[f64], o: &CheckOptions) -> bool {
+        if std::ptr::eq(env, self.env) {
+            self.view()
+                .exact_check_motion_prepared(self.prepared, a, b, o)
+                .is_free()
+        } else {
+            self.view().exact_check_motion(env, a, b, o).is_free()
+        }
+    }
+
     fn config_free(&mut self, env: &Environment, q: &[f64], o: &CheckOptions) -> bool {
         self.stats.config_checks += 1;
         self.view().check_config(env, q, o).is_free()
@@ -600,7 +629,7 @@ impl<'a> Ctx<'a> {
             return true;
         }
         self.stats.exact_checks += 1;
-        self.view().exact_check_config(env, q, o).is_free()
+        self.exact_config(env, q, o).is_free()
     }
 
     /// [`Ctx::config_free_near`] for a short motion.
@@ -615,7 +644,7 @@ impl<'a> Ctx<'a> {
             return true;
         }
         self.stats.exact_checks += 1;
-        self.view().exact_check_motion(env, a, b, o).is_free()
+        self.exact_motion(env, a, b, o)
     }
 
     /// [`Ctx::motion_free_near`] along a short path.
@@ -690,8 +719,8 @@ impl<'a> Ctx<'a> {
             _ => return false,
         };
         self.stats.exact_checks += 1;
-        let env = self.env;
-        self.view().exact_gripper_meets_environment(env, at, &opts)
+        self.view()
+            .exact_gripper_meets_prepared(self.prepared, at, &opts)
     }
 
     /// A configuration drawn uniformly within the joint limits.
@@ -894,7 +923,7 @@ impl<'a> Ctx<'a> {
         let mut out = Vec::new();
         for q in path {
             self.stats.exact_checks += 1;
-            for c in self.view().exact_check_config(env, q, &o).contacts {
+            for c in self.exact_config(env, q, &o).contacts {
                 let b = self.scene.attribute(&c);
                 if !out.contains(&b) {
                     out.push(b);
@@ -1341,15 +1370,15 @@ impl<'a> Ctx<'a> {
             self.open = ev.open;
             // Exact contacts: the sphere cover overshoots by up to a
             // centimetre and would name neighbours the arm does not touch.
-            let r1 = self.view().exact_check_config(env, qg, &grasp_all);
-            let r2 = self.view().exact_check_config(env, &app[0], &all);
+            let r1 = self.exact_config(env, qg, &grasp_all);
+            let r2 = self.exact_config(env, &app[0], &all);
             let mut rest = Vec::new();
             if r1.is_free() && r2.is_free() {
                 // Blocked along the approach only.
                 for (k, q) in app.iter().enumerate().skip(1) {
                     let o = if k + 1 == app.len() { &grasp_all } else { &all };
                     self.stats.exact_checks += 1;
-                    rest.extend(self.view().exact_check_config(env, q, o).contacts);
+                    rest.extend(self.exact_config(env, q, o).contacts);
                 }
             }
             let found: Vec<Blocker> = r1
@@ -1364,8 +1393,8 @@ impl<'a> Ctx<'a> {
                 rep.blocked_by_environment += 1;
             }
             if tracing::enabled!(tracing::Level::TRACE) {
-                let e1 = self.view().exact_check_config(env, qg, &grasp_all);
-                let e2 = self.view().exact_check_config(env, &app[0], &all);
+                let e1 = self.exact_config(env, qg, &grasp_all);
+                let e2 = self.exact_config(env, &app[0], &all);
                 tracing::trace!(
                     "grasp of {} infeasible (free: grasp {}, pre {}, approach {}); exact contacts at grasp: {}; at the stand-off: {}",
                     obj.id,

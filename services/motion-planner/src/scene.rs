@@ -53,7 +53,7 @@ use rummage_msgs::map::{MapError, VoxelMap, VoxelState};
 use rummage_msgs::motion::PlanFailure;
 use rummage_msgs::objects::{ModelLibrary, ObjectStatus, PerceivedObjects};
 use rummage_msgs::{ModelId, ObjectId};
-use rummage_robot::collision::{Contact, ExemptScope, Obstacle};
+use rummage_robot::collision::{Contact, ExemptScope, Obstacle, PreparedEnvironment};
 use rummage_robot::environment::{EnvObject, Environment, VoxelObstacles, WorkspaceBox};
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -128,6 +128,8 @@ pub struct PlanningScene {
     /// The last scene derived from this one for a request's start (see
     /// [`PlanningScene::derived`]).
     derived: DerivedCache,
+    /// `env` prepared for exact checks.
+    prepared: PreparedCell,
 }
 
 /// One scene derived from this one and the key it was derived for.
@@ -143,6 +145,24 @@ impl Clone for DerivedCache {
 impl std::fmt::Debug for DerivedCache {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str("DerivedCache")
+    }
+}
+
+/// The scene's environment prepared for exact checks, on first use (a
+/// clone of the scene, and a scene whose blocked voxels change, start
+/// without it).
+#[derive(Default)]
+struct PreparedCell(std::sync::OnceLock<PreparedEnvironment>);
+
+impl Clone for PreparedCell {
+    fn clone(&self) -> Self {
+        PreparedCell::default()
+    }
+}
+
+impl std::fmt::Debug for PreparedCell {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("PreparedCell")
     }
 }
 
@@ -170,8 +190,9 @@ impl std::fmt::Debug for PickCache {
 /// own-shadow shell ([`PlanningScene::pick_environment`]).
 #[derive(Clone, Debug)]
 pub struct PickEnvironment {
-    /// Boxes, recognised objects, the shell boxes and the other voxels.
-    pub full: Environment,
+    /// Boxes, recognised objects, the shell boxes and the other voxels,
+    /// prepared for exact checks.
+    pub full: PreparedEnvironment,
     /// The voxel obstacles without the shell.
     pub voxels: Environment,
     /// The shell as 1-voxel boxes.
@@ -283,6 +304,7 @@ impl PlanningScene {
             shells: Vec::new(),
             pick_cache: PickCache::default(),
             derived: DerivedCache::default(),
+            prepared: PreparedCell::default(),
         };
         if let Some(map) = map {
             scene.add_voxels(map, objects)?;
@@ -395,6 +417,7 @@ impl PlanningScene {
         self.blocked = blocked;
         self.pick_cache = PickCache::default();
         self.derived = DerivedCache::default();
+        self.prepared = PreparedCell::default();
     }
 
     /// The scene `derive` makes from this one for `key`, remembered for the
@@ -595,7 +618,7 @@ impl PlanningScene {
         full.objects.extend(shell.iter().cloned());
         full.voxels = voxels.voxels.clone();
         Some(PickEnvironment {
-            full,
+            full: PreparedEnvironment::new(full),
             voxels,
             shell,
             shell_id: shell_id(id),
@@ -674,6 +697,13 @@ impl PlanningScene {
     /// The full collision environment (boxes, recognised objects, voxels).
     pub fn environment(&self) -> &Environment {
         &self.env
+    }
+
+    /// [`PlanningScene::environment`] prepared for exact checks (once).
+    pub fn prepared_environment(&self) -> &PreparedEnvironment {
+        self.prepared
+            .0
+            .get_or_init(|| PreparedEnvironment::new(self.env.clone()))
     }
 
     /// The voxel obstacles alone, if the scene has a map.
@@ -1034,7 +1064,7 @@ mod tests {
             .iter()
             .any(|b| (b.pose.translation.vector - c.coords).norm() < 1e-9));
         let field = |env: &Environment| env.voxels.as_ref().unwrap().blocked()[g.linear(back)];
-        assert!(!field(&pick.voxels) && !field(&pick.full));
+        assert!(!field(&pick.voxels) && !field(pick.full.env()));
         assert!(field(s.environment()));
         // Contacts with the shell are the object's that casts it: moving
         // it reveals the space.

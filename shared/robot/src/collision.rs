@@ -526,7 +526,20 @@ impl<'a> GripperView<'a> {
         q: &[f64],
         opts: &CheckOptions,
     ) -> CollisionReport {
-        self.cm.exact_check_config_shift(env, q, opts, self.shift)
+        let prep = CollisionModel::exact_prepare(env);
+        self.cm
+            .exact_check_config_shift(env, &prep, q, opts, self.shift)
+    }
+
+    /// [`GripperView::exact_check_config`] in a prepared environment.
+    pub fn exact_check_config_prepared(
+        &self,
+        env: &PreparedEnvironment,
+        q: &[f64],
+        opts: &CheckOptions,
+    ) -> CollisionReport {
+        self.cm
+            .exact_check_config_shift(&env.env, &env.exact, q, opts, self.shift)
     }
 
     /// True when, at `q`, some gripper link's exact shape meets the
@@ -539,10 +552,30 @@ impl<'a> GripperView<'a> {
         q: &[f64],
         opts: &CheckOptions,
     ) -> bool {
+        self.gripper_meets(env, &CollisionModel::exact_prepare(env), q, opts)
+    }
+
+    /// [`GripperView::exact_gripper_meets_environment`] in a prepared
+    /// environment.
+    pub fn exact_gripper_meets_prepared(
+        &self,
+        env: &PreparedEnvironment,
+        q: &[f64],
+        opts: &CheckOptions,
+    ) -> bool {
+        self.gripper_meets(&env.env, &env.exact, q, opts)
+    }
+
+    fn gripper_meets(
+        &self,
+        env: &Environment,
+        prep: &ExactPrepared,
+        q: &[f64],
+        opts: &CheckOptions,
+    ) -> bool {
         let cm = self.cm;
         let mut poses = vec![Isometry3::identity(); cm.model.link_count()];
         cm.poses_into(q, self.shift, &mut poses);
-        let prep = CollisionModel::exact_prepare(env);
         let first = CheckOptions {
             all_contacts: false,
             ..opts.clone()
@@ -554,7 +587,7 @@ impl<'a> GripperView<'a> {
                 let a = s.compute_aabb(&p);
                 cm.exact_env(
                     env,
-                    &prep,
+                    prep,
                     &first,
                     Body::Link(l),
                     s.as_ref(),
@@ -1393,22 +1426,22 @@ impl CollisionModel {
         q: &[f64],
         opts: &CheckOptions,
     ) -> CollisionReport {
-        self.exact_check_config_shift(env, q, opts, 0.0)
+        self.exact_check_config_shift(env, &Self::exact_prepare(env), q, opts, 0.0)
     }
 
     fn exact_check_config_shift(
         &self,
         env: &Environment,
+        prep: &ExactPrepared,
         q: &[f64],
         opts: &CheckOptions,
         shift: f64,
     ) -> CollisionReport {
         let mut poses = vec![Isometry3::identity(); self.model.link_count()];
         self.poses_into(q, shift, &mut poses);
-        let prep = Self::exact_prepare(env);
         let mut aabbs = Vec::new();
         let mut rep = CollisionReport::default();
-        self.exact_at(env, &prep, &poses, opts, &mut aabbs, &mut rep);
+        self.exact_at(env, prep, &poses, opts, &mut aabbs, &mut rep);
         rep
     }
 

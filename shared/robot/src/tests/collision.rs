@@ -790,6 +790,41 @@ fn the_exact_motion_check_answers_as_checking_every_sample() {
     );
 }
 
+/// The checks in a prepared environment answer as the plain ones.
+#[test]
+fn prepared_environments_answer_as_plain_ones() {
+    use crate::collision::PreparedEnvironment;
+    let c = cm();
+    let mut rng = SplitMix64::new(31);
+    let (mut hits, mut cases) = (0, 0);
+    for k in 0..4u64 {
+        let env = object_env(&mut rng, k % 2 == 0, 80 + k);
+        let prepared = PreparedEnvironment::new(env.clone());
+        for _ in 0..15 {
+            let Some(sol) = random_reach(&mut rng, (0.93, 1.15)) else {
+                continue;
+            };
+            let (held, exemptions) = random_held_and_exemptions(&mut rng);
+            let o = CheckOptions {
+                held,
+                exemptions,
+                all_contacts: rng.next_f64() < 0.5,
+                ..Default::default()
+            };
+            let v = c.with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
+            let plain = v.exact_check_config(&env, &sol.q, &o);
+            assert_eq!(plain, v.exact_check_config_prepared(&prepared, &sol.q, &o));
+            assert_eq!(
+                v.exact_gripper_meets_environment(&env, &sol.q, &o),
+                v.exact_gripper_meets_prepared(&prepared, &sol.q, &o)
+            );
+            cases += 1;
+            hits += (!plain.is_free()) as usize;
+        }
+    }
+    assert!(cases > 20 && hits > 5, "{cases} cases, {hits} in contact");
+}
+
 /// The distance between a point of one link and a point of another
 /// changes no faster than their pair rate says (the motion checks'
 /// self-collision steps rely on it; a joint that moves both turns the pair
