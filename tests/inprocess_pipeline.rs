@@ -265,7 +265,7 @@ fn grasp_contact_diagnostic() {
         };
         for o in ps.objects() {
             let pick = ps.pick_environment(o.id);
-            let env = pick.as_ref().map_or(env, |p| &p.full);
+            let env = pick.as_ref().map_or(env, |p| p.full.env());
             let gs = enumerate_grasps(&o.shape, &o.pose, &PlanResolution::default(), &geo);
             eprintln!(
                 " object {} {:?} at {:.3?}: {} grasps",
