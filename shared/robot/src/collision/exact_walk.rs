@@ -144,22 +144,15 @@ impl CollisionModel {
                 aabb: Aabb::new_invalid(),
             }
         });
-        let mut q = q0.to_vec();
-        let mut first: Option<(f64, Vec<f64>)> = None;
-        let mut all = CollisionReport::default();
-        let mut rep = CollisionReport::default();
+        // The sample `walk` is at (it moves to the sample the closure's
+        // skip count names, at most the last).
         let mut k = 0usize;
-        loop {
-            let t = k as f64 / n as f64;
-            for i in 0..q.len() {
-                q[i] = q0[i] + (q1[i] - q0[i]) * t;
-            }
-            self.poses_into(&q, shift, &mut poses);
+        self.walk(q0, q1, n, opts, |q, rep| {
+            self.poses_into(q, shift, &mut poses);
             if let Some(h) = &mut held {
                 h.pose = poses[self.model.tip_link] * self.model.tool_offset * h.local;
                 h.aabb = h.shape.compute_aabb(&h.pose);
             }
-            rep.clear();
             for (i, piece) in pieces.iter().enumerate() {
                 if next[i] > k {
                     continue;
@@ -174,7 +167,7 @@ impl CollisionModel {
                     k,
                     &mut shapes,
                     held.as_ref(),
-                    &mut rep,
+                    rep,
                 );
                 if rep.contacts.len() > before {
                     next[i] = k + 1;
@@ -199,26 +192,12 @@ impl CollisionModel {
                     n + 1
                 };
             }
-            if !rep.is_free() {
-                if first.is_none() {
-                    first = Some((t, q.clone()));
-                }
-                for c in std::mem::take(&mut rep).contacts {
-                    all.push(c);
-                }
-                if !opts.all_contacts {
-                    break;
-                }
-            }
-            match next.iter().min() {
-                Some(&m) if m <= n => k = m,
-                _ => break,
-            }
-        }
-        match first {
-            None => MotionCheck::Free,
-            Some((t, q)) => MotionCheck::Collision { t, q, report: all },
-        }
+            // Samples before the first piece due again are certified.
+            let due = next.iter().copied().min().unwrap_or(n + 1).min(n);
+            let skip = due.saturating_sub(k + 1);
+            k = (k + 1 + skip).min(n);
+            skip
+        })
     }
 
     /// Checks `piece` exactly at the sample `k` (link poses `poses`),
