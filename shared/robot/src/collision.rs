@@ -1685,14 +1685,12 @@ impl CollisionModel {
         if !opts.skip_self {
             for &(a, b) in &self.pairs {
                 let (oa, ob) = (offset(a), offset(b));
-                let hit = self.exact[a].iter().enumerate().any(|(i, (sa, _))| {
-                    let (pa, aa) = &aabbs[oa + i];
-                    self.exact[b].iter().enumerate().any(|(j, (sb, _))| {
-                        let (pb, ab) = &aabbs[ob + j];
-                        aa.intersects(ab)
-                            && intersection_test(pa, sa.as_ref(), pb, sb.as_ref()).unwrap_or(true)
-                    })
-                });
+                let hit = placed_shapes_meet(
+                    &self.exact[a],
+                    &aabbs[oa..oa + self.exact[a].len()],
+                    &self.exact[b],
+                    &aabbs[ob..ob + self.exact[b].len()],
+                );
                 if hit {
                     rep.push(Contact {
                         body: Body::Link(a),
@@ -1855,6 +1853,22 @@ impl CollisionModel {
             }
         }
     }
+}
+
+/// True when some shape of one link meets some shape of another: `a` and
+/// `b` are the links' shapes, `pa` and `pb` their world poses and bounding
+/// boxes (in the same order); boxes first, then parry.
+fn placed_shapes_meet(
+    a: &[(SharedShape, Isometry3<f64>)],
+    pa: &[(Isometry3<f64>, Aabb)],
+    b: &[(SharedShape, Isometry3<f64>)],
+    pb: &[(Isometry3<f64>, Aabb)],
+) -> bool {
+    a.iter().zip(pa).any(|((sa, _), (xa, aa))| {
+        b.iter().zip(pb).any(|((sb, _), (xb, ab))| {
+            aa.intersects(ab) && intersection_test(xa, sa.as_ref(), xb, sb.as_ref()).unwrap_or(true)
+        })
+    })
 }
 
 /// Distance from `p` to the box `a` (0 inside).

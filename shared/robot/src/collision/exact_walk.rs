@@ -13,8 +13,8 @@
 //! in the dense walk's order) is the walk's over every sample.
 
 use super::{
-    aabb_point_distance, held_extent, Body, CheckOptions, CollisionModel, CollisionReport, Contact,
-    ExactPrepared, MotionCheck, MotionRates, Obstacle,
+    aabb_point_distance, held_extent, placed_shapes_meet, Body, CheckOptions, CollisionModel,
+    CollisionReport, Contact, ExactPrepared, MotionCheck, MotionRates, Obstacle,
 };
 use crate::environment::{box_distance, Environment};
 use nalgebra::{Isometry3, Point3};
@@ -231,13 +231,12 @@ impl CollisionModel {
                 let (a, b) = self.pairs[i];
                 shapes.place(self, poses, a, k);
                 shapes.place(self, poses, b, k);
-                let (pa, pb) = (shapes.get(self, a), shapes.get(self, b));
-                let hit = self.exact[a].iter().zip(pa).any(|((sa, _), (xa, aa))| {
-                    self.exact[b].iter().zip(pb).any(|((sb, _), (xb, ab))| {
-                        aa.intersects(ab)
-                            && intersection_test(xa, sa.as_ref(), xb, sb.as_ref()).unwrap_or(true)
-                    })
-                });
+                let hit = placed_shapes_meet(
+                    &self.exact[a],
+                    shapes.get(self, a),
+                    &self.exact[b],
+                    shapes.get(self, b),
+                );
                 if hit {
                     rep.push(Contact {
                         body: Body::Link(a),
