@@ -343,6 +343,35 @@ const MODEL_JOINT_STEP: f64 = 0.02;
 /// far end first does not pay.
 const LONG_MOTION: f64 = 0.1;
 
+/// `path` with each motion split so that no joint moves more than
+/// `max_step` between waypoints when that is finer than the model's step
+/// (as [`motion_free`] splits a motion).
+fn refined(path: &[Vec<f64>], max_step: f64) -> std::borrow::Cow<'_, [Vec<f64>]> {
+    if max_step >= MODEL_JOINT_STEP {
+        return std::borrow::Cow::Borrowed(path);
+    }
+    let mut out = Vec::with_capacity(path.len());
+    for w in path.windows(2) {
+        let dmax = w[0]
+            .iter()
+            .zip(&w[1])
+            .map(|(x, y)| (y - x).abs())
+            .fold(0.0, f64::max);
+        let n = ((dmax / max_step).ceil() as usize).max(1);
+        for k in 0..n {
+            let t = k as f64 / n as f64;
+            out.push(
+                w[0].iter()
+                    .zip(&w[1])
+                    .map(|(a, b)| a + (b - a) * t)
+                    .collect(),
+            );
+        }
+    }
+    out.extend(path.last().cloned());
+    std::borrow::Cow::Owned(out)
+}
+
 /// Fast conservative motion check, split so that no joint moves more than
 /// `max_step` between checked pieces when that is finer than the model's.
 fn motion_free(
@@ -647,10 +676,45 @@ impl<'a> Ctx<'a> {
         self.exact_motion(env, a, b, o)
     }
 
-    /// [`Ctx::motion_free_near`] along a short path.
+    /// [`Ctx::motion_free_near`] along a finely sampled path (a straight
+    /// tool line): the fast check of the whole path carries each body's
+    /// certificate from one waypoint to the next, and a motion it cannot
+    /// prove free is checked exactly before the fast check goes on past it.
     fn path_free_near(&mut self, env: &Environment, path: &[Vec<f64>], o: &CheckOptions) -> bool {
-        path.windows(2)
-            .all(|w| self.motion_free_near(env, &w[0], &w[1], o))
+        let path = refined(path, self.req.resolution.max_joint_step_rad);
+        let Some(i) = self.fast_path_blocked(env, &path, o) else {
+            return true;
+        };
+        // The rest, from the motion the fast check could not prove free,
+        // exactly (the fast check's free answers imply the exact one's).
+        self.stats.exact_checks += 1;
+        let rest = &path[i..];
+        if std::ptr::eq(env, self.env) {
+            self.view()
+                .exact_check_path_prepared(self.prepared, rest, o)
+        } else {
+            self.view().exact_check_path(env, rest, o)
+        }
+        .is_none()
+    }
+
+    /// The fast check along a finely sampled path (as
+    /// [`Ctx::path_free_near`], without the exact checks).
+    fn line_free(&mut self, env: &Environment, path: &[Vec<f64>], o: &CheckOptions) -> bool {
+        let path = refined(path, self.req.resolution.max_joint_step_rad);
+        self.fast_path_blocked(env, &path, o).is_none()
+    }
+
+    /// The first motion of `path` the fast path check does not prove free.
+    fn fast_path_blocked(
+        &mut self,
+        env: &Environment,
+        path: &[Vec<f64>],
+        o: &CheckOptions,
+    ) -> Option<usize> {
+        let r = self.view().path_blocked_at(env, path, o);
+        self.stats.motion_checks += r.map_or(path.len().saturating_sub(1), |i| i + 1) as u64;
+        r
     }
 
     fn path_free(&mut self, env: &Environment, path: &[Vec<f64>], o: &CheckOptions) -> bool {
@@ -807,10 +871,10 @@ impl<'a> Ctx<'a> {
         ev.pre_free = ev.grasp_free && self.config_free_near(env, &back[0], &free);
         if ev.pre_free {
             let n = back.len();
-            ev.approach_free = (0..n - 1).all(|k| {
-                let o = if k + 2 == n { &grasp_opts } else { &free };
-                self.motion_free_near(env, &back[k], &back[k + 1], o)
-            });
+            // The last motion (into the grasp) with the fingers let in.
+            ev.approach_free = n < 2
+                || (self.path_free_near(env, &back[..n - 1], &free)
+                    && self.motion_free_near(env, &back[n - 2], &back[n - 1], &grasp_opts));
         }
         ev.q_grasp = Some(qg);
         ev.approach = Some(back);
@@ -834,7 +898,7 @@ impl<'a> Ctx<'a> {
                 held: Some(held.trimmed(cfg.support_clearance)),
                 ..Default::default()
             };
-            if self.path_free(env, lift, &o) {
+            if self.line_free(env, lift, &o) {
                 return None;
             }
             return Some(self.path_blockers(env, lift, &o));
@@ -1018,7 +1082,7 @@ impl<'a> Ctx<'a> {
                 .scene
                 .volume_blocked(&h.shape, obj_pose, cfg.place_clearance, h.id)
                 .is_none()
-                && self.path_free(env, descent, &o);
+                && self.line_free(env, descent, &o);
         }
         let (shape, pose) = extruded(&h.shape, obj_pose, height);
         if let Some(why) = self
@@ -1045,7 +1109,7 @@ impl<'a> Ctx<'a> {
             tracing::trace!("descent of {}: the held object meets the arm", h.id);
             return false;
         }
-        if !self.path_free(env, descent, &robot) {
+        if !self.line_free(env, descent, &robot) {
             if tracing::enabled!(tracing::Level::TRACE) {
                 let o = CheckOptions {
                     all_contacts: true,
@@ -1752,7 +1816,7 @@ impl<'a> Ctx<'a> {
                 ..Default::default()
             };
             let retreat: Vec<Vec<f64>> = descent.iter().rev().cloned().collect();
-            if !self.path_free(&local, &retreat, &retreat_opts) {
+            if !self.line_free(&local, &retreat, &retreat_opts) {
                 tracing::debug!(candidate = i, "place: retreat blocked");
                 continue;
             }

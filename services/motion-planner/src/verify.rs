@@ -225,8 +225,19 @@ pub fn verify_motion(
     // cull what a segment cannot reach.
     let mut env_cache: Option<PreparedEnvironment> = None;
     let venv = pick.map(|p| &p.voxels).or(scene.voxel_environment());
-    for (s, mode) in motion.modes.iter().enumerate() {
-        let (q0, q1) = (&motion.points[s], &motion.points[s + 1]);
+    // Runs of segments in one mode with no gripper event between them are
+    // checked as one path (each body's certificate carried from segment
+    // to segment; the same answer as checking them one by one).
+    let mut s = 0;
+    while s < motion.modes.len() {
+        let mode = &motion.modes[s];
+        let mut e = s + 1;
+        while e < motion.modes.len()
+            && motion.modes[e] == *mode
+            && !motion.events.iter().any(|ev| ev.at_point as usize == e)
+        {
+            e += 1;
+        }
         let robot_held = match (mode, &held) {
             (SegmentMode::Support, Some(h)) => Some(h.trimmed(support_clearance)),
             (_, Some(h)) => Some(h.full()),
@@ -259,7 +270,7 @@ pub fn verify_motion(
         };
         let env = env_cache
             .get_or_insert_with(|| objects_environment(scene, &stale, &placed, pick, venv));
-        stats.segments += 1;
+        stats.segments += (e - s) as u64;
         let grasp_end = match mode {
             SegmentMode::Approach {
                 object,
@@ -267,42 +278,50 @@ pub fn verify_motion(
             } => Some(*object),
             _ => None,
         };
-        let judge =
-            |res: MotionCheck, env: &Environment, opts: &CheckOptions| -> Result<(), String> {
-                match res {
-                    MotionCheck::Free => Ok(()),
-                    MotionCheck::Collision { t, report, .. } => {
-                        if let (Some(obj), true) = (grasp_end, t >= 1.0 - 1e-12) {
-                            let mut o2 = opts.clone();
-                            o2.exemptions.push(Exemption {
-                                object: obj.0,
-                                scope: ExemptScope::Fingers,
-                            });
-                            let r = view.exact_check_config(env, q1, &o2);
-                            if r.is_free() {
-                                return Ok(());
-                            }
-                            return Err(format!(
-                                "segment {s} ({mode:?}) at the grasp: {}",
-                                r.describe(model).join("; ")
-                            ));
+        let judge = |s: usize,
+                     res: MotionCheck,
+                     env: &Environment,
+                     opts: &CheckOptions|
+         -> Result<(), String> {
+            let q1 = &motion.points[s + 1];
+            match res {
+                MotionCheck::Free => Ok(()),
+                MotionCheck::Collision { t, report, .. } => {
+                    if let (Some(obj), true) = (grasp_end, t >= 1.0 - 1e-12) {
+                        let mut o2 = opts.clone();
+                        o2.exemptions.push(Exemption {
+                            object: obj.0,
+                            scope: ExemptScope::Fingers,
+                        });
+                        let r = view.exact_check_config(env, q1, &o2);
+                        if r.is_free() {
+                            return Ok(());
                         }
-                        Err(format!(
-                            "segment {s} ({mode:?}) at t = {t:.3}: {}",
-                            report.describe(model).join("; ")
-                        ))
+                        return Err(format!(
+                            "segment {s} ({mode:?}) at the grasp: {}",
+                            r.describe(model).join("; ")
+                        ));
                     }
+                    Err(format!(
+                        "segment {s} ({mode:?}) at t = {t:.3}: {}",
+                        report.describe(model).join("; ")
+                    ))
                 }
-            };
-        judge(
-            view.exact_check_motion_prepared(env, q0, q1, &opts),
-            env.env(),
-            &opts,
-        )?;
-        if apply_events(s + 1, &mut held, &mut stale, &mut placed)? {
+            }
+        };
+        if let Some((i, res)) = view.exact_check_path_prepared(env, &motion.points[s..=e], &opts) {
+            judge(s + i, res, env.env(), &opts)?;
+            // A contact the grasp's exemption allows ends the run early:
+            // the rest is checked from the next segment on.
+            if s + i + 1 < e {
+                e = s + i + 1;
+            }
+        }
+        if apply_events(e, &mut held, &mut stale, &mut placed)? {
             // The scene's objects changed: rebuild for the next segment.
             env_cache = None;
         }
+        s = e;
     }
     Ok(stats)
 }

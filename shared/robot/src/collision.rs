@@ -501,6 +501,20 @@ impl<'a> GripperView<'a> {
             .is_free()
     }
 
+    /// The fast check of the motions along `path` (consecutive waypoints),
+    /// as [`GripperView::motion_free`] of each in turn but carrying each
+    /// body's clearance certificate from one motion to the next: `None`
+    /// when all are free, else the index of the first motion (from
+    /// `path[i]` to `path[i + 1]`) not proved free.
+    pub fn path_blocked_at(
+        &self,
+        env: &Environment,
+        path: &[Vec<f64>],
+        opts: &CheckOptions,
+    ) -> Option<usize> {
+        self.cm.check_path_shift(env, path, opts, self.shift)
+    }
+
     /// True when the sphere model at `q` clears everything by `margin`
     /// (self pairs by twice that).
     #[cfg(test)]
@@ -612,8 +626,42 @@ impl<'a> GripperView<'a> {
         opts: &CheckOptions,
     ) -> MotionCheck {
         let prep = CollisionModel::exact_prepare(env);
+        self.cm.exact_check_motion_shift(
+            env,
+            &prep,
+            q0,
+            q1,
+            opts,
+            self.shift,
+            &mut exact_walk::Carry::default(),
+        )
+    }
+
+    /// The exact dense check of the motions between consecutive waypoints
+    /// of `path`, as [`GripperView::exact_check_motion`] of each in turn
+    /// (the same answer) but carrying each body's clearance certificate
+    /// from one motion to the next: `None` when all are free, else the
+    /// index of the first motion with a contact and its check.
+    pub fn exact_check_path(
+        &self,
+        env: &Environment,
+        path: &[Vec<f64>],
+        opts: &CheckOptions,
+    ) -> Option<(usize, MotionCheck)> {
+        let prep = CollisionModel::exact_prepare(env);
         self.cm
-            .exact_check_motion_shift(env, &prep, q0, q1, opts, self.shift)
+            .exact_check_path_shift(env, &prep, path, opts, self.shift)
+    }
+
+    /// [`GripperView::exact_check_path`] in a prepared environment.
+    pub fn exact_check_path_prepared(
+        &self,
+        env: &PreparedEnvironment,
+        path: &[Vec<f64>],
+        opts: &CheckOptions,
+    ) -> Option<(usize, MotionCheck)> {
+        self.cm
+            .exact_check_path_shift(&env.env, &env.exact, path, opts, self.shift)
     }
 
     /// [`GripperView::exact_check_motion`] in a prepared environment
@@ -625,8 +673,15 @@ impl<'a> GripperView<'a> {
         q1: &[f64],
         opts: &CheckOptions,
     ) -> MotionCheck {
-        self.cm
-            .exact_check_motion_shift(&env.env, &env.exact, q0, q1, opts, self.shift)
+        self.cm.exact_check_motion_shift(
+            &env.env,
+            &env.exact,
+            q0,
+            q1,
+            opts,
+            self.shift,
+            &mut exact_walk::Carry::default(),
+        )
     }
 }
 
@@ -1359,7 +1414,16 @@ impl CollisionModel {
                 0
             });
         }
-        match self.advance(env, &prep, opts, q0, q1, shift, &mut poses) {
+        match self.advance(
+            env,
+            &prep,
+            opts,
+            q0,
+            q1,
+            shift,
+            &mut poses,
+            &mut advance::Carry::default(),
+        ) {
             None => MotionCheck::Free,
             Some((t, inflate)) => {
                 let q: Vec<f64> = q0.iter().zip(q1).map(|(a, b)| a + (b - a) * t).collect();
@@ -1371,6 +1435,61 @@ impl CollisionModel {
                 MotionCheck::Collision { t, q, report: rep }
             }
         }
+    }
+
+    /// The fast check of the motions between consecutive waypoints of
+    /// `path` at finger shift `shift`: `None` when all are free, else the
+    /// index of the first motion not proved free. Each motion starts from
+    /// the certificates the previous one left (see `advance::Carry`), so
+    /// a body far from everything is not checked again at every waypoint of
+    /// a finely sampled path.
+    fn check_path_shift(
+        &self,
+        env: &Environment,
+        path: &[Vec<f64>],
+        opts: &CheckOptions,
+        shift: f64,
+    ) -> Option<usize> {
+        let mut poses = vec![Isometry3::identity(); self.model.link_count()];
+        let prep = self.prepare(env, opts);
+        let mut carry = advance::Carry::default();
+        for (i, w) in path.windows(2).enumerate() {
+            let blocked = if opts.all_contacts {
+                !self
+                    .check_motion_shift(env, &w[0], &w[1], opts, shift, false)
+                    .is_free()
+            } else {
+                self.advance(
+                    env, &prep, opts, &w[0], &w[1], shift, &mut poses, &mut carry,
+                )
+                .is_some()
+            };
+            if blocked {
+                return Some(i);
+            }
+        }
+        None
+    }
+
+    /// The exact check of each motion of `path` in turn, each starting
+    /// from the certificates the previous one left: the first motion with a
+    /// contact and its check, or `None`.
+    fn exact_check_path_shift(
+        &self,
+        env: &Environment,
+        prep: &ExactPrepared,
+        path: &[Vec<f64>],
+        opts: &CheckOptions,
+        shift: f64,
+    ) -> Option<(usize, MotionCheck)> {
+        let mut carry = exact_walk::Carry::default();
+        for (i, w) in path.windows(2).enumerate() {
+            let r = self.exact_check_motion_shift(env, prep, &w[0], &w[1], opts, shift, &mut carry);
+            if !r.is_free() {
+                return Some((i, r));
+            }
+        }
+        None
     }
 
     /// Checks the samples `k / n` of the motion `q0 → q1` with `check`,
@@ -1460,7 +1579,15 @@ impl CollisionModel {
         q1: &[f64],
         opts: &CheckOptions,
     ) -> MotionCheck {
-        self.exact_check_motion_shift(env, &Self::exact_prepare(env), q0, q1, opts, 0.0)
+        self.exact_check_motion_shift(
+            env,
+            &Self::exact_prepare(env),
+            q0,
+            q1,
+            opts,
+            0.0,
+            &mut exact_walk::Carry::default(),
+        )
     }
 
     /// Per link: a bound on the displacement of its points over the motion

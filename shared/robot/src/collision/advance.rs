@@ -54,6 +54,43 @@ struct Schedule {
     next: f64,
 }
 
+/// What the fast check of one motion of a path leaves to the next: the
+/// clearance each piece's certificate still holds in distance past the
+/// motion's end (empty before the first motion). A piece whose sphere
+/// model was `d` away from everything when last checked, and has moved at
+/// most `m` since, is still free for another `d - m` of displacement,
+/// whatever the motion; so the next motion of the path (the same pieces,
+/// other displacement bounds) starts from these certificates instead of
+/// checking every piece at its start.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Carry(Vec<f64>);
+
+impl Carry {
+    /// Starts `pieces` (of the next motion) from the carried certificates.
+    fn resume(&self, pieces: &mut [Schedule]) {
+        if self.0.len() != pieces.len() {
+            return;
+        }
+        for (p, left) in pieces.iter_mut().zip(&self.0) {
+            if *left > 0.0 {
+                p.covered = left / p.rate;
+                p.next = if p.covered >= 1.0 {
+                    f64::INFINITY
+                } else {
+                    p.covered + p.margin / p.rate
+                };
+            }
+        }
+    }
+
+    /// Keeps what `pieces` (of a free motion) certify past its end.
+    fn keep(&mut self, pieces: &[Schedule]) {
+        self.0.clear();
+        self.0
+            .extend(pieces.iter().map(|p| ((p.covered - 1.0) * p.rate).max(0.0)));
+    }
+}
+
 /// The held object's cover at the current sample.
 struct HeldCover {
     /// Bounding sphere (world).
@@ -78,9 +115,10 @@ impl CollisionModel {
         q1: &[f64],
         shift: f64,
         poses: &mut [Isometry3<f64>],
+        carry: &mut Carry,
     ) -> Option<(f64, f64)> {
         self.poses_into(q0, shift, poses);
-        if !self.fixed_links_clear(env, prep, opts, poses) {
+        if carry.0.is_empty() && !self.fixed_links_clear(env, prep, opts, poses) {
             return Some((0.0, 0.0));
         }
         // The cover's spheres may reach slightly past the held shape.
@@ -90,6 +128,7 @@ impl CollisionModel {
         });
         let rates = self.motion_rates(q0, q1, poses, extra);
         let mut pieces = self.advance_pieces(opts, &rates);
+        carry.resume(&mut pieces);
         let bound = rates.links.iter().fold(rates.held, |a, b| a.max(*b));
         let inflate = (self.cfg.motion.max_cartesian_step * 0.5).min(bound * 0.5);
         let mut q = q0.to_vec();
@@ -102,8 +141,9 @@ impl CollisionModel {
             let mut cover: Option<HeldCover> = None;
             for p in pieces.iter_mut() {
                 // Due, or due within half its margin; at the motion's
-                // end, every piece not yet certified that far.
-                if p.next > s + 0.5 * p.margin / p.rate && s < 1.0 {
+                // end, every piece not yet certified that far (pieces
+                // certified to the end are done).
+                if p.next == f64::INFINITY || (p.next > s + 0.5 * p.margin / p.rate && s < 1.0) {
                     continue;
                 }
                 let need = p.rate * (s - p.covered).max(0.0);
@@ -139,11 +179,10 @@ impl CollisionModel {
             }
             let next = pieces.iter().map(|p| p.next).fold(f64::INFINITY, f64::min);
             if !next.is_finite() {
+                carry.keep(&pieces);
                 return None;
             }
             s = next.min(1.0);
-            // Pieces that can never be due again drop out.
-            pieces.retain(|p| p.next.is_finite());
         }
     }
 

@@ -81,6 +81,26 @@ impl LinkShapes {
     }
 }
 
+/// What the exact walk of one motion of a path leaves to the next: per
+/// piece, the clearance its certificate still holds past the motion's end
+/// (in distance; empty before the first motion). The next motion (the same
+/// pieces under the same options) starts from these certificates instead
+/// of checking every piece at its first sample, which is the previous
+/// motion's last.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Carry(Vec<f64>);
+
+/// The displacement bound of `piece` per unit motion parameter (as
+/// `piece_time_to_contact` divides by).
+fn piece_rate(piece: Piece, rates: &MotionRates) -> f64 {
+    match piece {
+        Piece::Link(l) => rates.links[l],
+        Piece::Pair(i) => rates.pairs[i],
+        Piece::Held => rates.held,
+        Piece::HeldLink(l) => rates.held + rates.links[l],
+    }
+}
+
 /// The held object's exact shape, its pose at the current sample and
 /// bounding box.
 struct HeldShape {
@@ -125,6 +145,7 @@ impl CollisionModel {
         q1: &[f64],
         opts: &CheckOptions,
         shift: f64,
+        carry: &mut Carry,
     ) -> MotionCheck {
         let (n, _) = self.steps(q0, q1, &self.cfg.exact_motion, opts.held.as_ref());
         let mut poses = vec![Isometry3::identity(); self.model.link_count()];
@@ -132,7 +153,26 @@ impl CollisionModel {
         let extra = opts.held.as_ref().map(|h| held_extent(&self.model, h));
         let rates = self.motion_rates(q0, q1, &poses, extra);
         let pieces = self.pieces(opts);
+        let piece_rates: Vec<f64> = pieces.iter().map(|p| piece_rate(*p, &rates)).collect();
+        // Certified free up to this motion parameter (infinite: the piece
+        // does not move, its clearance was not measured).
+        let mut until = vec![0.0f64; pieces.len()];
         let mut next = vec![0usize; pieces.len()];
+        // The certificates the previous motion of a path left.
+        if carry.0.len() == pieces.len() {
+            for i in 0..pieces.len() {
+                let left = carry.0[i];
+                if left > 0.0 && piece_rates[i] > 0.0 {
+                    until[i] = left / piece_rates[i];
+                    let certified = (until[i] * n as f64 * (1.0 - 1e-9)).floor();
+                    next[i] = if certified < n as f64 {
+                        1 + certified as usize
+                    } else {
+                        n + 1
+                    };
+                }
+            }
+        }
         let mut shapes = LinkShapes::new(self);
         let mut held = opts.held.as_ref().map(|h| {
             let (shape, local) = h.shape.to_parry();
@@ -147,7 +187,7 @@ impl CollisionModel {
         // The sample `walk` is at (it moves to the sample the closure's
         // skip count names, at most the last).
         let mut k = 0usize;
-        self.walk(q0, q1, n, opts, |q, rep| {
+        let r = self.walk(q0, q1, n, opts, |q, rep| {
             self.poses_into(q, shift, &mut poses);
             if let Some(h) = &mut held {
                 h.pose = poses[self.model.tip_link] * self.model.tool_offset * h.local;
@@ -185,6 +225,7 @@ impl CollisionModel {
                     held.as_ref(),
                     &rates,
                 );
+                until[i] = k as f64 / n as f64 + time;
                 let certified = (time * n as f64 * (1.0 - 1e-9)).floor();
                 next[i] = if certified.is_finite() && certified < n as f64 {
                     k + 1 + certified as usize
@@ -197,7 +238,21 @@ impl CollisionModel {
             let skip = due.saturating_sub(k + 1);
             k = (k + 1 + skip).min(n);
             skip
-        })
+        });
+        if r.is_free() {
+            // What each certificate still holds past the motion's end, in
+            // distance (none for a piece that did not move: its clearance
+            // was not measured).
+            carry.0.clear();
+            carry.0.extend(until.iter().zip(&piece_rates).map(|(u, r)| {
+                if u.is_finite() {
+                    ((u - 1.0) * r).max(0.0)
+                } else {
+                    0.0
+                }
+            }));
+        }
+        r
     }
 
     /// Checks `piece` exactly at the sample `k` (link poses `poses`),

@@ -790,6 +790,144 @@ fn the_exact_motion_check_answers_as_checking_every_sample() {
     );
 }
 
+/// A path of `steps` short random motions from `q` (each joint by up to
+/// `span`, or one joint alone), as the planner's tool lines are sampled.
+fn random_path(rng: &mut SplitMix64, q: &[f64], steps: usize, span: f64) -> Vec<Vec<f64>> {
+    let m = cm().model();
+    let one = rng.next_f64() < 0.4;
+    let j = (rng.next_f64() * m.dof() as f64) as usize % m.dof();
+    let mut path = vec![q.to_vec()];
+    for _ in 0..steps {
+        let mut next = path[path.len() - 1].clone();
+        for (i, v) in next.iter_mut().enumerate() {
+            if !one || i == j {
+                *v =
+                    (*v + rng.uniform(-span, span)).clamp(m.lower_limits()[i], m.upper_limits()[i]);
+            }
+        }
+        path.push(next);
+    }
+    path
+}
+
+/// The exact path check carries each body's certificate from one motion to
+/// the next, skipping only samples those certify: it finds the first
+/// contact that checking each motion in turn finds, with the same check.
+#[test]
+fn the_exact_path_check_answers_as_checking_each_motion() {
+    let c = cm();
+    let mut rng = SplitMix64::new(41);
+    let (mut free, mut hit, mut later) = (0, 0, 0);
+    for k in 0..6u64 {
+        let env = object_env(&mut rng, k % 2 == 0, 90 + k);
+        for _ in 0..12 {
+            let Some(sol) = random_reach(&mut rng, (0.93, 1.15)) else {
+                continue;
+            };
+            let path = random_path(&mut rng, &sol.q, 8, 0.06);
+            let (held, exemptions) = random_held_and_exemptions(&mut rng);
+            let o = CheckOptions {
+                held,
+                exemptions,
+                all_contacts: rng.next_f64() < 0.3,
+                skip_self: rng.next_f64() < 0.2,
+                ..Default::default()
+            };
+            let v = c.with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
+            let want = path.windows(2).enumerate().find_map(|(i, w)| {
+                let r = v.exact_check_motion(&env, &w[0], &w[1], &o);
+                (!r.is_free()).then_some((i, r))
+            });
+            let got = v.exact_check_path(&env, &path, &o);
+            assert_eq!(got, want, "path {path:?}");
+            match got {
+                None => free += 1,
+                Some((i, _)) => {
+                    hit += 1;
+                    later += (i > 0) as usize;
+                }
+            }
+        }
+    }
+    assert!(
+        free > 5 && hit > 5 && later > 3,
+        "{free} free, {hit} hit, {later} hit after the first motion"
+    );
+}
+
+/// The fast path check carries each body's certificate from one motion to
+/// the next: a path it calls free is free for the sphere model at every one
+/// of a hundred configurations along each of its motions.
+#[test]
+fn a_fast_free_path_is_free_at_every_configuration_along_it() {
+    let c = cm();
+    let m = c.model();
+    let mut rng = SplitMix64::new(43);
+    let (mut free, mut blocked, mut grazing) = (0, 0, 0);
+    for k in 0..8u64 {
+        let env = object_env(&mut rng, k % 2 == 0, 100 + k);
+        for _ in 0..25 {
+            let Some(sol) = random_reach(&mut rng, (0.93, 1.15)) else {
+                continue;
+            };
+            let path = random_path(&mut rng, &sol.q, 10, 0.05);
+            let (held, exemptions) = random_held_and_exemptions(&mut rng);
+            let o = CheckOptions {
+                held,
+                exemptions,
+                skip_self: rng.next_f64() < 0.2,
+                ..Default::default()
+            };
+            let v = c.with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
+            let Some(first) = v.path_blocked_at(&env, &path, &o) else {
+                free += 1;
+                let mut closest = f64::INFINITY;
+                for w in path.windows(2) {
+                    for i in 0..=100 {
+                        let t = i as f64 / 100.0;
+                        let q: Vec<f64> = w[0]
+                            .iter()
+                            .zip(&w[1])
+                            .map(|(a, b)| a + (b - a) * t)
+                            .collect();
+                        let r = v.check_config(&env, &q, &o);
+                        assert!(
+                            r.is_free(),
+                            "free path meets {:?} at t = {t} of {:?} -> {:?}",
+                            r.describe(m),
+                            w[0],
+                            w[1]
+                        );
+                        for d in [0.002, 0.005] {
+                            if d < closest && !v.clear_by(&env, &q, &o, d) {
+                                closest = d;
+                            }
+                        }
+                    }
+                }
+                grazing += (closest <= 0.005) as usize;
+                continue;
+            };
+            blocked += 1;
+            // The motions before the first one not proved free are free.
+            for w in path[..=first].windows(2) {
+                assert!(
+                    v.motion_free(&env, &w[0], &w[1], &o) || {
+                        // Certificates differ from the single motion's: the
+                        // exact check is the judge.
+                        v.exact_check_motion(&env, &w[0], &w[1], &o).is_free()
+                    }
+                );
+            }
+        }
+    }
+    eprintln!("{free} free paths ({grazing} within 5 mm of something), {blocked} blocked");
+    assert!(
+        free > 30 && blocked > 30 && grazing > 5,
+        "{free} free, {grazing} grazing, {blocked} blocked"
+    );
+}
+
 /// The checks in a prepared environment answer as the plain ones.
 #[test]
 fn prepared_environments_answer_as_plain_ones() {
