@@ -18,7 +18,7 @@ pub struct StaticBox {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RrtConfig {
-    /// Largest extension step in joint space (Euclidean norm, rad). Default 0.6.
+    /// Largest extension step in joint space (Euclidean norm, rad). Default 1.5.
     pub step: f64,
     /// Tree extensions before giving up (each attempt). Default 3000.
     pub max_iterations: u32,
@@ -31,7 +31,7 @@ pub struct RrtConfig {
 impl Default for RrtConfig {
     fn default() -> Self {
         RrtConfig {
-            step: 0.6,
+            step: 1.5,
             max_iterations: 3000,
             attempts: 3,
             shortcut_iterations: 40,

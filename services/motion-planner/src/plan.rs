@@ -1623,46 +1623,7 @@ impl<'a> Ctx<'a> {
                 }
             }
         }
-        // Hover waypoints: the tool raised above the goal and above the start.
-        let mut hovers = Vec::new();
-        for q in [goal, start] {
-            let t = self.model().tool_pose(q);
-            let up = Isometry3::translation(0.0, 0.0, self.p.cfg.hover_height) * t;
-            let ik = IkConfig {
-                max_attempts: 1,
-                ..self.ik.clone()
-            };
-            self.stats.ik_calls += 1;
-            let tt = Instant::now();
-            let sol = self
-                .model()
-                .solve_ik(&IkTarget::pose(up), Some(q), &ik)
-                .ok();
-            self.stats.ik_s += tt.elapsed().as_secs_f64();
-            if let Some(sol) = sol {
-                if self.config_free(env, &sol.q, opts) {
-                    hovers.push(sol.q);
-                }
-            }
-        }
-        let mut candidates: Vec<Vec<Vec<f64>>> = hovers
-            .iter()
-            .map(|h| vec![start.to_vec(), h.clone(), goal.to_vec()])
-            .collect();
-        if hovers.len() == 2 {
-            candidates.push(vec![
-                start.to_vec(),
-                hovers[1].clone(),
-                hovers[0].clone(),
-                goal.to_vec(),
-            ]);
-        }
-        for c in candidates {
-            if self.path_free(env, &c, opts) {
-                return Ok(c);
-            }
-        }
-        tracing::trace!("transit: {} hover waypoints; RRT-Connect", hovers.len());
+        tracing::trace!("transit: RRT-Connect");
         let cm = self.view();
         let model = self.model();
         let step = self.req.resolution.max_joint_step_rad;
