@@ -136,7 +136,11 @@ impl CollisionModel {
         out
     }
 
-    /// The exact dense check of `q0 → q1` (see the module documentation).
+    /// The exact dense check of `q0 → q1` (see the module documentation),
+    /// starting from the certificates in `carry` (those the previous motion
+    /// of a path left; none when empty) and, when free, leaving in it the
+    /// ones it ends with.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn exact_check_motion_shift(
         &self,
         env: &Environment,
