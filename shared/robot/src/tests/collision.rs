@@ -479,67 +479,38 @@ fn a_fast_free_motion_is_free_at_every_configuration_along_it() {
     let m = c.model();
     let mut rng = SplitMix64::new(77);
     let (mut free, mut blocked, mut grazing) = (0, 0, 0);
-    for k in 0..8u64 {
-        let env = object_env(&mut rng, k % 2 == 0, 60 + k);
-        for _ in 0..25 {
-            let Some(sol) = random_reach(&mut rng, (0.93, 1.15)) else {
-                continue;
-            };
-            // Half the motions turn one joint alone: the displacement
-            // bounds are then nearly exact for the link's farthest points,
-            // and a certificate stretched too far shows.
-            let mut q1 = sol.q.clone();
-            if rng.next_f64() < 0.5 {
-                let j = (rng.next_f64() * m.dof() as f64) as usize % m.dof();
-                q1[j] = (q1[j] + rng.uniform(-0.8, 0.8))
-                    .clamp(m.lower_limits()[j], m.upper_limits()[j]);
-            } else {
-                let span = if rng.next_f64() < 0.3 { 0.8 } else { 0.25 };
-                for (j, q) in q1.iter_mut().enumerate() {
-                    *q = (*q + rng.uniform(-span, span))
-                        .clamp(m.lower_limits()[j], m.upper_limits()[j]);
-                }
+    clutter_cases(&mut rng, 8, 60, 25, (0.93, 1.15), |rng, env, sol| {
+        // Half the motions turn one joint alone: the displacement
+        // bounds are then nearly exact for the link's farthest points,
+        // and a certificate stretched too far shows.
+        let mut q1 = sol.q.clone();
+        if rng.next_f64() < 0.5 {
+            let j = (rng.next_f64() * m.dof() as f64) as usize % m.dof();
+            q1[j] =
+                (q1[j] + rng.uniform(-0.8, 0.8)).clamp(m.lower_limits()[j], m.upper_limits()[j]);
+        } else {
+            let span = if rng.next_f64() < 0.3 { 0.8 } else { 0.25 };
+            for (j, q) in q1.iter_mut().enumerate() {
+                *q =
+                    (*q + rng.uniform(-span, span)).clamp(m.lower_limits()[j], m.upper_limits()[j]);
             }
-            let (held, exemptions) = random_held_and_exemptions(&mut rng);
-            let o = CheckOptions {
-                held,
-                exemptions,
-                skip_self: rng.next_f64() < 0.2,
-                ..Default::default()
-            };
-            let v = c.with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
-            if !v.motion_free(&env, &sol.q, &q1, &o) {
-                blocked += 1;
-                continue;
-            }
-            free += 1;
-            let n = 400;
-            let mut closest = f64::INFINITY;
-            for i in 0..=n {
-                let t = i as f64 / n as f64;
-                let q: Vec<f64> = sol
-                    .q
-                    .iter()
-                    .zip(&q1)
-                    .map(|(a, b)| a + (b - a) * t)
-                    .collect();
-                let r = v.check_config(&env, &q, &o);
-                assert!(
-                    r.is_free(),
-                    "free motion meets {:?} at t = {t} ({:?} -> {q1:?})",
-                    r.describe(m),
-                    sol.q
-                );
-                // How close the motion passes (the sphere check with a margin).
-                for d in [0.002, 0.005] {
-                    if d < closest && !v.clear_by(&env, &q, &o, d) {
-                        closest = d;
-                    }
-                }
-            }
-            grazing += (closest <= 0.005) as usize;
         }
-    }
+        let (held, exemptions) = random_held_and_exemptions(rng);
+        let o = CheckOptions {
+            held,
+            exemptions,
+            skip_self: rng.next_f64() < 0.2,
+            ..Default::default()
+        };
+        let v = c.with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
+        if !v.motion_free(env, &sol.q, &q1, &o) {
+            blocked += 1;
+            return;
+        }
+        free += 1;
+        let closest = assert_sphere_free_along(&v, env, &o, &sol.q, &q1, 400);
+        grazing += (closest <= 0.005) as usize;
+    });
     eprintln!("{free} free motions ({grazing} within 5 mm of something), {blocked} blocked");
     assert!(
         free > 30 && blocked > 30 && grazing > 5,
@@ -735,59 +706,104 @@ fn the_exact_motion_check_answers_as_checking_every_sample() {
     let m = c.model();
     let mut rng = SplitMix64::new(21);
     let (mut free, mut hit, mut long) = (0, 0, 0);
-    for k in 0..6u64 {
-        let env = object_env(&mut rng, k % 2 == 0, 40 + k);
-        for _ in 0..12 {
-            let Some(sol) = random_reach(&mut rng, (0.95, 1.2)) else {
-                continue;
-            };
-            // Short random motions, and long ones back to the start pose.
-            let q1: Vec<f64> = if rng.next_f64() < 0.4 {
-                long += 1;
-                START_CONFIG.to_vec()
-            } else {
-                sol.q
-                    .iter()
-                    .zip(m.lower_limits().iter().zip(m.upper_limits()))
-                    .map(|(q, (lo, hi))| (q + rng.uniform(-0.4, 0.4)).clamp(*lo, *hi))
-                    .collect()
-            };
-            let (held, mut exemptions) = random_held_and_exemptions(&mut rng);
-            // An object some bodies may touch: the walk does not let it
-            // limit their steps, and never reports it for them.
-            if rng.next_f64() < 0.4 {
-                let scopes = [
-                    ExemptScope::Fingers,
-                    ExemptScope::Gripper,
-                    ExemptScope::FingersAndHeld,
-                    ExemptScope::All,
-                ];
-                exemptions.push(Exemption {
-                    object: (rng.next_f64() * 10.0) as u32,
-                    scope: scopes[(rng.next_f64() * 4.0) as usize % 4],
-                });
-            }
-            let o = CheckOptions {
-                held,
-                exemptions,
-                all_contacts: rng.next_f64() < 0.3,
-                skip_self: rng.next_f64() < 0.2,
-                ..Default::default()
-            };
-            let got = c.exact_check_motion(&env, &sol.q, &q1, &o);
-            let want = c.exact_check_motion_every_sample(&env, &sol.q, &q1, &o);
-            assert_eq!(got, want, "{:?} -> {q1:?}", sol.q);
-            if got.is_free() {
-                free += 1;
-            } else {
-                hit += 1;
-            }
+    clutter_cases(&mut rng, 6, 40, 12, (0.95, 1.2), |rng, env, sol| {
+        // Short random motions, and long ones back to the start pose.
+        let q1: Vec<f64> = if rng.next_f64() < 0.4 {
+            long += 1;
+            START_CONFIG.to_vec()
+        } else {
+            sol.q
+                .iter()
+                .zip(m.lower_limits().iter().zip(m.upper_limits()))
+                .map(|(q, (lo, hi))| (q + rng.uniform(-0.4, 0.4)).clamp(*lo, *hi))
+                .collect()
+        };
+        let (held, mut exemptions) = random_held_and_exemptions(rng);
+        // An object some bodies may touch: the walk does not let it
+        // limit their steps, and never reports it for them.
+        if rng.next_f64() < 0.4 {
+            let scopes = [
+                ExemptScope::Fingers,
+                ExemptScope::Gripper,
+                ExemptScope::FingersAndHeld,
+                ExemptScope::All,
+            ];
+            exemptions.push(Exemption {
+                object: (rng.next_f64() * 10.0) as u32,
+                scope: scopes[(rng.next_f64() * 4.0) as usize % 4],
+            });
         }
-    }
+        let o = CheckOptions {
+            held,
+            exemptions,
+            all_contacts: rng.next_f64() < 0.3,
+            skip_self: rng.next_f64() < 0.2,
+            ..Default::default()
+        };
+        let got = c.exact_check_motion(env, &sol.q, &q1, &o);
+        let want = c.exact_check_motion_every_sample(env, &sol.q, &q1, &o);
+        assert_eq!(got, want, "{:?} -> {q1:?}", sol.q);
+        if got.is_free() {
+            free += 1;
+        } else {
+            hit += 1;
+        }
+    });
     assert!(
         free > 5 && hit > 5 && long > 5,
         "{free} free, {hit} hit, {long} long"
     );
+}
+
+/// Calls `case` with `per_env` random reachable configurations (tool
+/// height in `z`) in each of `envs` cluttered environments (every other one
+/// with voxels; seeds from `seed`).
+fn clutter_cases(
+    rng: &mut SplitMix64,
+    envs: u64,
+    seed: u64,
+    per_env: usize,
+    z: (f64, f64),
+    mut case: impl FnMut(&mut SplitMix64, &Environment, crate::IkSolution),
+) {
+    for k in 0..envs {
+        let env = object_env(rng, k % 2 == 0, seed + k);
+        for _ in 0..per_env {
+            if let Some(sol) = random_reach(rng, z) {
+                case(rng, &env, sol);
+            }
+        }
+    }
+}
+
+/// Asserts that the fast configuration check finds `a → b` free at `n + 1`
+/// evenly spaced configurations; returns how close the motion passes to
+/// something (0.002 or 0.005 m when within that margin, else infinity).
+fn assert_sphere_free_along(
+    v: &crate::collision::GripperView<'_>,
+    env: &Environment,
+    o: &CheckOptions,
+    a: &[f64],
+    b: &[f64],
+    n: usize,
+) -> f64 {
+    let mut closest = f64::INFINITY;
+    for i in 0..=n {
+        let t = i as f64 / n as f64;
+        let q: Vec<f64> = a.iter().zip(b).map(|(x, y)| x + (y - x) * t).collect();
+        let r = v.check_config(env, &q, o);
+        assert!(
+            r.is_free(),
+            "free motion meets {:?} at t = {t} ({a:?} -> {b:?})",
+            r.describe(cm().model())
+        );
+        for d in [0.002, 0.005] {
+            if d < closest && !v.clear_by(env, &q, o, d) {
+                closest = d;
+            }
+        }
+    }
+    closest
 }
 
 /// A path of `steps` short random motions from `q` (each joint by up to
@@ -818,37 +834,31 @@ fn the_exact_path_check_answers_as_checking_each_motion() {
     let c = cm();
     let mut rng = SplitMix64::new(41);
     let (mut free, mut hit, mut later) = (0, 0, 0);
-    for k in 0..6u64 {
-        let env = object_env(&mut rng, k % 2 == 0, 90 + k);
-        for _ in 0..12 {
-            let Some(sol) = random_reach(&mut rng, (0.93, 1.15)) else {
-                continue;
-            };
-            let path = random_path(&mut rng, &sol.q, 8, 0.06);
-            let (held, exemptions) = random_held_and_exemptions(&mut rng);
-            let o = CheckOptions {
-                held,
-                exemptions,
-                all_contacts: rng.next_f64() < 0.3,
-                skip_self: rng.next_f64() < 0.2,
-                ..Default::default()
-            };
-            let v = c.with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
-            let want = path.windows(2).enumerate().find_map(|(i, w)| {
-                let r = v.exact_check_motion(&env, &w[0], &w[1], &o);
-                (!r.is_free()).then_some((i, r))
-            });
-            let got = v.exact_check_path(&env, &path, &o);
-            assert_eq!(got, want, "path {path:?}");
-            match got {
-                None => free += 1,
-                Some((i, _)) => {
-                    hit += 1;
-                    later += (i > 0) as usize;
-                }
+    clutter_cases(&mut rng, 6, 90, 12, (0.93, 1.15), |rng, env, sol| {
+        let path = random_path(rng, &sol.q, 8, 0.06);
+        let (held, exemptions) = random_held_and_exemptions(rng);
+        let o = CheckOptions {
+            held,
+            exemptions,
+            all_contacts: rng.next_f64() < 0.3,
+            skip_self: rng.next_f64() < 0.2,
+            ..Default::default()
+        };
+        let v = c.with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
+        let want = path.windows(2).enumerate().find_map(|(i, w)| {
+            let r = v.exact_check_motion(env, &w[0], &w[1], &o);
+            (!r.is_free()).then_some((i, r))
+        });
+        let got = v.exact_check_path(env, &path, &o);
+        assert_eq!(got, want, "path {path:?}");
+        match got {
+            None => free += 1,
+            Some((i, _)) => {
+                hit += 1;
+                later += (i > 0) as usize;
             }
         }
-    }
+    });
     assert!(
         free > 5 && hit > 5 && later > 3,
         "{free} free, {hit} hit, {later} hit after the first motion"
@@ -861,66 +871,39 @@ fn the_exact_path_check_answers_as_checking_each_motion() {
 #[test]
 fn a_fast_free_path_is_free_at_every_configuration_along_it() {
     let c = cm();
-    let m = c.model();
     let mut rng = SplitMix64::new(43);
     let (mut free, mut blocked, mut grazing) = (0, 0, 0);
-    for k in 0..8u64 {
-        let env = object_env(&mut rng, k % 2 == 0, 100 + k);
-        for _ in 0..25 {
-            let Some(sol) = random_reach(&mut rng, (0.93, 1.15)) else {
-                continue;
-            };
-            let path = random_path(&mut rng, &sol.q, 10, 0.05);
-            let (held, exemptions) = random_held_and_exemptions(&mut rng);
-            let o = CheckOptions {
-                held,
-                exemptions,
-                skip_self: rng.next_f64() < 0.2,
-                ..Default::default()
-            };
-            let v = c.with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
-            let Some(first) = v.path_blocked_at(&env, &path, &o) else {
-                free += 1;
-                let mut closest = f64::INFINITY;
-                for w in path.windows(2) {
-                    for i in 0..=100 {
-                        let t = i as f64 / 100.0;
-                        let q: Vec<f64> = w[0]
-                            .iter()
-                            .zip(&w[1])
-                            .map(|(a, b)| a + (b - a) * t)
-                            .collect();
-                        let r = v.check_config(&env, &q, &o);
-                        assert!(
-                            r.is_free(),
-                            "free path meets {:?} at t = {t} of {:?} -> {:?}",
-                            r.describe(m),
-                            w[0],
-                            w[1]
-                        );
-                        for d in [0.002, 0.005] {
-                            if d < closest && !v.clear_by(&env, &q, &o, d) {
-                                closest = d;
-                            }
-                        }
-                    }
+    clutter_cases(&mut rng, 8, 100, 25, (0.93, 1.15), |rng, env, sol| {
+        let path = random_path(rng, &sol.q, 10, 0.05);
+        let (held, exemptions) = random_held_and_exemptions(rng);
+        let o = CheckOptions {
+            held,
+            exemptions,
+            skip_self: rng.next_f64() < 0.2,
+            ..Default::default()
+        };
+        let v = c.with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
+        let Some(first) = v.path_blocked_at(env, &path, &o) else {
+            free += 1;
+            let closest = path
+                .windows(2)
+                .map(|w| assert_sphere_free_along(&v, env, &o, &w[0], &w[1], 100))
+                .fold(f64::INFINITY, f64::min);
+            grazing += (closest <= 0.005) as usize;
+            return;
+        };
+        blocked += 1;
+        // The motions before the first one not proved free are free.
+        for w in path[..=first].windows(2) {
+            assert!(
+                v.motion_free(env, &w[0], &w[1], &o) || {
+                    // Certificates differ from the single motion's: the
+                    // exact check is the judge.
+                    v.exact_check_motion(env, &w[0], &w[1], &o).is_free()
                 }
-                grazing += (closest <= 0.005) as usize;
-                continue;
-            };
-            blocked += 1;
-            // The motions before the first one not proved free are free.
-            for w in path[..=first].windows(2) {
-                assert!(
-                    v.motion_free(&env, &w[0], &w[1], &o) || {
-                        // Certificates differ from the single motion's: the
-                        // exact check is the judge.
-                        v.exact_check_motion(&env, &w[0], &w[1], &o).is_free()
-                    }
-                );
-            }
+            );
         }
-    }
+    });
     eprintln!("{free} free paths ({grazing} within 5 mm of something), {blocked} blocked");
     assert!(
         free > 30 && blocked > 30 && grazing > 5,
