@@ -1956,6 +1956,28 @@ mod tests {
         env
     }
 
+    /// A path is split as a single motion is: no joint moves more than a
+    /// step finer than the model's between waypoints, the waypoints stay,
+    /// and a coarser step leaves the path as it is.
+    #[test]
+    fn refined_paths_split_each_motion_into_steps_no_longer_than_asked() {
+        let path = vec![vec![0.0, 0.0], vec![0.05, -0.01], vec![0.05, 0.02]];
+        let fine = refined(&path, 0.01);
+        assert_eq!(fine.len(), 1 + 5 + 3);
+        for w in fine.windows(2) {
+            let d = w[0]
+                .iter()
+                .zip(&w[1])
+                .map(|(a, b)| (b - a).abs())
+                .fold(0.0, f64::max);
+            assert!(d <= 0.01 + 1e-12, "{w:?}");
+        }
+        for q in &path {
+            assert!(fine.iter().any(|p| p == q), "waypoint {q:?} kept");
+        }
+        assert_eq!(refined(&path, MODEL_JOINT_STEP).as_ref(), path.as_slice());
+    }
+
     #[test]
     fn checking_the_far_end_and_middle_first_gives_the_motion_checks_answer() {
         let cm = default_collision_model();
