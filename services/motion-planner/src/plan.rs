@@ -345,7 +345,7 @@ const LONG_MOTION: f64 = 0.1;
 
 /// `path` with each motion split so that no joint moves more than
 /// `max_step` between waypoints when that is finer than the model's step
-/// (as [`motion_free`] splits a motion).
+/// (a request's resolution; [`motion_free`] splits a motion so too).
 fn refined(path: &[Vec<f64>], max_step: f64) -> std::borrow::Cow<'_, [Vec<f64>]> {
     if max_step >= MODEL_JOINT_STEP {
         return std::borrow::Cow::Borrowed(path);
@@ -373,7 +373,8 @@ fn refined(path: &[Vec<f64>], max_step: f64) -> std::borrow::Cow<'_, [Vec<f64>]>
 }
 
 /// Fast conservative motion check, split so that no joint moves more than
-/// `max_step` between checked pieces when that is finer than the model's.
+/// `max_step` between checked pieces when that is finer than the model's
+/// (the pieces are checked as one path, see [`refined`]).
 fn motion_free(
     cm: GripperView<'_>,
     env: &Environment,
@@ -388,12 +389,6 @@ fn motion_free(
         .zip(b)
         .map(|(x, y)| (y - x).abs())
         .fold(0.0, f64::max);
-    let model_step = MODEL_JOINT_STEP;
-    let pieces = if max_step < model_step {
-        ((dmax / max_step).ceil() as usize).max(1)
-    } else {
-        1
-    };
     // The far end and the middle of a long motion first: a configuration
     // check settles most blocked ones (RRT extensions into obstacles,
     // shortcuts across one) in one step, where the motion check would
@@ -406,24 +401,15 @@ fn motion_free(
             return false;
         }
     }
-    if pieces == 1 {
+    if max_step >= MODEL_JOINT_STEP {
         stats.motion_checks += 1;
         return cm.motion_free(env, a, b, o);
     }
-    let mut prev = a.to_vec();
-    let mut next = a.to_vec();
-    for k in 1..=pieces {
-        let t = k as f64 / pieces as f64;
-        for i in 0..a.len() {
-            next[i] = a[i] + (b[i] - a[i]) * t;
-        }
-        stats.motion_checks += 1;
-        if !cm.motion_free(env, &prev, &next, o) {
-            return false;
-        }
-        std::mem::swap(&mut prev, &mut next);
-    }
-    true
+    let ends = [a.to_vec(), b.to_vec()];
+    let path = refined(&ends, max_step);
+    let blocked = cm.path_blocked_at(env, &path, o);
+    stats.motion_checks += blocked.map_or(path.len() - 1, |i| i + 1) as u64;
+    blocked.is_none()
 }
 
 impl<'a> Ctx<'a> {
@@ -678,8 +664,8 @@ impl<'a> Ctx<'a> {
 
     /// [`Ctx::motion_free_near`] along a finely sampled path (a straight
     /// tool line): the fast check of the whole path carries each body's
-    /// certificate from one waypoint to the next, and a motion it cannot
-    /// prove free is checked exactly before the fast check goes on past it.
+    /// certificate from one waypoint to the next; from the first motion it
+    /// cannot prove free on, the rest is checked exactly (as one path too).
     fn path_free_near(&mut self, env: &Environment, path: &[Vec<f64>], o: &CheckOptions) -> bool {
         let path = refined(path, self.req.resolution.max_joint_step_rad);
         let Some(i) = self.fast_path_blocked(env, &path, o) else {
@@ -1976,6 +1962,47 @@ mod tests {
             assert!(fine.iter().any(|p| p == q), "waypoint {q:?} kept");
         }
         assert_eq!(refined(&path, MODEL_JOINT_STEP).as_ref(), path.as_slice());
+    }
+
+    /// With a request's joint step finer than the model's, a motion is
+    /// checked as a path of pieces that short: every piece is counted, and
+    /// a motion it calls free is free for the exact check.
+    #[test]
+    fn a_finer_joint_step_checks_the_motion_in_pieces_as_one_path() {
+        let cm = default_collision_model();
+        let view = cm.with_opening(None);
+        let env = cluttered_env();
+        let o = CheckOptions::default();
+        let mut rng = SplitMix64::new(11);
+        let model = cm.model();
+        let (mut free, mut blocked) = (0, 0);
+        for _ in 0..200 {
+            let a: Vec<f64> = model
+                .home()
+                .iter()
+                .map(|h| h + rng.uniform(-0.3, 0.3))
+                .collect();
+            if !view.check_config(&env, &a, &o).is_free() {
+                continue;
+            }
+            let b: Vec<f64> = a.iter().map(|q| q + rng.uniform(-0.1, 0.1)).collect();
+            let mut st = PlanStats::default();
+            if motion_free(view, &env, &a, &b, &o, 0.005, &mut st) {
+                free += 1;
+                // Joints move up to 0.1 rad: 20 pieces of 0.005 at most.
+                let dmax = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(x, y)| (y - x).abs())
+                    .fold(0.0, f64::max);
+                assert_eq!(st.motion_checks, (dmax / 0.005).ceil() as u64);
+                assert!(view.exact_check_motion(&env, &a, &b, &o).is_free());
+            } else {
+                blocked += 1;
+            }
+        }
+        eprintln!("{free} free, {blocked} blocked");
+        assert!(free > 20 && blocked > 5, "{free} free, {blocked} blocked");
     }
 
     #[test]
