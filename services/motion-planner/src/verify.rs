@@ -270,7 +270,6 @@ pub fn verify_motion(
         };
         let env = env_cache
             .get_or_insert_with(|| objects_environment(scene, &stale, &placed, pick, venv));
-        stats.segments += (e - s) as u64;
         let grasp_end = match mode {
             SegmentMode::Approach {
                 object,
@@ -317,6 +316,7 @@ pub fn verify_motion(
                 e = s + i + 1;
             }
         }
+        stats.segments += (e - s) as u64;
         if apply_events(e, &mut held, &mut stale, &mut placed)? {
             // The scene's objects changed: rebuild for the next segment.
             env_cache = None;

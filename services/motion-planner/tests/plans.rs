@@ -686,5 +686,8 @@ fn the_final_check_refuses_motions_into_scene_objects_and_into_what_they_release
         ..detach
     };
     let fine = motion(vec![start.clone(), aside, start], vec![end]);
-    assert!(verify_motion(&model, &p.scene, Some(held), &fine, 0.005, None).is_ok());
+    let checked =
+        verify_motion(&model, &p.scene, Some(held), &fine, 0.005, None).expect("a free motion");
+    // Both segments are checked (as one run: one mode, no event between).
+    assert_eq!(checked.segments, 2);
 }
