@@ -1964,6 +1964,18 @@ mod tests {
         assert_eq!(refined(&path, MODEL_JOINT_STEP).as_ref(), path.as_slice());
     }
 
+    /// A configuration within 0.3 rad of home in every joint, when free.
+    fn free_start_near_home(
+        rng: &mut SplitMix64,
+        home: &[f64],
+        view: GripperView<'_>,
+        env: &Environment,
+        o: &CheckOptions,
+    ) -> Option<Vec<f64>> {
+        let a: Vec<f64> = home.iter().map(|h| h + rng.uniform(-0.3, 0.3)).collect();
+        view.check_config(env, &a, o).is_free().then_some(a)
+    }
+
     /// With a request's joint step finer than the model's, a motion is
     /// checked as a path of pieces that short: every piece is counted, and
     /// a motion it calls free is free for the exact check.
@@ -1977,14 +1989,9 @@ mod tests {
         let model = cm.model();
         let (mut free, mut blocked) = (0, 0);
         for _ in 0..200 {
-            let a: Vec<f64> = model
-                .home()
-                .iter()
-                .map(|h| h + rng.uniform(-0.3, 0.3))
-                .collect();
-            if !view.check_config(&env, &a, &o).is_free() {
+            let Some(a) = free_start_near_home(&mut rng, model.home(), view, &env, &o) else {
                 continue;
-            }
+            };
             let b: Vec<f64> = a.iter().map(|q| q + rng.uniform(-0.1, 0.1)).collect();
             let mut st = PlanStats::default();
             if motion_free(view, &env, &a, &b, &o, 0.005, &mut st) {
@@ -2016,14 +2023,9 @@ mod tests {
         let (mut free, mut blocked, mut settled_early) = (0, 0, 0);
         for _ in 0..300 {
             // A free start near home, an end anywhere within the limits.
-            let a: Vec<f64> = model
-                .home()
-                .iter()
-                .map(|h| h + rng.uniform(-0.3, 0.3))
-                .collect();
-            if !view.check_config(&env, &a, &o).is_free() {
+            let Some(a) = free_start_near_home(&mut rng, model.home(), view, &env, &o) else {
                 continue;
-            }
+            };
             let b = model.random_config(&mut rng);
             let mut st = PlanStats::default();
             let got = motion_free(view, &env, &a, &b, &o, 1.0, &mut st);

@@ -495,14 +495,7 @@ fn a_fast_free_motion_is_free_at_every_configuration_along_it() {
                     (*q + rng.uniform(-span, span)).clamp(m.lower_limits()[j], m.upper_limits()[j]);
             }
         }
-        let (held, exemptions) = random_held_and_exemptions(rng);
-        let o = CheckOptions {
-            held,
-            exemptions,
-            skip_self: rng.next_f64() < 0.2,
-            ..Default::default()
-        };
-        let v = c.with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
+        let (o, v) = random_query(rng, None);
         if !v.motion_free(env, &sol.q, &q1, &o) {
             blocked += 1;
             return;
@@ -776,6 +769,25 @@ fn clutter_cases(
     }
 }
 
+/// Random query options (a held object and exemptions, all contacts with
+/// probability `all_contacts` when given, self checks skipped one time in
+/// five) and the model at a random finger opening.
+fn random_query(
+    rng: &mut SplitMix64,
+    all_contacts: Option<f64>,
+) -> (CheckOptions, crate::collision::GripperView<'static>) {
+    let (held, exemptions) = random_held_and_exemptions(rng);
+    let o = CheckOptions {
+        held,
+        exemptions,
+        all_contacts: all_contacts.is_some_and(|p| rng.next_f64() < p),
+        skip_self: rng.next_f64() < 0.2,
+        ..Default::default()
+    };
+    let v = cm().with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
+    (o, v)
+}
+
 /// Asserts that the fast configuration check finds `a → b` free at `n + 1`
 /// evenly spaced configurations; returns how close the motion passes to
 /// something (0.002 or 0.005 m when within that margin, else infinity).
@@ -831,20 +843,11 @@ fn random_path(rng: &mut SplitMix64, q: &[f64], steps: usize, span: f64) -> Vec<
 /// contact that checking each motion in turn finds, with the same check.
 #[test]
 fn the_exact_path_check_answers_as_checking_each_motion() {
-    let c = cm();
     let mut rng = SplitMix64::new(41);
     let (mut free, mut hit, mut later) = (0, 0, 0);
     clutter_cases(&mut rng, 6, 90, 12, (0.93, 1.15), |rng, env, sol| {
         let path = random_path(rng, &sol.q, 8, 0.06);
-        let (held, exemptions) = random_held_and_exemptions(rng);
-        let o = CheckOptions {
-            held,
-            exemptions,
-            all_contacts: rng.next_f64() < 0.3,
-            skip_self: rng.next_f64() < 0.2,
-            ..Default::default()
-        };
-        let v = c.with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
+        let (o, v) = random_query(rng, Some(0.3));
         let want = path.windows(2).enumerate().find_map(|(i, w)| {
             let r = v.exact_check_motion(env, &w[0], &w[1], &o);
             (!r.is_free()).then_some((i, r))
@@ -870,19 +873,11 @@ fn the_exact_path_check_answers_as_checking_each_motion() {
 /// of a hundred configurations along each of its motions.
 #[test]
 fn a_fast_free_path_is_free_at_every_configuration_along_it() {
-    let c = cm();
     let mut rng = SplitMix64::new(43);
     let (mut free, mut blocked, mut grazing) = (0, 0, 0);
     clutter_cases(&mut rng, 8, 100, 25, (0.93, 1.15), |rng, env, sol| {
         let path = random_path(rng, &sol.q, 10, 0.05);
-        let (held, exemptions) = random_held_and_exemptions(rng);
-        let o = CheckOptions {
-            held,
-            exemptions,
-            skip_self: rng.next_f64() < 0.2,
-            ..Default::default()
-        };
-        let v = c.with_opening(Some(rng.uniform(0.03, GRIPPER_MAX_OPENING)));
+        let (o, v) = random_query(rng, None);
         let Some(first) = v.path_blocked_at(env, &path, &o) else {
             free += 1;
             let closest = path
