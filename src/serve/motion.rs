@@ -9,10 +9,10 @@
 //!
 //! The planning scene of a (map, objects) pair is built once and shared by
 //! the requests naming it. With `prebuild_scene`, a worker builds it, with
-//! every object's pick environment, as soon as a map arrives (with the
-//! objects it was made with, else the latest), so the requests that follow
-//! find it ready; a request that comes
-//! during the build waits for it instead of building a second one. A
+//! every object's pick environment, as soon as the newest map and the
+//! objects version it was made with have both arrived (in either order),
+//! so the requests that follow find it ready; a request that comes during
+//! the build waits for it instead of building a second one. A
 //! version republished with other contents replaces the stored one and
 //! drops the scenes built on it.
 
@@ -98,6 +98,37 @@ impl Inputs {
         }
         replaced
     }
+
+    /// The (map, objects) pair to prebuild after an input arrived: the
+    /// newest map with the objects version it was made with, once those
+    /// objects are held too, unless its scene is built or being built. A
+    /// map that comes before its objects is thus prebuilt when they
+    /// arrive, not with older objects.
+    /// Its scene's cell is taken here, so a second arrival before the
+    /// build starts does not ask for a second one.
+    fn prebuild_due(&mut self) -> Option<(u64, u64)> {
+        let (mv, m) = self.maps.iter().next_back()?;
+        let pair = (*mv, m.objects_version);
+        if !self.objects.contains_key(&pair.1) || self.scenes.iter().any(|(k, _)| *k == pair) {
+            return None;
+        }
+        self.cell(pair);
+        Some(pair)
+    }
+
+    /// The scene cell of `key`, made (and the oldest dropped beyond
+    /// [`SCENES`]) if there is none.
+    fn cell(&mut self, key: (u64, u64)) -> Arc<SceneCell> {
+        if let Some((_, c)) = self.scenes.iter().find(|(k, _)| *k == key) {
+            return c.clone();
+        }
+        let c = Arc::new(SceneCell::new());
+        self.scenes.push((key, c.clone()));
+        if self.scenes.len() > SCENES {
+            self.scenes.remove(0);
+        }
+        c
+    }
 }
 
 /// Keeps `item` as version `v` of `m` (the newest [`HISTORY`] versions
@@ -136,56 +167,48 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
 
     let objs = bus.subscribe::<PerceivedObjects>(&keys.objects()).await?;
     let maps = bus.subscribe::<VoxelMap>(&keys.map_voxels()).await?;
-    let i1 = inputs.clone();
+    let prebuild = {
+        let (inputs, library, cfg) = (inputs.clone(), library.clone(), cfg.planner.clone());
+        move |pair: Option<(u64, u64)>| {
+            if let Some((mv, ov)) = pair {
+                let (i, lib, cfg) = (inputs.clone(), library.clone(), cfg.clone());
+                tokio::task::spawn_blocking(move || prebuild_scene(&i, &lib, &cfg, mv, ov));
+            }
+        }
+    };
+    let on = cfg.prebuild_scene;
+    let (i1, prebuild1) = (inputs.clone(), prebuild.clone());
     tokio::spawn(async move {
         while let Some((o, _)) = objs.recv().await {
             let v = o.version;
-            let mut g = i1.lock().unwrap_or_else(|e| e.into_inner());
-            if g.store_objects(o) {
-                tracing::warn!(
-                    version = v,
-                    "objects version republished with other contents: its scenes are rebuilt"
-                );
-            }
+            let due = {
+                let mut g = i1.lock().unwrap_or_else(|e| e.into_inner());
+                if g.store_objects(o) {
+                    tracing::warn!(
+                        version = v,
+                        "objects version republished with other contents: its scenes are rebuilt"
+                    );
+                }
+                g.prebuild_due().filter(|_| on)
+            };
+            prebuild1(due);
         }
     });
     let i2 = inputs.clone();
-    let (lib2, planner_cfg) = (library.clone(), cfg.planner.clone());
-    let prebuild = cfg.prebuild_scene;
     tokio::spawn(async move {
         while let Some((m, _)) = maps.recv().await {
-            let key = {
+            let v = m.version;
+            let due = {
                 let mut g = i2.lock().unwrap_or_else(|e| e.into_inner());
-                // The objects the map was made with, else the latest.
-                let ov = Some(m.objects_version)
-                    .filter(|v| g.objects.contains_key(v))
-                    .or_else(|| g.objects.keys().next_back().copied());
-                let key = (m.version, ov);
                 if g.store_map(m) {
                     tracing::warn!(
-                        version = key.0,
+                        version = v,
                         "map version republished with other contents: its scenes are rebuilt"
                     );
                 }
-                key
+                g.prebuild_due().filter(|_| on)
             };
-            if let (true, (mv, Some(ov))) = (prebuild, key) {
-                let (i3, lib3, cfg3) = (i2.clone(), lib2.clone(), planner_cfg.clone());
-                tokio::task::spawn_blocking(move || {
-                    let t = Instant::now();
-                    if let Ok(scene) = scene_for(&i3, &lib3, &cfg3, mv, ov) {
-                        for o in scene.objects() {
-                            scene.pick_environment(o.id);
-                        }
-                        tracing::debug!(
-                            map = mv,
-                            objects = ov,
-                            ms = t.elapsed().as_secs_f64() * 1e3,
-                            "planning scene prebuilt"
-                        );
-                    }
-                });
-            }
+            prebuild(due);
         }
     });
     // Late joiners fetch the current inputs once.
@@ -268,6 +291,29 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
     Ok(())
 }
 
+/// Builds the planning scene of (`mv`, `ov`) and every object's pick
+/// environment, ahead of the requests that will name them.
+fn prebuild_scene(
+    inputs: &Mutex<Inputs>,
+    library: &rummage_msgs::objects::ModelLibrary,
+    cfg: &PlannerConfig,
+    mv: u64,
+    ov: u64,
+) {
+    let t = Instant::now();
+    if let Ok(scene) = scene_for(inputs, library, cfg, mv, ov) {
+        for o in scene.objects() {
+            scene.pick_environment(o.id);
+        }
+        tracing::debug!(
+            map = mv,
+            objects = ov,
+            ms = t.elapsed().as_secs_f64() * 1e3,
+            "planning scene prebuilt"
+        );
+    }
+}
+
 /// The planning scene of the map and objects versions named, built on
 /// first use (a second caller waits for the first's build); `StaleMap`
 /// when either version is missing.
@@ -290,18 +336,7 @@ fn scene_for(
             });
         };
         let pair = (map.clone(), objs.clone());
-        let cell = match g.scenes.iter().find(|(k, _)| *k == key) {
-            Some((_, c)) => c.clone(),
-            None => {
-                let c = Arc::new(SceneCell::new());
-                g.scenes.push((key, c.clone()));
-                if g.scenes.len() > SCENES {
-                    g.scenes.remove(0);
-                }
-                c
-            }
-        };
-        (cell, pair)
+        (g.cell(key), pair)
     };
     cell.get_or_init(|| {
         PlanningScene::build(library, &inputs.1, Some(&inputs.0), cfg)
@@ -331,6 +366,39 @@ mod tests {
         objs.version = ov;
         g.store_map(map);
         g.store_objects(objs);
+    }
+
+    #[test]
+    fn a_map_is_prebuilt_with_the_objects_it_was_made_with_once_both_arrived() {
+        let p = &crate::cli::bench_motion::sensed_problems(5, 1).unwrap()[0];
+        let mut g = Inputs::default();
+        let objects = |v: u64| {
+            let mut o = p.objects.clone();
+            o.version = v;
+            o
+        };
+        let map = |v: u64, ov: u64| {
+            let mut m = p.map.clone();
+            (m.version, m.objects_version) = (v, ov);
+            m
+        };
+        assert_eq!(g.prebuild_due(), None);
+        g.store_objects(objects(1));
+        assert_eq!(g.prebuild_due(), None, "no map yet");
+        g.store_map(map(1, 1));
+        assert_eq!(g.prebuild_due(), Some((1, 1)));
+        assert_eq!(g.prebuild_due(), None, "its build is under way");
+        // Map 2 comes before the objects it was made with: nothing is
+        // built with objects 1; objects 2 bring it.
+        g.store_map(map(2, 2));
+        assert_eq!(g.prebuild_due(), None);
+        g.store_objects(objects(2));
+        assert_eq!(g.prebuild_due(), Some((2, 2)));
+        // Newer objects than the newest map's are not its objects.
+        g.store_objects(objects(3));
+        assert_eq!(g.prebuild_due(), None);
+        let keys: Vec<_> = g.scenes.iter().map(|(k, _)| *k).collect();
+        assert_eq!(keys, [(1, 1), (2, 2)]);
     }
 
     #[test]
