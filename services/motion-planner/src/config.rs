@@ -119,14 +119,21 @@ pub struct PlannerConfig {
     /// workspace region x ∈ [0.67, 1.07], y ∈ [−0.35, 0.35]). Default
     /// (0.55, −0.55, 1.25).
     pub retrieve_position: [f64; 3],
-    /// IK seeds per grasp pose (given start, home, then random). Default 6.
+    /// IK seeds per grasp pose (given start, home, then random; on an
+    /// S-R-S arm the closed form replaces all but the first, see
+    /// `ik_arm_angle_samples`). Default 6.
     pub ik_attempts: usize,
     /// IK iterations per seed. Default 150.
     pub ik_iterations: usize,
-    /// Arm angles the closed-form IK screen samples on an S-R-S arm (the
-    /// SDA10F) before a grasp pose's remaining seeds run; 0 turns it off
-    /// (see `rummage_robot::srs_ik`). Default 180.
+    /// Arm angles the closed-form IK samples on an S-R-S arm (the SDA10F)
+    /// once the descent from the request's seed has failed or run
+    /// `ik_arm_angle_after` iterations; its solution replaces the other
+    /// seeds. 0 turns it off (see `rummage_robot::srs_ik` and
+    /// `rummage_robot::IkConfig`). Default 180.
     pub ik_arm_angle_samples: usize,
+    /// Iterations of the seeded descent before the closed form takes over
+    /// (0: only once the descent has ended). Default 30.
+    pub ik_arm_angle_after: usize,
     /// RRT-Connect settings.
     pub rrt: RrtConfig,
     /// Fraction of the joint velocity limits used by the time
@@ -184,6 +191,7 @@ impl Default for PlannerConfig {
             ik_attempts: 6,
             ik_iterations: 150,
             ik_arm_angle_samples: 180,
+            ik_arm_angle_after: 30,
             rrt: RrtConfig::default(),
             velocity_scale: 0.5,
             fallback_velocity: 1.0,

@@ -218,6 +218,7 @@ impl Planner {
                 max_attempts: self.cfg.ik_attempts.max(1),
                 max_iterations: self.cfg.ik_iterations.max(1),
                 arm_angle_samples: self.cfg.ik_arm_angle_samples,
+                arm_angle_after: self.cfg.ik_arm_angle_after,
                 ..IkConfig::default()
             },
             geo: GraspGeometry::from_config(&self.cfg),

@@ -1,7 +1,8 @@
 //! Inverse kinematics: damped least squares with joint-limit clamping,
 //! null-space bias towards the preferred configuration and deterministic
 //! restarts; on S-R-S arms the closed form ([`crate::srs_ik`]) replaces the
-//! restarts once the descent from the caller's seed has failed.
+//! restarts once the descent from the caller's seed has failed or run
+//! [`IkConfig::arm_angle_after`] iterations.
 
 // Index loops over parallel per-link / per-joint arrays read clearer here.
 #![allow(clippy::needless_range_loop)]
@@ -20,7 +21,9 @@ pub struct IkConfig {
     /// Iterations per seed.
     pub max_iterations: usize,
     /// Number of seeds tried: the given seed, the home configuration, then
-    /// random configurations from a PRNG seeded with `rng_seed`.
+    /// random configurations from a PRNG seeded with `rng_seed`. With a
+    /// given seed on a chain with the closed form, the closed form's
+    /// solution replaces the others (see `arm_angle_samples`).
     pub max_attempts: usize,
     /// Damping factor λ of `Jᵀ(JJᵀ + λ²I)⁻¹`.
     pub damping: f64,
@@ -40,9 +43,21 @@ pub struct IkConfig {
     /// within the joint limits nearest to the caller's seed is polished by
     /// a descent and returned; with none, the target is refused
     /// ([`IkError::NoArmAngle`]) unless some lies within the limits
-    /// widened by `arm_angle_limit_slack`, when the other seeds run as
-    /// usual. 0 turns this off.
+    /// widened by `arm_angle_limit_slack`, when a descent from the one
+    /// least beyond them (clamped) decides. No other seed runs after the
+    /// closed form: over targets on both sides of the solvable set's edge,
+    /// twenty descents solve none it misses (test
+    /// `the_closed_form_solves_what_twenty_descents_solve_after_a_short_seeded_one`).
+    /// 0 turns this off.
     pub arm_angle_samples: usize,
+    /// On such a chain, the descent from the caller's seed hands over to
+    /// the closed form after this many iterations without converging (a
+    /// descent that converges from a useful seed does so within about
+    /// twenty; the rest of a failing one is wasted): a target with no
+    /// solution is refused then, and one with a solution is polished from
+    /// the closed form's instead of descending on. 0: only once the
+    /// descent has ended.
+    pub arm_angle_after: usize,
     /// Widening of the joint limits in the arm-angle screen (rad), so that
     /// targets the descent meets within its tolerances just beyond a limit
     /// are not refused.
@@ -62,6 +77,7 @@ impl Default for IkConfig {
             rng_seed: 0x5EED_1C0D,
             reach_check: true,
             arm_angle_samples: 180,
+            arm_angle_after: 30,
             arm_angle_limit_slack: 0.05,
         }
     }
@@ -177,8 +193,9 @@ impl RobotModel {
     /// Solves IK for `target`, trying `seed` (if any), the home
     /// configuration, then deterministic random seeds; a target beyond the
     /// chain's reach is refused first (see [`IkConfig::reach_check`]). On
-    /// an S-R-S arm, the closed form decides after a failed descent from
-    /// `seed` (see [`IkConfig::arm_angle_samples`]).
+    /// an S-R-S arm, the closed form decides after a descent from `seed`
+    /// that failed or ran [`IkConfig::arm_angle_after`] iterations (see
+    /// [`IkConfig::arm_angle_samples`]).
     pub fn solve_ik(
         &self,
         target: &IkTarget,
@@ -214,50 +231,79 @@ impl RobotModel {
         let mut best = (f64::INFINITY, f64::INFINITY);
         let mut q = vec![0.0; n];
         let mut scratch = IkScratch::new(n);
-        let mut attempt = 0;
-        while attempt < cfg.max_attempts.max(1) {
-            match (attempt, seed) {
-                (0, Some(s)) => q.copy_from_slice(s),
-                (0, None) | (1, Some(_)) => q.copy_from_slice(&self.home),
-                _ => q = self.random_config(&mut rng),
-            }
-            // Without a seed, the home seed is attempt 0; keep numbering dense.
-            attempt += 1;
+        let converged =
+            |(pe, oe): (f64, f64)| pe <= cfg.position_tolerance && oe <= cfg.orientation_tolerance;
+        let solution = |q: Vec<f64>, (pe, oe): (f64, f64), attempts| IkSolution {
+            q,
+            position_error: pe,
+            orientation_error: oe,
+            attempts,
+        };
+        if let Some(s) = seed {
+            // The caller's seed; on an S-R-S chain the closed form takes
+            // over after `arm_angle_after` iterations (or once the descent
+            // has ended).
+            let closed = self.closed_form_applies(target, cfg);
+            let k = cfg.arm_angle_after;
+            let iterations = match (closed, k) {
+                (true, k) if k > 0 => k.min(cfg.max_iterations),
+                _ => cfg.max_iterations,
+            };
+            q.copy_from_slice(s);
             self.clamp(&mut q);
-            let (pe, oe) = self.dls(target, &mut q, cfg, &mut scratch);
-            if pe <= cfg.position_tolerance && oe <= cfg.orientation_tolerance {
-                return Ok(IkSolution {
-                    q,
-                    position_error: pe,
-                    orientation_error: oe,
-                    attempts: attempt,
-                });
+            let e = self.dls(target, &mut q, cfg, &mut scratch, iterations);
+            if converged(e) {
+                return Ok(solution(q, e, 1));
             }
-            if pe < best.0 {
-                best = (pe, oe);
-            }
-            if let (1, Some(s)) = (attempt, seed) {
-                match self.closed_form(target, cfg, s) {
-                    ClosedForm::Nearest(qc) => {
-                        q.copy_from_slice(&qc);
-                        let (pe, oe) = self.dls(target, &mut q, cfg, &mut scratch);
-                        if pe <= cfg.position_tolerance && oe <= cfg.orientation_tolerance {
-                            return Ok(IkSolution {
-                                q,
-                                position_error: pe,
-                                orientation_error: oe,
-                                attempts: 2,
-                            });
-                        }
-                    }
+            best = e;
+            if closed {
+                let polish_from = match self.closed_form(target, cfg, s) {
+                    ClosedForm::Nearest(qc) => Some(qc),
+                    ClosedForm::Unsure(Some(qw)) => Some(qw),
+                    ClosedForm::Unsure(None) | ClosedForm::NotApplicable => None,
                     ClosedForm::Nothing => {
                         return Err(IkError::NoArmAngle {
                             samples: cfg.arm_angle_samples,
                             best_position_error: best.0,
                         })
                     }
-                    ClosedForm::Unsure | ClosedForm::NotApplicable => {}
+                };
+                if let Some(qc) = polish_from {
+                    q.copy_from_slice(&qc);
+                    self.clamp(&mut q);
+                    let e = self.dls(target, &mut q, cfg, &mut scratch, cfg.max_iterations);
+                    if converged(e) {
+                        return Ok(solution(q, e, 2));
+                    }
+                    if e.0 < best.0 {
+                        best = e;
+                    }
                 }
+                // The closed form has decided: the other seeds would
+                // descend towards the solutions it found (or had none).
+                return Err(IkError::NoSolution {
+                    attempts: 2,
+                    best_position_error: best.0,
+                    best_orientation_error: best.1,
+                });
+            }
+        }
+        // The home configuration, then random seeds.
+        let mut attempt = usize::from(seed.is_some());
+        while attempt < cfg.max_attempts.max(1) {
+            if attempt == usize::from(seed.is_some()) {
+                q.copy_from_slice(&self.home);
+            } else {
+                q = self.random_config(&mut rng);
+            }
+            attempt += 1;
+            self.clamp(&mut q);
+            let e = self.dls(target, &mut q, cfg, &mut scratch, cfg.max_iterations);
+            if converged(e) {
+                return Ok(solution(q, e, attempt));
+            }
+            if e.0 < best.0 {
+                best = e;
             }
         }
         Err(IkError::NoSolution {
@@ -267,14 +313,20 @@ impl RobotModel {
         })
     }
 
+    /// Whether the closed form ([`RobotModel::closed_form`]) can answer
+    /// for `target` under `cfg`.
+    fn closed_form_applies(&self, target: &IkTarget, cfg: &IkConfig) -> bool {
+        self.srs.is_some()
+            && cfg.arm_angle_samples > 0
+            && !target.free_z_rotation
+            && cfg.max_attempts > 1
+    }
+
     /// The closed-form sweep of `target` (see [`IkConfig::arm_angle_samples`]).
     fn closed_form(&self, target: &IkTarget, cfg: &IkConfig, seed: &[f64]) -> ClosedForm {
-        let Some(arm) = self.srs.as_ref() else {
+        let (Some(arm), true) = (self.srs.as_ref(), self.closed_form_applies(target, cfg)) else {
             return ClosedForm::NotApplicable;
         };
-        if cfg.arm_angle_samples == 0 || target.free_z_rotation || cfg.max_attempts <= 1 {
-            return ClosedForm::NotApplicable;
-        }
         let tip = self.base_pose.inverse() * target.pose * self.tool_offset.inverse();
         // Within the tolerances the wrist centre may sit off the target's by
         // the position tolerance plus the rotation's lever on it: its
@@ -291,24 +343,26 @@ impl RobotModel {
         );
         match (sw.nearest, sw.within_slack) {
             (Some(q), _) => ClosedForm::Nearest(q),
-            (None, true) => ClosedForm::Unsure,
+            (None, true) => ClosedForm::Unsure(sw.least_outside),
             (None, false) => ClosedForm::Nothing,
         }
     }
 
-    /// One DLS descent from `q` (modified in place); returns the final errors.
+    /// One DLS descent from `q` (modified in place) of at most `iterations`
+    /// iterations; returns the final errors.
     fn dls(
         &self,
         target: &IkTarget,
         q: &mut [f64],
         cfg: &IkConfig,
         s: &mut IkScratch,
+        iterations: usize,
     ) -> (f64, f64) {
         let n = self.dof();
         let lambda2 = cfg.damping * cfg.damping;
         let mut last = f64::INFINITY;
         let mut stall = 0;
-        for _ in 0..cfg.max_iterations {
+        for _ in 0..iterations {
             let tool = self.jacobian_into(q, &mut s.cols);
             let (dp, dr) = pose_error(&tool, target);
             let (pe, oe) = (dp.norm(), dr.norm());
@@ -390,8 +444,9 @@ enum ClosedForm {
     NotApplicable,
     /// The solution within the limits nearest to the seed.
     Nearest([f64; 7]),
-    /// Solutions only within the widened limits: let the descents decide.
-    Unsure,
+    /// Solutions only within the widened limits: a descent from the one
+    /// least beyond them (clamped) decides, then the other seeds.
+    Unsure(Option<[f64; 7]>),
     /// No solution even within the widened limits.
     Nothing,
 }

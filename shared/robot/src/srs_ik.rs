@@ -333,7 +333,9 @@ impl SrsArm {
         let mut found = Sweep {
             nearest: None,
             within_slack: false,
+            least_outside: None,
         };
+        let mut least = f64::INFINITY;
         let n = samples.max(1);
         let step = 2.0 * PI / n as f64;
         let elbows = self.elbows(target, slack, reach_eps);
@@ -354,7 +356,14 @@ impl SrsArm {
                 e.solutions(self, sp, cp, slack, &mut out);
                 for q in &out {
                     found.within_slack = true;
-                    if (0..7).all(|i| q[i] >= lo[i] && q[i] <= hi[i]) {
+                    let outside = (0..7)
+                        .map(|i| (lo[i] - q[i]).max(q[i] - hi[i]))
+                        .fold(0.0, f64::max);
+                    if found.nearest.is_none() && outside < least {
+                        least = outside;
+                        found.least_outside = Some(*q);
+                    }
+                    if outside <= 0.0 {
                         let d: f64 = q.iter().zip(seed).map(|(a, b)| (a - b) * (a - b)).sum();
                         if d < best {
                             best = d;
@@ -517,6 +526,11 @@ pub struct Sweep {
     pub nearest: Option<[f64; 7]>,
     /// Some solution lies within the widened joint limits.
     pub within_slack: bool,
+    /// Without a solution within the limits: the one within the widened
+    /// limits that lies least beyond them (the largest excess over the
+    /// joints), a seed for a descent that may find a solution between the
+    /// sampled arm angles.
+    pub least_outside: Option<[f64; 7]>,
 }
 
 /// `v` turned about the unit axis `w` by the angle with sine `s` and

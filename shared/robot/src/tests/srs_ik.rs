@@ -140,3 +140,98 @@ fn the_sweep_starts_at_the_seeds_arm_angle() {
     }
     assert!(near >= 285, "{near} of 300 near their seed");
 }
+
+/// Reachable poses moved by up to 10 cm and tilted by up to 0.6 rad from
+/// random configurations: targets on both sides of the edge of the
+/// solvable set.
+fn edge_targets(seed: u64, n: usize) -> Vec<Isometry3<f64>> {
+    let m = RobotModel::default_sda10f();
+    let mut rng = SplitMix64::new(seed);
+    let u = |r: &mut SplitMix64| r.next_f64() * 2.0 - 1.0;
+    (0..n)
+        .map(|_| {
+            let q = m.random_config(&mut rng);
+            let t = Translation3::new(0.1 * u(&mut rng), 0.1 * u(&mut rng), 0.1 * u(&mut rng));
+            let r = UnitQuaternion::from_scaled_axis(Vector3::new(
+                0.35 * u(&mut rng),
+                0.35 * u(&mut rng),
+                0.35 * u(&mut rng),
+            ));
+            Isometry3::from_parts(t, r) * m.tool_pose(&q)
+        })
+        .collect()
+}
+
+#[test]
+fn the_closed_form_solves_what_twenty_descents_solve_after_a_short_seeded_one() {
+    let m = RobotModel::default_sda10f();
+    let full = IkConfig {
+        arm_angle_samples: 0,
+        max_attempts: 20,
+        ..IkConfig::default()
+    };
+    // The seeded descent hands over after 30 iterations; no other seeds.
+    let cfg = IkConfig::default();
+    assert_eq!(cfg.arm_angle_after, 30);
+    let (mut both, mut only_full, mut only_closed, mut handed_over) = (0, 0, 0, 0);
+    for pose in edge_targets(7, 300) {
+        let target = IkTarget::pose(pose);
+        let closed = m.solve_ik(&target, Some(m.home()), &cfg);
+        if let Ok(s) = &closed {
+            assert!(m.within_limits(&s.q, 1e-12));
+            let at = m.tool_pose(&s.q);
+            assert!((at.translation.vector - pose.translation.vector).norm() <= 1e-3);
+            assert!(at.rotation.angle_to(&pose.rotation) <= 0.01 + 1e-9);
+            assert!(s.attempts <= 2, "no seeds beyond the closed form's");
+            handed_over += usize::from(s.attempts == 2);
+        }
+        match (
+            m.solve_ik(&target, Some(m.home()), &full).is_ok(),
+            closed.is_ok(),
+        ) {
+            (true, true) => both += 1,
+            (true, false) => only_full += 1,
+            (false, true) => only_closed += 1,
+            (false, false) => {}
+        }
+    }
+    assert!(
+        both > 100 && handed_over > 20,
+        "both {both}, from the closed form {handed_over}"
+    );
+    assert!(
+        only_full <= both / 50,
+        "twenty descents solve {only_full} targets the closed form misses (both solve {both})"
+    );
+    eprintln!("both {both}, only the descents {only_full}, only the closed form {only_closed}, {handed_over} from the closed form");
+}
+
+#[test]
+fn a_sweep_without_a_solution_within_the_limits_offers_the_one_least_beyond_them() {
+    let m = RobotModel::default_sda10f();
+    let arm = m.srs_arm().unwrap();
+    let slack = 0.05;
+    let mut outside = 0;
+    for pose in edge_targets(13, 1500) {
+        let tip = m.base_pose().inverse() * pose * m.tool_offset().inverse();
+        let sw = arm.sweep(&tip, 180, slack, 0.0, m.home());
+        match (sw.nearest, sw.within_slack) {
+            (Some(_), _) => {}
+            (None, false) => assert!(sw.least_outside.is_none()),
+            (None, true) => {
+                outside += 1;
+                let q = sw
+                    .least_outside
+                    .expect("a solution within the widened limits");
+                assert!(m.within_limits(&q, slack + 1e-12));
+                assert!(!m.within_limits(&q, 0.0));
+                assert!(close(&arm.tip_pose(&q), &tip, 1e-8));
+            }
+        }
+    }
+    eprintln!("{outside} targets with solutions only beyond the limits");
+    assert!(
+        outside >= 6,
+        "{outside} targets with solutions only beyond the limits"
+    );
+}
