@@ -167,49 +167,19 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
 
     let objs = bus.subscribe::<PerceivedObjects>(&keys.objects()).await?;
     let maps = bus.subscribe::<VoxelMap>(&keys.map_voxels()).await?;
-    let prebuild = {
+    let prebuild: Prebuild = {
         let (inputs, library, cfg) = (inputs.clone(), library.clone(), cfg.planner.clone());
-        move |pair: Option<(u64, u64)>| {
-            if let Some((mv, ov)) = pair {
-                let (i, lib, cfg) = (inputs.clone(), library.clone(), cfg.clone());
-                tokio::task::spawn_blocking(move || prebuild_scene(&i, &lib, &cfg, mv, ov));
-            }
-        }
+        Arc::new(move |(mv, ov)| {
+            let (i, lib, cfg) = (inputs.clone(), library.clone(), cfg.clone());
+            tokio::task::spawn_blocking(move || prebuild_scene(&i, &lib, &cfg, mv, ov));
+        })
     };
-    let on = cfg.prebuild_scene;
-    let (i1, prebuild1) = (inputs.clone(), prebuild.clone());
-    tokio::spawn(async move {
-        while let Some((o, _)) = objs.recv().await {
-            let v = o.version;
-            let due = {
-                let mut g = i1.lock().unwrap_or_else(|e| e.into_inner());
-                if g.store_objects(o) {
-                    tracing::warn!(
-                        version = v,
-                        "objects version republished with other contents: its scenes are rebuilt"
-                    );
-                }
-                g.prebuild_due().filter(|_| on)
-            };
-            prebuild1(due);
-        }
+    let prebuild = cfg.prebuild_scene.then_some(prebuild);
+    keep_inputs(objs, &inputs, prebuild.clone(), "objects", |g, o| {
+        (o.version, g.store_objects(o))
     });
-    let i2 = inputs.clone();
-    tokio::spawn(async move {
-        while let Some((m, _)) = maps.recv().await {
-            let v = m.version;
-            let due = {
-                let mut g = i2.lock().unwrap_or_else(|e| e.into_inner());
-                if g.store_map(m) {
-                    tracing::warn!(
-                        version = v,
-                        "map version republished with other contents: its scenes are rebuilt"
-                    );
-                }
-                g.prebuild_due().filter(|_| on)
-            };
-            prebuild(due);
-        }
+    keep_inputs(maps, &inputs, prebuild, "map", |g, m| {
+        (m.version, g.store_map(m))
     });
     // Late joiners fetch the current inputs once.
     if let Ok(m) = bus
@@ -289,6 +259,41 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
         }
     }
     Ok(())
+}
+
+/// Starts building the scene of a (map, objects) version pair.
+type Prebuild = Arc<dyn Fn((u64, u64)) + Send + Sync>;
+
+/// Keeps every `M` that `sub` delivers in `inputs` through `store` (which
+/// returns its version and whether it replaced other contents under it,
+/// warned about as `what`), then starts the prebuild that has become due
+/// ([`Inputs::prebuild_due`]), if prebuilding is on.
+fn keep_inputs<M: rummage_msgs::codec::Message + Send + Sync + 'static>(
+    sub: rummage_bus::Subscriber<M>,
+    inputs: &Arc<Mutex<Inputs>>,
+    prebuild: Option<Prebuild>,
+    what: &'static str,
+    store: fn(&mut Inputs, M) -> (u64, bool),
+) {
+    let inputs = inputs.clone();
+    tokio::spawn(async move {
+        while let Some((m, _)) = sub.recv().await {
+            let due = {
+                let mut g = inputs.lock().unwrap_or_else(|e| e.into_inner());
+                let (version, replaced) = store(&mut g, m);
+                if replaced {
+                    tracing::warn!(
+                        version,
+                        "{what} version republished with other contents: its scenes are rebuilt"
+                    );
+                }
+                prebuild.as_ref().and_then(|_| g.prebuild_due())
+            };
+            if let (Some(p), Some(pair)) = (&prebuild, due) {
+                p(pair);
+            }
+        }
+    });
 }
 
 /// Builds the planning scene of (`mv`, `ov`) and every object's pick

@@ -81,22 +81,8 @@ fn the_screen_passes_every_target_the_descent_solves() {
         ..IkConfig::default()
     };
     let cfg = IkConfig::default();
-    let mut rng = SplitMix64::new(7);
     let (mut solved, mut refused) = (0, 0);
-    for _ in 0..300 {
-        // Reachable poses moved by up to 10 cm and tilted by up to 0.6 rad:
-        // targets on both sides of the edge of the solvable set. The screened
-        // solve runs 40 seeds when the screen passes, the unscreened 20.
-        let q = m.random_config(&mut rng);
-        let at = m.tool_pose(&q);
-        let u = |r: &mut SplitMix64| r.next_f64() * 2.0 - 1.0;
-        let t = Translation3::new(0.1 * u(&mut rng), 0.1 * u(&mut rng), 0.1 * u(&mut rng));
-        let r = UnitQuaternion::from_scaled_axis(Vector3::new(
-            0.35 * u(&mut rng),
-            0.35 * u(&mut rng),
-            0.35 * u(&mut rng),
-        ));
-        let pose = Isometry3::from_parts(t, r) * at;
+    for pose in edge_targets(7, 300) {
         let target = IkTarget::pose(pose);
         let screened = m.solve_ik(&target, Some(m.home()), &cfg);
         let refuses = matches!(screened, Err(IkError::NoArmAngle { .. }));
