@@ -75,11 +75,7 @@ fn every_closed_form_solution_reaches_the_target_and_one_is_the_configuration_it
 #[test]
 fn the_screen_passes_every_target_the_descent_solves() {
     let m = RobotModel::default_sda10f();
-    let full = IkConfig {
-        arm_angle_samples: 0,
-        max_attempts: 20,
-        ..IkConfig::default()
-    };
+    let full = twenty_descents();
     let cfg = IkConfig::default();
     let (mut solved, mut refused) = (0, 0);
     for pose in edge_targets(7, 300) {
@@ -127,6 +123,16 @@ fn the_sweep_starts_at_the_seeds_arm_angle() {
     assert!(near >= 285, "{near} of 300 near their seed");
 }
 
+/// IK without the closed form: the seeded descent, the home configuration
+/// and random restarts, twenty seeds in all.
+fn twenty_descents() -> IkConfig {
+    IkConfig {
+        arm_angle_samples: 0,
+        max_attempts: 20,
+        ..IkConfig::default()
+    }
+}
+
 /// Reachable poses moved by up to 10 cm and tilted by up to 0.6 rad from
 /// random configurations: targets on both sides of the edge of the
 /// solvable set.
@@ -151,11 +157,7 @@ fn edge_targets(seed: u64, n: usize) -> Vec<Isometry3<f64>> {
 #[test]
 fn the_closed_form_solves_what_twenty_descents_solve_after_a_short_seeded_one() {
     let m = RobotModel::default_sda10f();
-    let full = IkConfig {
-        arm_angle_samples: 0,
-        max_attempts: 20,
-        ..IkConfig::default()
-    };
+    let full = twenty_descents();
     // The seeded descent hands over after 30 iterations; no other seeds.
     let cfg = IkConfig::default();
     assert_eq!(cfg.arm_angle_after, 30);
