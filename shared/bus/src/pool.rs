@@ -20,12 +20,18 @@
 //! the requests queued behind it wait while the other worker sits idle.
 
 use crate::{Bus, BusError};
+use futures_util::stream::{FuturesUnordered, StreamExt};
 use rummage_msgs::codec::Message;
 use std::collections::{BTreeMap, VecDeque};
+use std::future::Future;
+use std::pin::Pin;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::watch;
 use zenoh::sample::SampleKind;
+
+/// One attempt of a batch: the worker, the request's index, how it ended.
+type AttemptFuture<Rep> = Pin<Box<dyn Future<Output = (String, usize, Attempt<Rep>)> + Send>>;
 
 /// A taken slot: the worker's id and a watch that turns false when it leaves.
 type Slot = (String, watch::Receiver<bool>);
@@ -289,17 +295,19 @@ impl WorkerPool {
             out: (0..n).map(|_| None).collect(),
             left: n,
         };
-        let mut set = tokio::task::JoinSet::new();
+        // The attempts run on this task (no hand-off to a runtime thread
+        // and back per request: each costs a thread wake-up).
+        let mut set: FuturesUnordered<AttemptFuture<Rep>> = FuturesUnordered::new();
         while b.left > 0 {
             let changed = self.changed.notified();
             while let Some((id, i, alive)) = self.next_send(&mut b) {
                 b.copies[i] += 1;
                 b.at.entry(id.clone()).or_default().push(i);
                 let (pool, req) = (self.clone(), reqs[i].clone());
-                set.spawn(async move {
+                set.push(Box::pin(async move {
                     let outcome = pool.attempt::<Req, Rep>(&id, &req, alive).await;
                     (id, i, outcome)
-                });
+                }));
             }
             if set.is_empty() {
                 // Nothing in flight and nothing could be sent: no worker.
@@ -312,16 +320,16 @@ impl WorkerPool {
                 continue;
             }
             tokio::select! {
-                Some(joined) = set.join_next() => {
-                    if let Ok((id, i, outcome)) = joined {
-                        self.settle(&mut b, id, i, outcome);
-                    }
+                Some((id, i, outcome)) = set.next() => {
+                    self.settle(&mut b, id, i, outcome);
                 }
                 _ = changed => {}
             }
         }
         // Copies still planning finish on their own and free their slots.
-        set.detach_all();
+        if !set.is_empty() {
+            tokio::spawn(async move { while set.next().await.is_some() {} });
+        }
         b.out
             .into_iter()
             .map(|r| r.unwrap_or(Err(PoolError::NoWorkers)))
