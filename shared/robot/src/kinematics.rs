@@ -28,11 +28,7 @@ impl RobotModel {
         debug_assert_eq!(q.len(), self.dof());
         out[self.tree.root] = self.base_pose;
         for s in &self.steps {
-            let mut t = out[s.parent] * s.origin;
-            if let Some(m) = motion_transform(&s.motion, s.source.value(q)) {
-                t *= m;
-            }
-            out[s.link] = t;
+            out[s.link] = out[s.parent] * s.local(s.source.value(q));
         }
     }
 
@@ -48,10 +44,7 @@ impl RobotModel {
         let mut t = self.base_pose;
         for &k in &self.chain_steps {
             let s = &self.steps[k];
-            t *= s.origin;
-            if let Some(m) = motion_transform(&s.motion, s.source.value(q)) {
-                t *= m;
-            }
+            t *= s.local(s.source.value(q));
         }
         t
     }
@@ -76,8 +69,11 @@ impl RobotModel {
         let mut n = 0;
         for &k in &self.chain_steps {
             let s = &self.steps[k];
-            t *= s.origin;
-            let v = s.source.value(q);
+            // The joint's axis and origin in the world are the same before
+            // and after its own motion (a turn about the axis keeps both; a
+            // slide along it keeps the axis, and a prismatic column uses
+            // only the axis).
+            t *= s.local(s.source.value(q));
             if let (
                 Source::Active {
                     index, multiplier, ..
@@ -108,9 +104,6 @@ impl RobotModel {
                     }
                     Motion::Fixed => {}
                 }
-            }
-            if let Some(m) = motion_transform(&s.motion, v) {
-                t *= m;
             }
         }
         let tool = t * self.tool_offset;

@@ -3,7 +3,7 @@
 
 use crate::error::RobotError;
 use crate::urdf_load::{JointKind, LoadOptions, RobotTree};
-use nalgebra::{Isometry3, Unit, Vector3};
+use nalgebra::{Isometry3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3};
 
 /// Which part of a tree is the manipulator, and how the rest is held.
 #[derive(Clone, Debug)]
@@ -111,6 +111,60 @@ pub(crate) struct FkStep {
     pub origin: Isometry3<f64>,
     pub motion: Motion,
     pub source: Source,
+    /// Revolute: `origin.rotation · (0, axis)`, so that `origin · rot(axis,
+    /// v)` has rotation `cos(v/2) · origin.rotation + sin(v/2) · spin`.
+    /// Prismatic: the axis in the parent frame (`origin.rotation · axis`).
+    /// Zero for fixed steps.
+    turn: Quaternion<f64>,
+}
+
+impl FkStep {
+    /// A step from its joint's origin, motion and position source.
+    pub(crate) fn new(
+        link: usize,
+        parent: usize,
+        origin: Isometry3<f64>,
+        motion: Motion,
+        source: Source,
+    ) -> Self {
+        let turn = match motion {
+            Motion::Fixed => Quaternion::new(0.0, 0.0, 0.0, 0.0),
+            Motion::Revolute(a) => {
+                origin.rotation.into_inner() * Quaternion::from_imag(a.into_inner())
+            }
+            Motion::Prismatic(a) => Quaternion::from_imag(origin.rotation * a.into_inner()),
+        };
+        FkStep {
+            link,
+            parent,
+            origin,
+            motion,
+            source,
+            turn,
+        }
+    }
+
+    /// `origin · motion(v)` for the joint at position `v`, in one product
+    /// (the same transform as composing the two isometries).
+    #[inline]
+    pub(crate) fn local(&self, v: f64) -> Isometry3<f64> {
+        match self.motion {
+            Motion::Fixed => self.origin,
+            Motion::Revolute(_) => {
+                let (s, c) = (0.5 * v).sin_cos();
+                Isometry3::from_parts(
+                    self.origin.translation,
+                    UnitQuaternion::new_unchecked(
+                        self.origin.rotation.into_inner() * c + self.turn * s,
+                    ),
+                )
+            }
+            Motion::Prismatic(_) => Isometry3::from_parts(
+                Translation3::from(self.origin.translation.vector + self.turn.imag() * v),
+                self.origin.rotation,
+            ),
+        }
+    }
 }
 
 /// A robot: the kinematic tree, the chain, the tool frame and the active
@@ -243,13 +297,7 @@ impl RobotModel {
                 JointKind::Prismatic => Motion::Prismatic(jt.axis),
             };
             step_of_joint[j] = steps.len();
-            steps.push(FkStep {
-                link: l,
-                parent: jt.parent,
-                origin: jt.origin,
-                motion,
-                source: sources[j],
-            });
+            steps.push(FkStep::new(l, jt.parent, jt.origin, motion, sources[j]));
         }
         let root_path = tree.path(tree.root, tip).unwrap_or_default();
         let chain_steps = root_path.iter().map(|&j| step_of_joint[j]).collect();

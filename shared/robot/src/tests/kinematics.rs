@@ -151,3 +151,50 @@ fn fk_is_fast() {
     let dt = t.elapsed().as_secs_f64() / n as f64;
     eprintln!("FK all links: {:.2} µs ({acc:.1})", dt * 1e6);
 }
+
+#[test]
+fn a_step_in_one_product_is_its_origin_times_its_joint_motion() {
+    use crate::kinematics::motion_transform;
+    use crate::model::{FkStep, Motion, Source};
+    use nalgebra::{Translation3, Unit, UnitQuaternion, Vector3};
+    let mut rng = SplitMix64::new(5);
+    let mut unit = |rng: &mut SplitMix64| {
+        Unit::new_normalize(Vector3::new(
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0) + 1e-3,
+        ))
+    };
+    for _ in 0..300 {
+        let origin = Isometry3::from_parts(
+            Translation3::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+            ),
+            UnitQuaternion::from_axis_angle(&unit(&mut rng), rng.uniform(-3.2, 3.2)),
+        );
+        let axis = unit(&mut rng);
+        let v = rng.uniform(-7.0, 7.0);
+        for motion in [
+            Motion::Fixed,
+            Motion::Revolute(axis),
+            Motion::Prismatic(axis),
+        ] {
+            let step = FkStep::new(1, 0, origin, motion, Source::Const(v));
+            let expected = match motion_transform(&motion, v) {
+                Some(m) => origin * m,
+                None => origin,
+            };
+            let got = step.local(v);
+            let p = Vector3::new(0.3, -0.2, 0.7);
+            assert!(
+                (got * nalgebra::Point3::from(p) - expected * nalgebra::Point3::from(p)).norm()
+                    < 1e-12,
+                "{motion:?} at {v}: {got} against {expected}"
+            );
+            assert!((got.rotation.into_inner().norm() - 1.0).abs() < 1e-12);
+            assert!(got.rotation.angle_to(&expected.rotation) < 1e-12);
+        }
+    }
+}
