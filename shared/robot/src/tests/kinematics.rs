@@ -158,7 +158,7 @@ fn a_step_in_one_product_is_its_origin_times_its_joint_motion() {
     use crate::model::{FkStep, Motion, Source};
     use nalgebra::{Translation3, Unit, UnitQuaternion, Vector3};
     let mut rng = SplitMix64::new(5);
-    let mut unit = |rng: &mut SplitMix64| {
+    let unit = |rng: &mut SplitMix64| {
         Unit::new_normalize(Vector3::new(
             rng.uniform(-1.0, 1.0),
             rng.uniform(-1.0, 1.0),
