@@ -685,6 +685,48 @@ impl<'a> GripperView<'a> {
     }
 }
 
+/// World spheres from an iterator, placed on first use and kept (on the
+/// stack for up to 32 spheres).
+struct PlacedSpheres<I> {
+    source: Option<I>,
+    buf: [(Point3<f64>, f64); 32],
+    len: usize,
+    spill: Vec<(Point3<f64>, f64)>,
+}
+
+impl<I: Iterator<Item = (Point3<f64>, f64)>> PlacedSpheres<I> {
+    fn new(source: I) -> Self {
+        PlacedSpheres {
+            source: Some(source),
+            buf: [(Point3::origin(), 0.0); 32],
+            len: 0,
+            spill: Vec::new(),
+        }
+    }
+
+    /// The spheres, placing them the first time.
+    fn get(&mut self) -> &[(Point3<f64>, f64)] {
+        if let Some(it) = self.source.take() {
+            for s in it {
+                if self.spill.is_empty() && self.len < self.buf.len() {
+                    self.buf[self.len] = s;
+                    self.len += 1;
+                } else {
+                    if self.spill.is_empty() {
+                        self.spill.extend_from_slice(&self.buf[..self.len]);
+                    }
+                    self.spill.push(s);
+                }
+            }
+        }
+        if self.spill.is_empty() {
+            &self.buf[..self.len]
+        } else {
+            &self.spill
+        }
+    }
+}
+
 impl CollisionModel {
     /// Prepares `model` for collision checking.
     pub fn new(model: RobotModel, cfg: CollisionConfig) -> Self {
@@ -956,13 +998,16 @@ impl CollisionModel {
     ) -> Option<f64> {
         let (bc, br) = bound;
         let mut min = f64::INFINITY;
+        // The spheres are placed once, when the first obstacle is near
+        // enough to need them (most calls need none).
+        let mut sph = PlacedSpheres::new(sph);
         for b in &env.boxes {
             let g = box_distance(&b.pose.inverse_transform_point(&bc), &b.half_extents) - br;
             if g > margin {
                 min = min.min(g);
                 continue;
             }
-            for (c, r) in sph.clone() {
+            for &(c, r) in sph.get() {
                 let d = box_distance(&b.pose.inverse_transform_point(&c), &b.half_extents) - r;
                 if d <= margin {
                     return None;
@@ -990,7 +1035,7 @@ impl CollisionModel {
                     min = min.min(g);
                     continue;
                 }
-                for (c, r) in sph.clone() {
+                for &(c, r) in sph.get() {
                     // A sphere whose gap to the object's bounding sphere is
                     // already no less than the minimum cannot lower it (nor
                     // reach `margin`, which the minimum exceeds).
@@ -1013,7 +1058,7 @@ impl CollisionModel {
                 min = min.min(g);
             } else {
                 let reach = margin.max(v.grid().resolution);
-                for (c, r) in sph {
+                for &(c, r) in sph.get() {
                     let d = v.field().lower_bound(&c) - half_diag - r;
                     if d > margin {
                         min = min.min(d);
@@ -2323,5 +2368,17 @@ mod unit_tests {
         assert!(rep.is_free());
         rep.push(expected[0]);
         assert_eq!(rep.contacts, vec![expected[0]]);
+    }
+
+    #[test]
+    fn placed_spheres_are_the_source_in_order_on_the_stack_or_spilled() {
+        for n in [0usize, 1, 31, 32, 33, 70] {
+            let source = (0..n).map(|i| (Point3::new(i as f64, 0.0, 0.0), i as f64 * 0.5));
+            let mut placed = PlacedSpheres::new(source.clone());
+            let expected: Vec<_> = source.collect();
+            assert_eq!(placed.get(), &expected[..], "{n} spheres");
+            // A second use gives the same spheres without drawing again.
+            assert_eq!(placed.get(), &expected[..], "{n} spheres, again");
+        }
     }
 }
