@@ -298,6 +298,27 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
                 "  2 workers: {:.2} s (median latency {:.2} ms, {:.2} s of planning)",
                 f.two_workers_s, f.latency_ms_median_2, f.planning_s_2
             );
+            if let (Some(c1), Some(c2)) =
+                (f.client_cpu_ms_per_request_1, f.client_cpu_ms_per_request_2)
+            {
+                println!(
+                    "  CPU per request outside planning: client and router {c1:.2} ms (1 worker), {c2:.2} ms (2 workers)"
+                );
+            }
+            if let (Some(o1), Some(o2), Some(m1), Some(m2)) = (
+                f.worker_other_cpu_ms_per_request_1,
+                f.worker_other_cpu_ms_per_request_2,
+                f.worker_main_cpu_s_1,
+                f.worker_main_cpu_s_2,
+            ) {
+                println!(
+                    "  workers' Zenoh threads: {o1:.2} ms CPU per request (1 worker), {o2:.2} ms (2 workers)"
+                );
+                println!(
+                    "  workers' planning threads on a core: {m1:.2} s of {:.2} s planning (1 worker), {m2:.2} s of {:.2} s (2 workers)",
+                    f.planning_s_1, f.planning_s_2
+                );
+            }
             let each: Vec<String> = f.speedup_rounds.iter().map(|v| format!("{v:.2}")).collect();
             println!(
                 "  speedup with 2 workers: {:.2}x (rounds: {})",

@@ -1,6 +1,7 @@
 //! `rummage bench motion` and `rummage bench parallel`.
 
 use super::bench::median_p95;
+use super::cpu_time;
 use anyhow::{Context, Result};
 use clap::Args;
 use rummage_bus::{Bus, BusConfig, Router, WorkerPool};
@@ -114,6 +115,39 @@ pub struct ParallelFigures {
     /// The same with two workers: above `planning_s_1` when two requests
     /// planned at once slow each other down (shared cores and caches).
     pub planning_s_2: f64,
+    /// CPU time of this process (the pool's client and the router) per
+    /// request during the batches with one worker (ms), median of the
+    /// rounds; absent where the OS does not report threads' CPU time.
+    pub client_cpu_ms_per_request_1: Option<f64>,
+    /// The same with two workers.
+    pub client_cpu_ms_per_request_2: Option<f64>,
+    /// CPU time of the workers' main threads (where they decode, plan and
+    /// answer) during the batches with one worker (s), median of the
+    /// rounds: below `planning_s_1` by the time planning waited for a core.
+    pub worker_main_cpu_s_1: Option<f64>,
+    /// The same with two workers.
+    pub worker_main_cpu_s_2: Option<f64>,
+    /// CPU time of the workers' other threads (Zenoh's) per request during
+    /// the batches with one worker (ms), median of the rounds.
+    pub worker_other_cpu_ms_per_request_1: Option<f64>,
+    /// The same with two workers.
+    pub worker_other_cpu_ms_per_request_2: Option<f64>,
+}
+
+/// What one batch run measured.
+struct BatchRun {
+    /// Summed batch wall time (s).
+    wall_s: f64,
+    /// Requests sent.
+    requests: usize,
+    /// The workers' planning time of each answered request (ms).
+    planning_ms: Vec<f64>,
+    /// This process's CPU time during the batches (s).
+    client_cpu_s: Option<f64>,
+    /// The workers' main threads' CPU time during the batches (s).
+    worker_main_cpu_s: Option<f64>,
+    /// The workers' CPU time during the batches (s).
+    worker_cpu_s: Option<f64>,
 }
 
 /// Runs `bench parallel`: the same batch through the pool with 1 and 2
@@ -128,15 +162,28 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
         let (mut one, mut two, mut speedups) = (vec![], vec![], vec![]);
         let (mut lat1, mut lat2) = (vec![], vec![]);
         let (mut busy1, mut busy2) = (vec![], vec![]);
+        // Per worker count: client CPU per request (ms), the workers' main
+        // threads' CPU (s), their other threads' CPU per request (ms).
+        let (mut client, mut main, mut other): ([Vec<f64>; 2], [Vec<f64>; 2], [Vec<f64>; 2]) =
+            Default::default();
         let mut requests = 0;
         for round in 0..rounds {
             let order = if round % 2 == 0 { [1, 2] } else { [2, 1] };
             let mut t = [0.0; 2];
             for workers in order {
-                let (s, n, lat) = run_batch(&exe, &problems, workers).await?;
+                let run = run_batch(&exe, &problems, workers).await?;
+                let (s, n, lat) = (run.wall_s, run.requests, run.planning_ms);
                 requests = n;
                 t[workers - 1] = s;
                 let busy = lat.iter().sum::<f64>() / 1e3;
+                let per_request = |cpu_s: f64| cpu_s * 1e3 / n.max(1) as f64;
+                if let Some(c) = run.client_cpu_s {
+                    client[workers - 1].push(per_request(c));
+                }
+                if let (Some(all), Some(m)) = (run.worker_cpu_s, run.worker_main_cpu_s) {
+                    main[workers - 1].push(m);
+                    other[workers - 1].push(per_request(all - m));
+                }
                 if workers == 1 {
                     lat1.extend(lat);
                     busy1.push(busy);
@@ -157,6 +204,7 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
             speedups.push(t[0] / t[1].max(1e-9));
         }
         let med = |v: &[f64]| median_p95(v.to_vec()).0;
+        let med_some = |v: &[f64]| (!v.is_empty()).then(|| med(v));
         Ok(ParallelFigures {
             requests,
             rounds,
@@ -168,6 +216,12 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
             latency_ms_median_2: med(&lat2),
             planning_s_1: med(&busy1),
             planning_s_2: med(&busy2),
+            client_cpu_ms_per_request_1: med_some(&client[0]),
+            client_cpu_ms_per_request_2: med_some(&client[1]),
+            worker_main_cpu_s_1: med_some(&main[0]),
+            worker_main_cpu_s_2: med_some(&main[1]),
+            worker_other_cpu_ms_per_request_1: med_some(&other[0]),
+            worker_other_cpu_ms_per_request_2: med_some(&other[1]),
         })
     })
 }
@@ -197,14 +251,12 @@ pub fn spawn_motion_worker(
 }
 
 /// One batch of every problem's requests (a grasp check and a pick per
-/// object) through a fresh router and `workers` worker processes: the
-/// summed batch wall time (s), the request count and the workers'
-/// planning times (ms).
+/// object) through a fresh router and `workers` worker processes.
 async fn run_batch(
     exe: &std::path::Path,
     problems: &[MotionProblem],
     workers: usize,
-) -> Result<(f64, usize, Vec<f64>)> {
+) -> Result<BatchRun> {
     let router = Router::start_local().await?;
     let cfg = BusConfig::client_of(router.endpoint(), &format!("bench{workers}"));
     let bus = Bus::open(&cfg).await?;
@@ -218,6 +270,19 @@ async fn run_batch(
     }
     let pool = WorkerPool::new(&bus, Duration::from_secs(60)).await?;
     let (mut batch_s, mut requests, mut lat) = (0.0, 0, Vec::new());
+    let pids: Vec<Option<u32>> = children.iter().map(|c| c.id()).collect();
+    // This process's, the workers' main threads' and the workers' CPU
+    // time (ns), summed over the batches.
+    let cpu_now = || {
+        let sum =
+            |f: fn(u32) -> Option<u64>| -> Option<u64> { pids.iter().map(|p| p.and_then(f)).sum() };
+        [
+            cpu_time::own_cpu_ns(),
+            sum(cpu_time::main_thread_cpu_ns),
+            sum(cpu_time::process_cpu_ns),
+        ]
+    };
+    let mut cpu_sum = [Some(0u64); 3];
     for (pi, p) in problems.iter().enumerate() {
         // Serve the library and publish this problem's inputs.
         let lib = p.library.clone();
@@ -267,9 +332,14 @@ async fn run_batch(
             })
             .collect();
         requests += reqs.len();
+        let before = cpu_now();
         let t = Instant::now();
         let replies: Vec<Result<PlanReply, _>> = pool.request_all(reqs).await;
         batch_s += t.elapsed().as_secs_f64();
+        let after = cpu_now();
+        for k in 0..3 {
+            cpu_sum[k] = (|| Some(cpu_sum[k]? + after[k]?.checked_sub(before[k]?)?))();
+        }
         lat.extend(
             replies
                 .into_iter()
@@ -284,5 +354,12 @@ async fn run_batch(
     }
     bus.close().await.ok();
     router.close().await.ok();
-    Ok((batch_s, requests, lat))
+    Ok(BatchRun {
+        wall_s: batch_s,
+        requests,
+        planning_ms: lat,
+        client_cpu_s: cpu_sum[0].map(|v| v as f64 / 1e9),
+        worker_main_cpu_s: cpu_sum[1].map(|v| v as f64 / 1e9),
+        worker_cpu_s: cpu_sum[2].map(|v| v as f64 / 1e9),
+    })
 }

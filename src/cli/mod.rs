@@ -6,6 +6,7 @@ use std::process::ExitCode;
 pub mod bench;
 pub mod bench_motion;
 pub mod bench_transport;
+pub mod cpu_time;
 pub mod experiment;
 pub mod retrieve;
 pub mod robot;
