@@ -134,6 +134,9 @@ pub struct ParallelFigures {
     pub worker_other_cpu_ms_per_request_2: Option<f64>,
 }
 
+/// One figure's values per worker count (index: workers − 1).
+type PerCount = [Vec<f64>; 2];
+
 /// What one batch run measured.
 struct BatchRun {
     /// Summed batch wall time (s).
@@ -164,8 +167,11 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
         let (mut busy1, mut busy2) = (vec![], vec![]);
         // Per worker count: client CPU per request (ms), the workers' main
         // threads' CPU (s), their other threads' CPU per request (ms).
-        let (mut client, mut main, mut other): ([Vec<f64>; 2], [Vec<f64>; 2], [Vec<f64>; 2]) =
-            Default::default();
+        let (mut client, mut main, mut other) = (
+            PerCount::default(),
+            PerCount::default(),
+            PerCount::default(),
+        );
         let mut requests = 0;
         for round in 0..rounds {
             let order = if round % 2 == 0 { [1, 2] } else { [2, 1] };
