@@ -1,7 +1,7 @@
 //! `rummage bench motion` and `rummage bench parallel`.
 
 use super::bench::median_p95;
-use super::cpu_time;
+use super::cpu_time::ThreadTimes;
 use anyhow::{Context, Result};
 use clap::Args;
 use rummage_bus::{Bus, BusConfig, Router, WorkerPool};
@@ -112,8 +112,8 @@ pub struct ParallelFigures {
     /// The workers' summed planning time per batch with one worker (s),
     /// median of the rounds: the batch's work.
     pub planning_s_1: f64,
-    /// The same with two workers: above `planning_s_1` when two requests
-    /// planned at once slow each other down (shared cores and caches).
+    /// The same with two workers: above `planning_s_1` when the planning
+    /// waits for a core (compare `worker_main_cpu_s_2`).
     pub planning_s_2: f64,
     /// CPU time of this process (the pool's client and the router) per
     /// request during the batches with one worker (ms), median of the
@@ -277,17 +277,14 @@ async fn run_batch(
     let pool = WorkerPool::new(&bus, Duration::from_secs(60)).await?;
     let (mut batch_s, mut requests, mut lat) = (0.0, 0, Vec::new());
     let pids: Vec<Option<u32>> = children.iter().map(|c| c.id()).collect();
+    // This process's threads and each worker's, before and after a batch.
+    let cpu_now = || {
+        let workers: Vec<Option<ThreadTimes>> =
+            pids.iter().map(|p| p.and_then(ThreadTimes::of)).collect();
+        (ThreadTimes::own(), workers)
+    };
     // This process's, the workers' main threads' and the workers' CPU
     // time (ns), summed over the batches.
-    let cpu_now = || {
-        let sum =
-            |f: fn(u32) -> Option<u64>| -> Option<u64> { pids.iter().map(|p| p.and_then(f)).sum() };
-        [
-            cpu_time::own_cpu_ns(),
-            sum(cpu_time::main_thread_cpu_ns),
-            sum(cpu_time::process_cpu_ns),
-        ]
-    };
     let mut cpu_sum = [Some(0u64); 3];
     for (pi, p) in problems.iter().enumerate() {
         // Serve the library and publish this problem's inputs.
@@ -343,9 +340,24 @@ async fn run_batch(
         let replies: Vec<Result<PlanReply, _>> = pool.request_all(reqs).await;
         batch_s += t.elapsed().as_secs_f64();
         let after = cpu_now();
-        for k in 0..3 {
-            cpu_sum[k] = (|| Some(cpu_sum[k]? + after[k]?.checked_sub(before[k]?)?))();
+        let own = match (&before.0, &after.0) {
+            (Some(b), Some(a)) => Some(a.since(b).0),
+            _ => None,
+        };
+        let mut workers = Some((0, 0));
+        for (b, a) in before.1.iter().zip(&after.1) {
+            workers = match (workers, b, a) {
+                (Some((all, main)), Some(b), Some(a)) => {
+                    let (da, dm) = a.since(b);
+                    Some((all + da, main + dm))
+                }
+                _ => None,
+            };
         }
+        let add = |sum: Option<u64>, d: Option<u64>| Some(sum? + d?);
+        cpu_sum[0] = add(cpu_sum[0], own);
+        cpu_sum[1] = add(cpu_sum[1], workers.map(|w| w.1));
+        cpu_sum[2] = add(cpu_sum[2], workers.map(|w| w.0));
         lat.extend(
             replies
                 .into_iter()

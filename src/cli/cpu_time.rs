@@ -1,21 +1,55 @@
-//! CPU time of a process, summed over its threads, for the benchmarks'
-//! breakdowns (Linux `/proc`; `None` where that is not available).
+//! CPU time of a process's threads, for the benchmarks' breakdowns (Linux
+//! `/proc`; `None` where that is not available).
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
-/// CPU time (ns) the threads of process `pid` have run so far (`None`
-/// when `/proc` cannot tell: another OS, or the process has exited).
-pub fn process_cpu_ns(pid: u32) -> Option<u64> {
-    threads_cpu_ns(&Path::new("/proc").join(pid.to_string()).join("task"))
+/// CPU time (ns) each thread of a process has run so far, by thread id.
+#[derive(Clone, Debug, Default)]
+pub struct ThreadTimes {
+    pid: u32,
+    threads: BTreeMap<u32, u64>,
 }
 
-/// CPU time (ns) the main thread of process `pid` has run so far.
-pub fn main_thread_cpu_ns(pid: u32) -> Option<u64> {
-    let task = Path::new("/proc")
-        .join(pid.to_string())
-        .join("task")
-        .join(pid.to_string());
-    schedstat_ns(&task)
+impl ThreadTimes {
+    /// The threads of process `pid` (`None` when `/proc` cannot tell:
+    /// another OS, or the process has exited).
+    pub fn of(pid: u32) -> Option<ThreadTimes> {
+        let tasks = Path::new("/proc").join(pid.to_string()).join("task");
+        let mut threads = BTreeMap::new();
+        for entry in std::fs::read_dir(tasks).ok()? {
+            let entry = entry.ok()?;
+            let Some(tid) = entry.file_name().to_str().and_then(|s| s.parse().ok()) else {
+                continue;
+            };
+            // A thread that ends between the listing and the read is skipped.
+            if let Some(ns) = schedstat_ns(&entry.path()) {
+                threads.insert(tid, ns);
+            }
+        }
+        Some(ThreadTimes { pid, threads })
+    }
+
+    /// This process's threads.
+    pub fn own() -> Option<ThreadTimes> {
+        ThreadTimes::of(std::process::id())
+    }
+
+    /// CPU time (ns) run since `earlier` by all threads and by the main
+    /// thread: a thread present at both counts the difference, a new one
+    /// all of its time, one that ended in between nothing of the interval.
+    pub fn since(&self, earlier: &ThreadTimes) -> (u64, u64) {
+        let mut all = 0;
+        let mut main = 0;
+        for (tid, ns) in &self.threads {
+            let d = ns.saturating_sub(earlier.threads.get(tid).copied().unwrap_or(0));
+            all += d;
+            if *tid == self.pid {
+                main = d;
+            }
+        }
+        (all, main)
+    }
 }
 
 /// The first field of a thread's `schedstat`: its time on the CPU (ns).
@@ -24,42 +58,38 @@ fn schedstat_ns(task: &Path) -> Option<u64> {
     text.split_whitespace().next()?.parse().ok()
 }
 
-/// CPU time (ns) this process's threads have run so far.
-pub fn own_cpu_ns() -> Option<u64> {
-    threads_cpu_ns(Path::new("/proc/self/task"))
-}
-
-/// Sums the time on the CPU of each thread in `tasks` (a thread that ends
-/// between the listing and the read counts nothing).
-fn threads_cpu_ns(tasks: &Path) -> Option<u64> {
-    let mut total = 0;
-    for entry in std::fs::read_dir(tasks).ok()? {
-        total += schedstat_ns(&entry.ok()?.path()).unwrap_or(0);
-    }
-    Some(total)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn own_cpu_time_grows_while_computing() {
-        let Some(before) = own_cpu_ns() else {
+    fn cpu_time_grows_while_computing_and_counts_a_new_thread() {
+        let Some(before) = ThreadTimes::own() else {
             return; // no /proc here
         };
-        let mut x = 0u64;
-        let t = std::time::Instant::now();
-        while t.elapsed().as_millis() < 30 {
-            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
-        }
-        let after = own_cpu_ns().expect("readable a moment ago");
-        assert!(after >= before + 10_000_000, "{before} -> {after} ns");
-        let pid = std::process::id();
-        let (all, main) = (
-            process_cpu_ns(pid).unwrap(),
-            main_thread_cpu_ns(pid).unwrap(),
-        );
-        assert!(main <= all, "main thread {main} ns, all threads {all} ns");
+        let spin = |ms: u128| {
+            let mut x = 0u64;
+            let t = std::time::Instant::now();
+            while t.elapsed().as_millis() < ms {
+                x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+            }
+        };
+        spin(30);
+        // A thread that starts after `before` and is still there at `after`.
+        let (go, wait) = std::sync::mpsc::channel::<()>();
+        let (done, finished) = std::sync::mpsc::channel::<()>();
+        let worker = std::thread::spawn(move || {
+            spin(30);
+            done.send(()).unwrap();
+            wait.recv().unwrap();
+        });
+        finished.recv().unwrap();
+        let after = ThreadTimes::own().expect("readable a moment ago");
+        go.send(()).unwrap();
+        worker.join().unwrap();
+        let (all, main) = after.since(&before);
+        // 30 ms on this thread and 30 ms on the new one.
+        assert!(all >= 50_000_000, "all threads ran {all} ns");
+        assert!(main <= all, "all {all} ns, main thread {main} ns");
     }
 }

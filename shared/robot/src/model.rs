@@ -112,7 +112,7 @@ pub(crate) struct FkStep {
     pub motion: Motion,
     pub source: Source,
     /// Revolute: `origin.rotation · (0, axis)`, so that `origin · rot(axis,
-    /// v)` has rotation `cos(v/2) · origin.rotation + sin(v/2) · spin`.
+    /// v)` has rotation `cos(v/2) · origin.rotation + sin(v/2) · turn`.
     /// Prismatic: the axis in the parent frame (`origin.rotation · axis`).
     /// Zero for fixed steps.
     turn: Quaternion<f64>,
