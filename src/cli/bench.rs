@@ -319,6 +319,16 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
                     f.planning_s_1, f.planning_s_2
                 );
             }
+            if let (Some(c1), Some(c2), Some(w1), Some(w2)) = (
+                f.client_switches_per_request_1,
+                f.client_switches_per_request_2,
+                f.worker_switches_per_request_1,
+                f.worker_switches_per_request_2,
+            ) {
+                println!(
+                    "  context switches per request: client and router {c1:.1} (1 worker), {c2:.1} (2 workers); workers {w1:.1}, {w2:.1}"
+                );
+            }
             let each: Vec<String> = f.speedup_rounds.iter().map(|v| format!("{v:.2}")).collect();
             println!(
                 "  speedup with 2 workers: {:.2}x (rounds: {})",

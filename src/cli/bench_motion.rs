@@ -132,6 +132,18 @@ pub struct ParallelFigures {
     pub worker_other_cpu_ms_per_request_1: Option<f64>,
     /// The same with two workers.
     pub worker_other_cpu_ms_per_request_2: Option<f64>,
+    /// Context switches of this process's threads (the pool's client and
+    /// the router) per request during the batches with one worker, median
+    /// of the rounds: how often the messaging puts a thread to sleep and
+    /// wakes it, steadier from run to run than its CPU time.
+    pub client_switches_per_request_1: Option<f64>,
+    /// The same with two workers.
+    pub client_switches_per_request_2: Option<f64>,
+    /// Context switches of all the workers' threads per request during
+    /// the batches with one worker, median of the rounds.
+    pub worker_switches_per_request_1: Option<f64>,
+    /// The same with two workers.
+    pub worker_switches_per_request_2: Option<f64>,
 }
 
 /// One figure's values per worker count (index: workers − 1).
@@ -151,6 +163,10 @@ struct BatchRun {
     worker_main_cpu_s: Option<f64>,
     /// The workers' CPU time during the batches (s).
     worker_cpu_s: Option<f64>,
+    /// This process's context switches during the batches.
+    client_switches: Option<u64>,
+    /// The workers' context switches during the batches.
+    worker_switches: Option<u64>,
 }
 
 /// Runs `bench parallel`: the same batch through the pool with 1 and 2
@@ -172,6 +188,9 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
             PerCount::default(),
             PerCount::default(),
         );
+        // Per worker count: this process's and the workers' context
+        // switches per request.
+        let (mut client_sw, mut worker_sw) = (PerCount::default(), PerCount::default());
         let mut requests = 0;
         for round in 0..rounds {
             let order = if round % 2 == 0 { [1, 2] } else { [2, 1] };
@@ -189,6 +208,13 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
                 if let (Some(all), Some(m)) = (run.worker_cpu_s, run.worker_main_cpu_s) {
                     main[workers - 1].push(m);
                     other[workers - 1].push(per_request(all - m));
+                }
+                let switches = |n_sw: u64| n_sw as f64 / n.max(1) as f64;
+                if let Some(c) = run.client_switches {
+                    client_sw[workers - 1].push(switches(c));
+                }
+                if let Some(w) = run.worker_switches {
+                    worker_sw[workers - 1].push(switches(w));
                 }
                 if workers == 1 {
                     lat1.extend(lat);
@@ -228,6 +254,10 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
             worker_main_cpu_s_2: med_some(&main[1]),
             worker_other_cpu_ms_per_request_1: med_some(&other[0]),
             worker_other_cpu_ms_per_request_2: med_some(&other[1]),
+            client_switches_per_request_1: med_some(&client_sw[0]),
+            client_switches_per_request_2: med_some(&client_sw[1]),
+            worker_switches_per_request_1: med_some(&worker_sw[0]),
+            worker_switches_per_request_2: med_some(&worker_sw[1]),
         })
     })
 }
@@ -284,8 +314,10 @@ async fn run_batch(
         (ThreadTimes::own(), workers)
     };
     // This process's, the workers' main threads' and the workers' CPU
-    // time (ns), summed over the batches.
+    // time (ns), then this process's and the workers' context switches,
+    // summed over the batches.
     let mut cpu_sum = [Some(0u64); 3];
+    let mut switch_sum = [Some(0u64); 2];
     for (pi, p) in problems.iter().enumerate() {
         // Serve the library and publish this problem's inputs.
         let lib = p.library.clone();
@@ -340,16 +372,16 @@ async fn run_batch(
         let replies: Vec<Result<PlanReply, _>> = pool.request_all(reqs).await;
         batch_s += t.elapsed().as_secs_f64();
         let after = cpu_now();
-        let own = match (&before.0, &after.0) {
-            (Some(b), Some(a)) => Some(a.since(b).0),
-            _ => None,
+        let (own, own_switches) = match (&before.0, &after.0) {
+            (Some(b), Some(a)) => (Some(a.since(b).0), Some(a.switches_since(b))),
+            _ => (None, None),
         };
-        let mut workers = Some((0, 0));
+        let mut workers = Some((0, 0, 0));
         for (b, a) in before.1.iter().zip(&after.1) {
             workers = match (workers, b, a) {
-                (Some((all, main)), Some(b), Some(a)) => {
+                (Some((all, main, sw)), Some(b), Some(a)) => {
                     let (da, dm) = a.since(b);
-                    Some((all + da, main + dm))
+                    Some((all + da, main + dm, sw + a.switches_since(b)))
                 }
                 _ => None,
             };
@@ -358,6 +390,8 @@ async fn run_batch(
         cpu_sum[0] = add(cpu_sum[0], own);
         cpu_sum[1] = add(cpu_sum[1], workers.map(|w| w.1));
         cpu_sum[2] = add(cpu_sum[2], workers.map(|w| w.0));
+        switch_sum[0] = add(switch_sum[0], own_switches);
+        switch_sum[1] = add(switch_sum[1], workers.map(|w| w.2));
         lat.extend(
             replies
                 .into_iter()
@@ -379,5 +413,7 @@ async fn run_batch(
         client_cpu_s: cpu_sum[0].map(|v| v as f64 / 1e9),
         worker_main_cpu_s: cpu_sum[1].map(|v| v as f64 / 1e9),
         worker_cpu_s: cpu_sum[2].map(|v| v as f64 / 1e9),
+        client_switches: switch_sum[0],
+        worker_switches: switch_sum[1],
     })
 }

@@ -1,14 +1,16 @@
-//! CPU time of a process's threads, for the benchmarks' breakdowns (Linux
-//! `/proc`; `None` where that is not available).
+//! CPU time and context switches of a process's threads, for the
+//! benchmarks' breakdowns (Linux `/proc`; `None` where that is not
+//! available).
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// CPU time (ns) each thread of a process has run so far, by thread id.
+/// CPU time (ns) each thread of a process has run so far and the context
+/// switches it has made (voluntary and not), by thread id.
 #[derive(Clone, Debug, Default)]
 pub struct ThreadTimes {
     pid: u32,
-    threads: BTreeMap<u32, u64>,
+    threads: BTreeMap<u32, (u64, u64)>,
 }
 
 impl ThreadTimes {
@@ -24,7 +26,7 @@ impl ThreadTimes {
             };
             // A thread that ends between the listing and the read is skipped.
             if let Some(ns) = schedstat_ns(&entry.path()) {
-                threads.insert(tid, ns);
+                threads.insert(tid, (ns, context_switches(&entry.path()).unwrap_or(0)));
             }
         }
         Some(ThreadTimes { pid, threads })
@@ -41,8 +43,9 @@ impl ThreadTimes {
     pub fn since(&self, earlier: &ThreadTimes) -> (u64, u64) {
         let mut all = 0;
         let mut main = 0;
-        for (tid, ns) in &self.threads {
-            let d = ns.saturating_sub(earlier.threads.get(tid).copied().unwrap_or(0));
+        for (tid, (ns, _)) in &self.threads {
+            let before = earlier.threads.get(tid).map_or(0, |t| t.0);
+            let d = ns.saturating_sub(before);
             all += d;
             if *tid == self.pid {
                 main = d;
@@ -50,6 +53,27 @@ impl ThreadTimes {
         }
         (all, main)
     }
+
+    /// Context switches made since `earlier` by all threads (counted as
+    /// [`ThreadTimes::since`] counts time): each is a thread going to sleep
+    /// or being preempted, and on a virtual machine waking one is costly.
+    pub fn switches_since(&self, earlier: &ThreadTimes) -> u64 {
+        self.threads
+            .iter()
+            .map(|(tid, (_, n))| n.saturating_sub(earlier.threads.get(tid).map_or(0, |t| t.1)))
+            .sum()
+    }
+}
+
+/// A thread's voluntary plus involuntary context switches, from `status`.
+fn context_switches(task: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(task.join("status")).ok()?;
+    let count = |field: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(field))
+            .and_then(|v| v.trim().parse::<u64>().ok())
+    };
+    Some(count("voluntary_ctxt_switches:")? + count("nonvoluntary_ctxt_switches:")?)
 }
 
 /// The first field of a thread's `schedstat`: its time on the CPU (ns).
@@ -63,7 +87,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn cpu_time_grows_while_computing_and_counts_a_new_thread() {
+    fn cpu_time_and_switches_grow_and_count_a_new_thread() {
         let Some(before) = ThreadTimes::own() else {
             return; // no /proc here
         };
@@ -84,6 +108,8 @@ mod tests {
             wait.recv().unwrap();
         });
         finished.recv().unwrap();
+        // Sleeping is a voluntary switch of this thread.
+        std::thread::sleep(std::time::Duration::from_millis(5));
         let after = ThreadTimes::own().expect("readable a moment ago");
         go.send(()).unwrap();
         worker.join().unwrap();
@@ -91,5 +117,8 @@ mod tests {
         // 30 ms on this thread and 30 ms on the new one.
         assert!(all >= 50_000_000, "all threads ran {all} ns");
         assert!(main <= all, "all {all} ns, main thread {main} ns");
+        // The sleep, and the new thread blocking on its channel.
+        let switches = after.switches_since(&before);
+        assert!(switches >= 2, "{switches} context switches");
     }
 }
