@@ -24,9 +24,11 @@ impl ThreadTimes {
             let Some(tid) = entry.file_name().to_str().and_then(|s| s.parse().ok()) else {
                 continue;
             };
-            // A thread that ends between the listing and the read is skipped.
-            if let Some(ns) = schedstat_ns(&entry.path()) {
-                threads.insert(tid, (ns, context_switches(&entry.path()).unwrap_or(0)));
+            // A thread that ends between the listing and the reads is skipped.
+            if let (Some(ns), Some(n)) =
+                (schedstat_ns(&entry.path()), context_switches(&entry.path()))
+            {
+                threads.insert(tid, (ns, n));
             }
         }
         Some(ThreadTimes { pid, threads })
@@ -43,11 +45,9 @@ impl ThreadTimes {
     pub fn since(&self, earlier: &ThreadTimes) -> (u64, u64) {
         let mut all = 0;
         let mut main = 0;
-        for (tid, (ns, _)) in &self.threads {
-            let before = earlier.threads.get(tid).map_or(0, |t| t.0);
-            let d = ns.saturating_sub(before);
+        for (tid, d) in self.deltas(earlier, |t| t.0) {
             all += d;
-            if *tid == self.pid {
+            if tid == self.pid {
                 main = d;
             }
         }
@@ -58,10 +58,20 @@ impl ThreadTimes {
     /// [`ThreadTimes::since`] counts time): each is a thread going to sleep
     /// or being preempted, and on a virtual machine waking one is costly.
     pub fn switches_since(&self, earlier: &ThreadTimes) -> u64 {
-        self.threads
-            .iter()
-            .map(|(tid, (_, n))| n.saturating_sub(earlier.threads.get(tid).map_or(0, |t| t.1)))
-            .sum()
+        self.deltas(earlier, |t| t.1).map(|(_, d)| d).sum()
+    }
+
+    /// Each thread's growth of `field` since `earlier` (all of it for a
+    /// thread `earlier` did not have), by thread id.
+    fn deltas<'a>(
+        &'a self,
+        earlier: &'a ThreadTimes,
+        field: fn(&(u64, u64)) -> u64,
+    ) -> impl Iterator<Item = (u32, u64)> + 'a {
+        self.threads.iter().map(move |(tid, now)| {
+            let before = earlier.threads.get(tid).map_or(0, field);
+            (*tid, field(now).saturating_sub(before))
+        })
     }
 }
 
