@@ -42,6 +42,10 @@ pub struct ParallelBenchArgs {
     /// are the rounds' medians (this machine's timings vary from run to run).
     #[arg(long, default_value_t = 3)]
     pub rounds: usize,
+    /// The most requests the pool sends in one query (1: one query per
+    /// request); the task planner's `plan_chunk_max`.
+    #[arg(long, default_value_t = 8)]
+    pub chunk_max: usize,
     /// Print one JSON object as the last line.
     #[arg(long)]
     pub json: bool,
@@ -196,7 +200,7 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
             let order = if round % 2 == 0 { [1, 2] } else { [2, 1] };
             let mut t = [0.0; 2];
             for workers in order {
-                let run = run_batch(&exe, &problems, workers).await?;
+                let run = run_batch(&exe, &problems, workers, a.chunk_max).await?;
                 let (s, n, lat) = (run.wall_s, run.requests, run.planning_ms);
                 requests = n;
                 t[workers - 1] = s;
@@ -292,6 +296,7 @@ async fn run_batch(
     exe: &std::path::Path,
     problems: &[MotionProblem],
     workers: usize,
+    chunk_max: usize,
 ) -> Result<BatchRun> {
     let router = Router::start_local().await?;
     let cfg = BusConfig::client_of(router.endpoint(), &format!("bench{workers}"));
@@ -304,7 +309,9 @@ async fn run_batch(
                 .context("starting a worker process")?,
         );
     }
-    let pool = WorkerPool::new(&bus, Duration::from_secs(60)).await?;
+    let pool = WorkerPool::new(&bus, Duration::from_secs(60))
+        .await?
+        .with_chunk_max(chunk_max);
     let (mut batch_s, mut requests, mut lat) = (0.0, 0, Vec::new());
     let pids: Vec<Option<u32>> = children.iter().map(|c| c.id()).collect();
     // This process's threads and each worker's, before and after a batch.

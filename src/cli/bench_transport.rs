@@ -214,6 +214,7 @@ pub fn all_bench(a: &AllBenchArgs) -> Result<AllFigures> {
         objects: 14,
         scenes: 2,
         rounds: 1,
+        chunk_max: 8,
         json: false,
     })?;
     let transport = transport_bench(&TransportBenchArgs {

@@ -2,7 +2,9 @@
 //!
 //! One worker per process (or task): it answers plan queries on its own key
 //! `motion/worker/<id>` and holds the liveliness token `motion/alive/<id>`,
-//! so the task planner's pool can find it. It keeps the latest perceived
+//! so the task planner's pool can find it. A query carries one request or
+//! a chunk of a batch; the worker plans them in order and replies to each
+//! as soon as it is planned, naming its position in the query. It keeps the latest perceived
 //! objects and voxel maps (by version) from their publications, so requests
 //! name versions instead of carrying the map; a request naming a version it
 //! does not have (after a short wait for it to arrive) gets `StaleMap`.
@@ -214,7 +216,9 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
             q = q.recv() => match q { Some(q) => q, None => break },
             _ = shutdown.changed() => break,
         };
-        let req: PlanRequest = match incoming.decode() {
+        // One query carries one request or a chunk of a batch; each is
+        // answered as soon as it is planned.
+        let reqs: Vec<PlanRequest> = match incoming.decode_batch() {
             Ok(r) => r,
             Err(e) => {
                 let _ = incoming
@@ -223,42 +227,57 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
                 continue;
             }
         };
-        let t0 = Instant::now();
-        let deadline = t0 + Duration::from_millis(cfg.version_wait_ms);
-        let scene = loop {
-            let found = tokio::task::block_in_place(|| {
-                scene_for(
-                    &inputs,
-                    &library,
-                    &cfg.planner,
-                    req.map_version,
-                    req.objects_version,
-                )
-            });
-            match found {
-                Ok(s) => break Ok(s),
-                Err(f) if Instant::now() >= deadline => break Err(f),
-                Err(_) => tokio::time::sleep(Duration::from_millis(10)).await,
+        for (k, req) in reqs.iter().enumerate() {
+            if super::stopped(&shutdown) {
+                break;
             }
-        };
-        let outcome = match scene {
-            Ok(scene) => {
-                let planner = planner.clone();
-                tokio::task::block_in_place(|| planner.plan(&scene, &req))
+            let reply = plan_one(&inputs, &library, &planner, &cfg, &id, req).await;
+            if let Err(e) = incoming.reply_item(k, &reply).await {
+                tracing::warn!(error = %e, "plan reply failed");
             }
-            Err(f) => PlanOutcome::Failed(f),
-        };
-        let reply = PlanReply {
-            request_id: req.request_id,
-            worker: id.clone(),
-            outcome,
-            planning_ms: t0.elapsed().as_secs_f64() * 1e3,
-        };
-        if let Err(e) = incoming.reply(&reply).await {
-            tracing::warn!(error = %e, "plan reply failed");
         }
     }
     Ok(())
+}
+
+/// Plans `req` in the scene of the versions it names (waiting up to
+/// `version_wait_ms` for them to arrive).
+async fn plan_one(
+    inputs: &Mutex<Inputs>,
+    library: &rummage_msgs::objects::ModelLibrary,
+    planner: &Planner,
+    cfg: &MotionService,
+    id: &str,
+    req: &PlanRequest,
+) -> PlanReply {
+    let t0 = Instant::now();
+    let deadline = t0 + Duration::from_millis(cfg.version_wait_ms);
+    let scene = loop {
+        let found = tokio::task::block_in_place(|| {
+            scene_for(
+                inputs,
+                library,
+                &cfg.planner,
+                req.map_version,
+                req.objects_version,
+            )
+        });
+        match found {
+            Ok(s) => break Ok(s),
+            Err(f) if Instant::now() >= deadline => break Err(f),
+            Err(_) => tokio::time::sleep(Duration::from_millis(10)).await,
+        }
+    };
+    let outcome = match scene {
+        Ok(scene) => tokio::task::block_in_place(|| planner.plan(&scene, req)),
+        Err(f) => PlanOutcome::Failed(f),
+    };
+    PlanReply {
+        request_id: req.request_id,
+        worker: id.to_string(),
+        outcome,
+        planning_ms: t0.elapsed().as_secs_f64() * 1e3,
+    }
 }
 
 /// Starts building the scene of a (map, objects) version pair.

@@ -33,9 +33,12 @@ pub struct TaskService {
     pub camera: String,
     /// Timeout of one plan request (s).
     pub plan_timeout_s: f64,
-    /// Plan requests of a batch that may wait in a busy worker's queue
-    /// (see [`WorkerPool::with_prefetch`]).
+    /// A busy worker is sent its next chunk of a batch while it holds at
+    /// most this many requests (see [`WorkerPool::with_prefetch`]).
     pub plan_prefetch: usize,
+    /// The most plan requests one query carries (see
+    /// [`WorkerPool::with_chunk_max`]).
+    pub plan_chunk_max: usize,
     /// Timeout of sensing: capture → map (s).
     pub sense_timeout_s: f64,
     /// When the map of the awaited frame has not arrived after this long,
@@ -53,6 +56,7 @@ impl Default for TaskService {
             camera: rummage_msgs::keys::DEFAULT_CAMERA.into(),
             plan_timeout_s: 30.0,
             plan_prefetch: 1,
+            plan_chunk_max: 8,
             sense_timeout_s: 30.0,
             recapture_s: 3.0,
             execute_timeout_s: 60.0,
@@ -120,7 +124,8 @@ impl ZenohCell {
         });
         let pool = WorkerPool::new(bus, Duration::from_secs_f64(cfg.plan_timeout_s))
             .await?
-            .with_prefetch(cfg.plan_prefetch);
+            .with_prefetch(cfg.plan_prefetch)
+            .with_chunk_max(cfg.plan_chunk_max);
         Ok(ZenohCell {
             bus: bus.clone(),
             rt: tokio::runtime::Handle::current(),

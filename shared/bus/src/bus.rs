@@ -12,6 +12,55 @@ use std::time::Duration;
 use zenoh::bytes::Encoding;
 use zenoh::qos::CongestionControl;
 
+/// One reply of a batch query ([`Bus::query_batch`]).
+#[derive(Debug)]
+pub enum BatchItem<Rep> {
+    /// The answer to the request at this position of the batch.
+    Answer(usize, Result<Rep, BusError>),
+    /// An error reply naming no request: it stands for every request of
+    /// the batch not answered yet (a malformed batch, say).
+    Failed(BusError),
+}
+
+/// The replies to one batch query, in the order they arrive.
+pub struct BatchReplies<Rep> {
+    replies: zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>,
+    key: String,
+    _m: PhantomData<fn() -> Rep>,
+}
+
+impl<Rep: Message> BatchReplies<Rep> {
+    /// The next reply; `None` once the query is finished (every reply
+    /// in, or its timeout passed).
+    pub async fn next(&self) -> Option<BatchItem<Rep>> {
+        let reply = self.replies.recv_async().await.ok()?;
+        let key = self.key.clone();
+        Some(match reply.result() {
+            Ok(sample) => {
+                let Some(pos) = sample.attachment().and_then(|a| item_index(&a.to_bytes())) else {
+                    return Some(BatchItem::Failed(BusError::Remote {
+                        key,
+                        message: "a batch reply without its request's position".into(),
+                    }));
+                };
+                let rep = codec::decode(&sample.payload().to_bytes())
+                    .map_err(|source| BusError::Codec { key, source });
+                BatchItem::Answer(pos, rep)
+            }
+            Err(err) => BatchItem::Failed(BusError::Remote {
+                key,
+                message: String::from_utf8_lossy(&err.payload().to_bytes()).into_owned(),
+            }),
+        })
+    }
+}
+
+/// The position a batch reply's attachment names (a little-endian u32).
+fn item_index(bytes: &[u8]) -> Option<usize> {
+    let b: [u8; 4] = bytes.try_into().ok()?;
+    Some(u32::from_le_bytes(b) as usize)
+}
+
 /// An open client session bound to one work cell.
 #[derive(Clone)]
 pub struct Bus {
@@ -171,6 +220,35 @@ impl Bus {
         }
     }
 
+    /// Sends one query carrying several requests (see [`Incoming::decode_batch`])
+    /// and returns its replies as they come, each naming the request it
+    /// answers ([`Incoming::reply_item`]). `timeout` bounds the whole query.
+    pub async fn query_batch<Req: Message, Rep: Message>(
+        &self,
+        key: &str,
+        reqs: &[&Req],
+        timeout: Duration,
+    ) -> Result<BatchReplies<Rep>, BusError> {
+        let bytes = codec::encode_all(reqs).map_err(|source| BusError::Codec {
+            key: key.into(),
+            source,
+        })?;
+        let replies = self
+            .session
+            .get(key.to_string())
+            .payload(bytes)
+            .encoding(binary_encoding::<Req>())
+            // Every reply as it comes (the default holds them to the end).
+            .consolidation(zenoh::query::ConsolidationMode::None)
+            .timeout(timeout)
+            .await?;
+        Ok(BatchReplies {
+            replies,
+            key: key.to_string(),
+            _m: PhantomData,
+        })
+    }
+
     /// Declares a queryable on `key`; receive queries with [`Queryable::recv`].
     pub async fn queryable(&self, key: &str) -> Result<Queryable, BusError> {
         let inner = self.session.declare_queryable(key.to_string()).await?;
@@ -265,6 +343,18 @@ impl Incoming {
         codec::decode::<M>(&bytes).inspect_err(|e| self.bus.count_malformed(&self.key(), e))
     }
 
+    /// Decodes a payload of one or more requests ([`Bus::query_batch`];
+    /// a plain [`Bus::query`] carries one); a malformed one is counted
+    /// and logged.
+    pub fn decode_batch<M: Message>(&self) -> Result<Vec<M>, CodecError> {
+        let bytes = self
+            .query
+            .payload()
+            .map(|p| p.to_bytes().into_owned())
+            .unwrap_or_default();
+        codec::decode_all::<M>(&bytes).inspect_err(|e| self.bus.count_malformed(&self.key(), e))
+    }
+
     /// Decodes a JSON payload.
     pub fn decode_json<T: DeserializeOwned>(&self) -> Result<T, codec::JsonError> {
         let bytes = self
@@ -297,6 +387,27 @@ impl Incoming {
         self.query
             .reply(self.query.key_expr().clone(), bytes)
             .encoding(binary_encoding::<M>())
+            .await?;
+        Ok(())
+    }
+
+    /// Replies to the request at position `index` of a batch
+    /// ([`Incoming::decode_batch`]); the position travels in the reply's
+    /// attachment, and [`Bus::query`] reads the first reply as usual.
+    pub async fn reply_item<M: Message>(&self, index: usize, msg: &M) -> Result<(), BusError> {
+        let key = self.key();
+        let bytes = codec::encode(msg).map_err(|source| BusError::Codec {
+            key: key.clone(),
+            source,
+        })?;
+        let index = u32::try_from(index).map_err(|_| BusError::Codec {
+            key,
+            source: CodecError::TooLarge { len: index },
+        })?;
+        self.query
+            .reply(self.query.key_expr().clone(), bytes)
+            .encoding(binary_encoding::<M>())
+            .attachment(index.to_le_bytes().to_vec())
             .await?;
         Ok(())
     }

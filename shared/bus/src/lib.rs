@@ -20,7 +20,7 @@ mod config;
 pub mod pool;
 mod router;
 
-pub use bus::{Bus, Incoming, Queryable, Subscriber};
+pub use bus::{BatchItem, BatchReplies, Bus, Incoming, Queryable, Subscriber};
 pub use config::{free_local_endpoint, BusConfig};
 pub use pool::{PoolError, WorkerPool};
 pub use router::Router;

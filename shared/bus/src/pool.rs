@@ -8,18 +8,26 @@
 //! before answering.
 //!
 //! A worker plans one request at a time. A single [`WorkerPool::request`]
-//! waits for a free worker. A batch ([`WorkerPool::request_all`]) also
-//! keeps up to `prefetch` more requests queued at each busy worker while
-//! enough requests are waiting, so a worker starts its next request the
-//! moment it replies instead of waiting for the reply to reach the client
-//! and the next request to come back (a round trip through the router,
-//! slow when every core is planning). A worker that falls idle while a
-//! request still waits in another worker's queue is sent a copy of it; the
-//! first answer is kept. A batch of unequal requests is thus spread by
+//! waits for a free worker. A batch ([`WorkerPool::request_all`]) sends
+//! its requests in chunks: one query carries several requests, which the
+//! worker plans in order and answers one reply each, as each is done
+//! ([`Bus::query_batch`]). A chunk is a share of what still waits
+//! (guided self-scheduling: half of the waiting requests' even share per
+//! worker, at most `chunk_max`), so chunks are large while the batch is
+//! long and one request each at its end; a query, its routing and its
+//! final message are then paid once per chunk instead of once per
+//! request, which matters when every core is planning.
+//!
+//! While enough requests wait, a busy worker that holds only the request
+//! it is planning is sent its next chunk (`prefetch`), so it starts the
+//! next request the moment it replies instead of waiting for a round trip
+//! through the router. A worker that falls idle while requests still wait
+//! in another worker's queue is sent a copy of the last of them; the first
+//! answer is kept. A batch of unequal requests is thus spread by
 //! duration, not by count: a worker busy with one long pick does not make
 //! the requests queued behind it wait while the other worker sits idle.
 
-use crate::{Bus, BusError};
+use crate::{BatchItem, BatchReplies, Bus, BusError};
 use futures_util::stream::{FuturesUnordered, StreamExt};
 use rummage_msgs::codec::Message;
 use std::collections::{BTreeMap, VecDeque};
@@ -30,8 +38,8 @@ use std::time::Duration;
 use tokio::sync::watch;
 use zenoh::sample::SampleKind;
 
-/// One attempt of a batch: the worker, the request's index, how it ended.
-type AttemptFuture<Rep> = Pin<Box<dyn Future<Output = (String, usize, Attempt<Rep>)> + Send>>;
+/// The next event of a chunk in flight, with the chunk.
+type ChunkFuture<Req, Rep> = Pin<Box<dyn Future<Output = (Chunk<Req, Rep>, Step<Rep>)> + Send>>;
 
 /// A taken slot: the worker's id and a watch that turns false when it leaves.
 type Slot = (String, watch::Receiver<bool>);
@@ -68,6 +76,7 @@ pub struct WorkerPool {
     timeout: Duration,
     max_attempts: u32,
     prefetch: usize,
+    chunk_max: usize,
     changed: Arc<tokio::sync::Notify>,
 }
 
@@ -79,15 +88,91 @@ enum Attempt<Rep> {
     Vanished,
 }
 
-/// Releases a worker's slot when an attempt ends (or is dropped).
-struct SlotGuard {
+/// A worker's slots held by one chunk: one is given back per answered
+/// request, the rest when the chunk ends (or is dropped).
+struct ChunkSlots {
     pool: WorkerPool,
     id: String,
+    held: usize,
 }
 
-impl Drop for SlotGuard {
+impl ChunkSlots {
+    fn release_one(&mut self) {
+        if self.held > 0 {
+            self.held -= 1;
+            self.pool.release(&self.id, 1);
+        }
+    }
+}
+
+impl Drop for ChunkSlots {
     fn drop(&mut self) {
-        self.pool.release(&self.id);
+        if self.held > 0 {
+            self.pool.release(&self.id, self.held);
+        }
+    }
+}
+
+/// One chunk of a batch at one worker: one query carrying its requests.
+struct Chunk<Req, Rep> {
+    /// The worker.
+    id: String,
+    /// The batch indices of its requests, by position in the chunk.
+    indices: Vec<usize>,
+    /// The requests, until they are sent.
+    reqs: Vec<Arc<Req>>,
+    /// Positions not answered yet.
+    open: Vec<bool>,
+    /// The replies, once sent.
+    replies: Option<BatchReplies<Rep>>,
+    /// Turns false when the worker leaves.
+    alive: watch::Receiver<bool>,
+    slots: ChunkSlots,
+}
+
+impl<Req, Rep> Chunk<Req, Rep> {
+    /// The batch indices not answered yet (all taken: the chunk is over).
+    fn take_open(&mut self) -> Vec<usize> {
+        let lost = self
+            .indices
+            .iter()
+            .zip(&mut self.open)
+            .filter(|(_, o)| **o)
+            .map(|(&i, o)| {
+                *o = false;
+                i
+            })
+            .collect();
+        lost
+    }
+
+    fn has_open(&self) -> bool {
+        self.open.iter().any(|&o| o)
+    }
+}
+
+/// What a chunk in flight did next.
+enum Step<Rep> {
+    /// The request at this batch index was answered.
+    Answer(usize, Result<Rep, BusError>),
+    /// The chunk ended with these requests unanswered: the worker left
+    /// (`None`) or the error says why.
+    Lost(Vec<usize>, Option<BusError>),
+}
+
+/// A copy of `e` for each of several requests it ended, of the same
+/// retry class (a worker's own error is not retried, anything else is).
+fn duplicate(e: &BusError) -> BusError {
+    match e {
+        BusError::Remote { key, message } => BusError::Remote {
+            key: key.clone(),
+            message: message.clone(),
+        },
+        BusError::Timeout { key, timeout_ms } => BusError::Timeout {
+            key: key.clone(),
+            timeout_ms: *timeout_ms,
+        },
+        other => BusError::Zenoh(other.to_string()),
     }
 }
 
@@ -119,6 +204,7 @@ impl WorkerPool {
             timeout,
             max_attempts: 4,
             prefetch: 1,
+            chunk_max: 8,
             changed: Arc::new(tokio::sync::Notify::new()),
         };
         let sub = bus
@@ -157,10 +243,18 @@ impl WorkerPool {
         Ok(pool)
     }
 
-    /// Sets how many requests of a batch may wait in a busy worker's queue
-    /// (0: a batch sends only to free workers). Default 1.
+    /// Sets when a busy worker is sent its next chunk of a batch: while it
+    /// holds at most this many requests (0: a batch sends only to free
+    /// workers). Default 1, the one it is planning.
     pub fn with_prefetch(mut self, prefetch: usize) -> Self {
         self.prefetch = prefetch;
+        self
+    }
+
+    /// Sets the most requests one query of a batch carries (1: one query
+    /// per request). Default 8.
+    pub fn with_chunk_max(mut self, chunk_max: usize) -> Self {
+        self.chunk_max = chunk_max.max(1);
         self
     }
 
@@ -215,14 +309,15 @@ impl WorkerPool {
         }
     }
 
-    fn release(&self, id: &str) {
+    /// Gives back `n` of worker `id`'s slots.
+    fn release(&self, id: &str, n: usize) {
         if let Some(wk) = self
             .workers
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .get_mut(id)
         {
-            wk.inflight = wk.inflight.saturating_sub(1);
+            wk.inflight = wk.inflight.saturating_sub(n);
         }
         self.changed.notify_waiters();
     }
@@ -250,7 +345,7 @@ impl WorkerPool {
                 r = self.bus.query::<Req, Rep>(&key, req, self.timeout) => Some(r),
                 _ = alive.wait_for(|a| !*a) => None,
             };
-            self.release(&id);
+            self.release(&id, 1);
             match outcome {
                 Some(Ok(rep)) => return Ok(rep),
                 Some(Err(e @ BusError::Remote { .. })) => return Err(PoolError::Remote(e)),
@@ -274,11 +369,12 @@ impl WorkerPool {
         })
     }
 
-    /// Sends every request (in order, each to a free worker, or queued
-    /// at a busy one as described in the module docs) and returns the
+    /// Sends every request (in order, in chunks to free workers, or queued
+    /// at busy ones as described in the module docs) and returns the
     /// replies in request order. A request whose worker disappears or does
-    /// not answer within the timeout (counted from the send, so including
-    /// its wait in the worker's queue) is sent again, to another worker
+    /// not answer within the timeout (counted from the chunk's send for its
+    /// first request, from the previous answer for the others, so including
+    /// the wait in the worker's queue) is sent again, to another worker
     /// when there is one, up to the pool's attempt limit.
     pub async fn request_all<Req, Rep>(&self, reqs: Vec<Req>) -> Vec<Result<Rep, PoolError>>
     where
@@ -295,19 +391,30 @@ impl WorkerPool {
             out: (0..n).map(|_| None).collect(),
             left: n,
         };
-        // The attempts run on this task (no hand-off to a runtime thread
+        // The chunks run on this task (no hand-off to a runtime thread
         // and back per request: each costs a thread wake-up).
-        let mut set: FuturesUnordered<AttemptFuture<Rep>> = FuturesUnordered::new();
+        let mut set: FuturesUnordered<ChunkFuture<Req, Rep>> = FuturesUnordered::new();
         while b.left > 0 {
             let changed = self.changed.notified();
-            while let Some((id, i, alive)) = self.next_send(&mut b) {
-                b.copies[i] += 1;
-                b.at.entry(id.clone()).or_default().push(i);
-                let (pool, req) = (self.clone(), reqs[i].clone());
-                set.push(Box::pin(async move {
-                    let outcome = pool.attempt::<Req, Rep>(&id, &req, alive).await;
-                    (id, i, outcome)
-                }));
+            while let Some((id, indices, alive)) = self.next_send(&mut b) {
+                for &i in &indices {
+                    b.copies[i] += 1;
+                }
+                b.at.entry(id.clone()).or_default().extend(&indices);
+                let chunk = Chunk {
+                    slots: ChunkSlots {
+                        pool: self.clone(),
+                        id: id.clone(),
+                        held: indices.len(),
+                    },
+                    reqs: indices.iter().map(|&i| reqs[i].clone()).collect(),
+                    open: vec![true; indices.len()],
+                    indices,
+                    id,
+                    replies: None,
+                    alive,
+                };
+                set.push(Box::pin(self.clone().step(chunk)));
             }
             if set.is_empty() {
                 // Nothing in flight and nothing could be sent: no worker.
@@ -320,15 +427,37 @@ impl WorkerPool {
                 continue;
             }
             tokio::select! {
-                Some((id, i, outcome)) = set.next() => {
-                    self.settle(&mut b, id, i, outcome);
-                }
+                Some((chunk, step)) = set.next() => match step {
+                    Step::Answer(i, rep) => {
+                        self.settle(&mut b, &chunk.id, i, Attempt::Answer(rep));
+                        if chunk.has_open() {
+                            set.push(Box::pin(self.clone().step(chunk)));
+                        }
+                    }
+                    Step::Lost(lost, why) => {
+                        for i in lost {
+                            let outcome = match &why {
+                                Some(e) => Attempt::Answer(Err(duplicate(e))),
+                                None => Attempt::Vanished,
+                            };
+                            self.settle(&mut b, &chunk.id, i, outcome);
+                        }
+                    }
+                },
                 _ = changed => {}
             }
         }
-        // Copies still planning finish on their own and free their slots.
+        // Chunks still planning (copies) finish on their own and free
+        // their slots.
         if !set.is_empty() {
-            tokio::spawn(async move { while set.next().await.is_some() {} });
+            let pool = self.clone();
+            tokio::spawn(async move {
+                while let Some((chunk, step)) = set.next().await {
+                    if matches!(step, Step::Answer(..)) && chunk.has_open() {
+                        set.push(Box::pin(pool.clone().step(chunk)));
+                    }
+                }
+            });
         }
         b.out
             .into_iter()
@@ -336,13 +465,45 @@ impl WorkerPool {
             .collect()
     }
 
-    /// The next (worker, request, liveness watch) of batch `b` to send:
-    /// a waiting request to a free worker (one it has not failed on, when
-    /// there is one); else a copy of a request waiting in a busy worker's
-    /// queue to a free worker; else, while at least as many requests wait
-    /// as there are workers, a waiting request to the least loaded worker
-    /// with room in its queue. Takes the worker's slot.
-    fn next_send<Rep>(&self, b: &mut Batch<Rep>) -> Option<(String, usize, watch::Receiver<bool>)> {
+    /// How many waiting requests a chunk takes: half an even share of
+    /// them per worker, at least 1, at most `chunk_max`.
+    fn chunk_len(&self, waiting: usize, live: usize) -> usize {
+        waiting
+            .div_ceil(2 * live.max(1))
+            .clamp(1, self.chunk_max.max(1))
+    }
+
+    /// Takes the next chunk of batch `b`'s waiting requests for worker
+    /// `id`: up to `len` that have not failed on it, in order, or (when
+    /// every waiting request has) the first of them.
+    fn take_chunk<Rep>(b: &mut Batch<Rep>, id: &str, len: usize) -> Vec<usize> {
+        let mut chunk = Vec::new();
+        let mut k = 0;
+        while k < b.pending.len() && chunk.len() < len {
+            let i = b.pending[k];
+            if b.failed[i].1.iter().any(|f| f == id) {
+                k += 1;
+            } else {
+                chunk.push(i);
+                b.pending.remove(k);
+            }
+        }
+        if chunk.is_empty() {
+            chunk.extend(b.pending.pop_front());
+        }
+        chunk
+    }
+
+    /// The next (worker, requests, liveness watch) of batch `b` to send:
+    /// a chunk of waiting requests to a free worker; else a copy of the
+    /// last request waiting in a busy worker's queue to a free worker;
+    /// else, while at least as many requests wait as there are workers, a
+    /// chunk to the least loaded worker that holds at most `prefetch`.
+    /// Takes the worker's slots.
+    fn next_send<Rep>(
+        &self,
+        b: &mut Batch<Rep>,
+    ) -> Option<(String, Vec<usize>, watch::Receiver<bool>)> {
         let mut w = self.workers.lock().unwrap_or_else(|e| e.into_inner());
         let live = w.len();
         let free: Vec<String> = w
@@ -352,60 +513,113 @@ impl WorkerPool {
             .collect();
         let mut pick = None;
         for id in &free {
-            let fresh = b.pending.iter().position(|&i| !b.failed[i].1.contains(id));
-            if let Some(pos) = fresh.or(if b.pending.is_empty() { None } else { Some(0) }) {
-                pick = b.pending.remove(pos).map(|i| (id.clone(), i));
+            if !b.pending.is_empty() {
+                let len = self.chunk_len(b.pending.len(), live);
+                pick = Some((id.clone(), Self::take_chunk(b, id, len)));
                 break;
             }
             let queued =
                 b.at.iter()
                     .filter(|(other, _)| *other != id)
-                    .flat_map(|(_, q)| q.iter().skip(1))
+                    .flat_map(|(_, q)| q.iter().skip(1).rev())
                     .find(|&&i| b.out[i].is_none() && b.copies[i] == 1);
             if let Some(&i) = queued {
                 tracing::debug!(worker = %id, request = i, "idle worker takes a copy of a queued request");
-                pick = Some((id.clone(), i));
+                pick = Some((id.clone(), vec![i]));
                 break;
             }
         }
         if pick.is_none() && self.prefetch > 0 && live > 0 && b.pending.len() >= live {
+            let len = self.chunk_len(b.pending.len(), live);
             pick = w
                 .iter()
                 .filter(|(_, wk)| wk.inflight <= self.prefetch)
                 .min_by_key(|(_, wk)| wk.inflight)
                 .map(|(id, _)| id.clone())
-                .and_then(|id| b.pending.pop_front().map(|i| (id, i)));
+                .map(|id| {
+                    let chunk = Self::take_chunk(b, &id, len);
+                    (id, chunk)
+                });
         }
-        let (id, i) = pick?;
+        let (id, chunk) = pick?;
         let wk = w.get_mut(&id)?;
-        wk.inflight += 1;
-        Some((id, i, wk.alive.subscribe()))
+        wk.inflight += chunk.len();
+        Some((id, chunk, wk.alive.subscribe()))
     }
 
-    /// One attempt of a batch request on worker `id` (its slot taken).
-    async fn attempt<Req: Message, Rep: Message>(
-        &self,
-        id: &str,
-        req: &Req,
-        mut alive: watch::Receiver<bool>,
-    ) -> Attempt<Rep> {
-        let _slot = SlotGuard {
-            pool: self.clone(),
-            id: id.to_string(),
-        };
-        let key = match self.bus.keys().motion_worker(id) {
+    /// Waits for chunk `c`'s next event, sending its query first if it
+    /// has not been sent. Each request's answer must come within the
+    /// timeout of the send or of the previous answer.
+    async fn step<Req: Message, Rep: Message>(
+        self,
+        mut c: Chunk<Req, Rep>,
+    ) -> (Chunk<Req, Rep>, Step<Rep>) {
+        let key = match self.bus.keys().motion_worker(&c.id) {
             Ok(k) => k,
-            Err(e) => return Attempt::Answer(Err(e.into())),
+            Err(e) => {
+                let lost = c.take_open();
+                return (c, Step::Lost(lost, Some(e.into())));
+            }
         };
-        tokio::select! {
-            r = self.bus.query::<Req, Rep>(&key, req, self.timeout) => Attempt::Answer(r),
-            _ = alive.wait_for(|a| !*a) => Attempt::Vanished,
+        if c.replies.is_none() {
+            let refs: Vec<&Req> = c.reqs.iter().map(|r| r.as_ref()).collect();
+            // The query's own limit only backs up the per-answer one below.
+            let whole = self.timeout.saturating_mul(refs.len() as u32 + 1);
+            match self.bus.query_batch::<Req, Rep>(&key, &refs, whole).await {
+                Ok(r) => {
+                    c.replies = Some(r);
+                    c.reqs.clear();
+                }
+                Err(e) => {
+                    let lost = c.take_open();
+                    return (c, Step::Lost(lost, Some(e)));
+                }
+            }
         }
+        loop {
+            let Chunk { replies, alive, .. } = &mut c;
+            let Some(replies) = replies.as_ref() else {
+                break;
+            };
+            let next = tokio::select! {
+                r = tokio::time::timeout(self.timeout, replies.next()) => Some(r),
+                _ = alive.wait_for(|a| !*a) => None,
+            };
+            let Some(next) = next else {
+                let lost = c.take_open();
+                return (c, Step::Lost(lost, None));
+            };
+            let why = match next {
+                Ok(Some(BatchItem::Answer(pos, rep))) => {
+                    if c.open.get(pos).copied().unwrap_or(false) {
+                        c.open[pos] = false;
+                        c.slots.release_one();
+                        let i = c.indices[pos];
+                        return (c, Step::Answer(i, rep));
+                    }
+                    tracing::warn!(worker = %c.id, position = pos, "a batch reply for no open request; ignored");
+                    continue;
+                }
+                Ok(Some(BatchItem::Failed(e))) => e,
+                Ok(None) => BusError::Zenoh(format!(
+                    "worker {} ended the query before answering every request",
+                    c.id
+                )),
+                Err(_) => BusError::Timeout {
+                    key: key.clone(),
+                    timeout_ms: self.timeout.as_millis() as u64,
+                },
+            };
+            let lost = c.take_open();
+            return (c, Step::Lost(lost, Some(why)));
+        }
+        let lost = c.take_open();
+        (c, Step::Lost(lost, None))
     }
 
     /// Records how attempt `i` on worker `id` ended in batch `b`.
-    fn settle<Rep>(&self, b: &mut Batch<Rep>, id: String, i: usize, outcome: Attempt<Rep>) {
-        if let Some(q) = b.at.get_mut(&id) {
+    fn settle<Rep>(&self, b: &mut Batch<Rep>, id: &str, i: usize, outcome: Attempt<Rep>) {
+        if let Some(q) = b.at.get_mut(id) {
             if let Some(pos) = q.iter().position(|&k| k == i) {
                 q.remove(pos);
             }
@@ -432,14 +646,14 @@ impl WorkerPool {
             Attempt::Vanished => {
                 tracing::warn!(worker = %id, "worker left mid-request; re-sending");
                 BusError::Remote {
-                    key: id.clone(),
+                    key: id.to_string(),
                     message: format!("worker {id} disappeared"),
                 }
             }
         };
         let f = &mut b.failed[i];
         f.0 += 1;
-        f.1.push(id);
+        f.1.push(id.to_string());
         f.2 = Some(err);
         if b.copies[i] > 0 {
             // Another copy is still on its way.

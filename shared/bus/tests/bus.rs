@@ -149,12 +149,15 @@ async fn spawn_worker_with(
     let id = id.to_string();
     tokio::spawn(async move {
         while let Some(incoming) = q.recv().await {
-            let js: JointState = incoming.decode().unwrap();
-            tokio::time::sleep(delay(&js)).await;
-            let mut reply = js.clone();
-            reply.names = vec![id.clone()];
-            reply.velocities = vec![now_s()];
-            let _ = incoming.reply(&reply).await;
+            // A query carries one request or a chunk of a batch.
+            let batch: Vec<JointState> = incoming.decode_batch().unwrap();
+            for (k, js) in batch.iter().enumerate() {
+                tokio::time::sleep(delay(js)).await;
+                let mut reply = js.clone();
+                reply.names = vec![id.clone()];
+                reply.velocities = vec![now_s()];
+                let _ = incoming.reply_item(k, &reply).await;
+            }
         }
     });
     token
@@ -237,67 +240,92 @@ async fn pool_hands_the_next_request_to_the_worker_that_is_free() {
     assert!(replies[0].velocities[0] - start >= 1.5);
 }
 
-/// A worker like [`spawn_worker`] that also records the most requests it
-/// held at once (the one it answers and those waiting behind it).
+/// What a [`spawn_counting_worker`] saw: the most requests it held at
+/// once (the one it answers and those waiting behind it) and the number
+/// of requests each query carried.
+#[derive(Default)]
+struct Seen {
+    held: usize,
+    most: usize,
+    chunks: Vec<usize>,
+}
+
+/// A worker like [`spawn_worker`] that records what it was sent ([`Seen`]).
 async fn spawn_counting_worker(
     bus: Bus,
     id: &str,
     delay: Duration,
 ) -> (
     zenoh::liveliness::LivelinessToken,
-    std::sync::Arc<std::sync::atomic::AtomicUsize>,
+    std::sync::Arc<std::sync::Mutex<Seen>>,
 ) {
-    use std::sync::atomic::{AtomicUsize, Ordering};
-    use std::sync::Arc;
+    use std::sync::{Arc, Mutex};
     let (q, token) = declare_worker(&bus, id).await;
-    let (held, most) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicUsize::new(0)));
+    let seen = Arc::new(Mutex::new(Seen::default()));
     let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
-    let (h, m) = (held.clone(), most.clone());
+    let s = seen.clone();
     tokio::spawn(async move {
         while let Some(incoming) = q.recv().await {
-            let now = h.fetch_add(1, Ordering::SeqCst) + 1;
-            m.fetch_max(now, Ordering::SeqCst);
-            if tx.send(incoming).is_err() {
+            let batch: Vec<JointState> = incoming.decode_batch().unwrap();
+            {
+                let mut g = s.lock().unwrap();
+                g.held += batch.len();
+                g.most = g.most.max(g.held);
+                g.chunks.push(batch.len());
+            }
+            if tx.send((incoming, batch)).is_err() {
                 break;
             }
         }
     });
+    let s = seen.clone();
     tokio::spawn(async move {
-        while let Some(incoming) = rx.recv().await {
-            let js: JointState = incoming.decode().unwrap();
-            tokio::time::sleep(delay).await;
-            let _ = incoming.reply(&js).await;
-            held.fetch_sub(1, Ordering::SeqCst);
+        while let Some((incoming, batch)) = rx.recv().await {
+            for (k, js) in batch.iter().enumerate() {
+                tokio::time::sleep(delay).await;
+                let _ = incoming.reply_item(k, js).await;
+                s.lock().unwrap().held -= 1;
+            }
         }
     });
-    (token, most)
+    (token, seen)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_batch_keeps_the_next_request_waiting_at_a_busy_worker() {
-    use std::sync::atomic::Ordering;
+async fn a_batch_goes_in_shrinking_chunks_and_keeps_the_next_waiting_at_a_busy_worker() {
     let router = Router::start_local().await.unwrap();
     let cfg = BusConfig::client_of(router.endpoint(), "t5");
     let client = Bus::open(&cfg).await.unwrap();
-    for (prefetch, expected) in [(1, 2), (0, 1)] {
+    // (chunk_max, prefetch) → the most requests held at once and each
+    // query's size, for 5 requests to one worker. Chunks are half the
+    // waiting requests (3 of 5, then 1 of 2 and 1 of 1); the next is sent
+    // while the worker still plans the last of the previous one.
+    for (chunk_max, prefetch, most, chunks) in [
+        (8, 1, 3, vec![3, 1, 1]),
+        (1, 1, 2, vec![1; 5]),
+        (1, 0, 1, vec![1; 5]),
+    ] {
         let bus = Bus::open(&cfg).await.unwrap();
-        let id = format!("p{prefetch}");
-        let (token, most) =
+        let id = format!("c{chunk_max}p{prefetch}");
+        let (token, seen) =
             spawn_counting_worker(bus.clone(), &id, Duration::from_millis(150)).await;
         let pool = rummage_bus::WorkerPool::new(&client, Duration::from_secs(5))
             .await
             .unwrap()
+            .with_chunk_max(chunk_max)
             .with_prefetch(prefetch);
         assert_eq!(pool.wait_for(1, Duration::from_secs(5)).await, 1);
         let replies: Vec<Result<JointState, _>> = pool.request_all((0..5).map(js).collect()).await;
         for (i, r) in replies.into_iter().enumerate() {
             assert_eq!(r.unwrap().stamp_ns, i as u64);
         }
+        let g = seen.lock().unwrap();
         assert_eq!(
-            most.load(Ordering::SeqCst),
-            expected,
-            "requests held at once by the worker with prefetch {prefetch}"
+            (g.most, &g.chunks),
+            (most, &chunks),
+            "requests held at once and per query with chunk_max {chunk_max}, prefetch {prefetch}"
         );
+        drop(g);
         drop(token);
         bus.close().await.unwrap();
         // The next round's pool must not see this worker.
@@ -305,4 +333,86 @@ async fn a_batch_keeps_the_next_request_waiting_at_a_busy_worker() {
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
     }
+}
+
+/// A worker that answers only the first request of each query, then
+/// ends the query (`vanish`: and leaves, closing its session).
+async fn spawn_cutting_worker(
+    bus: Bus,
+    id: &str,
+    vanish: bool,
+) -> std::sync::Arc<std::sync::Mutex<Vec<usize>>> {
+    let (q, token) = declare_worker(&bus, id).await;
+    let chunks = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let (c, id) = (chunks.clone(), id.to_string());
+    tokio::spawn(async move {
+        while let Some(incoming) = q.recv().await {
+            let batch: Vec<JointState> = incoming.decode_batch().unwrap();
+            c.lock().unwrap().push(batch.len());
+            tokio::time::sleep(Duration::from_millis(30)).await;
+            let mut reply = batch[0].clone();
+            reply.names = vec![id.clone()];
+            let _ = incoming.reply_item(0, &reply).await;
+            if vanish && batch.len() > 1 {
+                // Let the answer leave before the session closes.
+                tokio::time::sleep(Duration::from_millis(200)).await;
+                drop(incoming);
+                drop(token);
+                bus.close().await.unwrap();
+                return;
+            }
+        }
+    });
+    chunks
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_chunk_cut_short_is_sent_again() {
+    let router = Router::start_local().await.unwrap();
+    let cfg = BusConfig::client_of(router.endpoint(), "t6");
+    let client = Bus::open(&cfg).await.unwrap();
+    // A worker that ends each query after its first answer: the rest of
+    // every chunk comes back to the pool and is sent again, until each
+    // request has been the first of a query.
+    let chunks = spawn_cutting_worker(Bus::open(&cfg).await.unwrap(), "cut", false).await;
+    let pool = rummage_bus::WorkerPool::new(&client, Duration::from_secs(5))
+        .await
+        .unwrap();
+    assert_eq!(pool.wait_for(1, Duration::from_secs(5)).await, 1);
+    let replies: Vec<Result<JointState, _>> = pool.request_all((0..6).map(js).collect()).await;
+    for (i, r) in replies.into_iter().enumerate() {
+        assert_eq!(r.unwrap().stamp_ns, i as u64);
+    }
+    let seen = chunks.lock().unwrap().clone();
+    assert!(seen.iter().any(|&n| n > 1), "chunks were sent: {seen:?}");
+    assert_eq!(seen.len(), 6, "one query answered per request: {seen:?}");
+
+    // A worker that leaves after the first answer of a chunk: the
+    // unanswered rest go to the other worker.
+    let cfg = BusConfig::client_of(router.endpoint(), "t7");
+    let client = Bus::open(&cfg).await.unwrap();
+    spawn_cutting_worker(Bus::open(&cfg).await.unwrap(), "a-leaves", true).await;
+    let _stays = spawn_worker(
+        Bus::open(&cfg).await.unwrap(),
+        "b-stays",
+        Duration::from_millis(30),
+    )
+    .await;
+    let pool = rummage_bus::WorkerPool::new(&client, Duration::from_secs(5))
+        .await
+        .unwrap();
+    assert_eq!(pool.wait_for(2, Duration::from_secs(5)).await, 2);
+    let replies: Vec<Result<JointState, _>> = pool.request_all((0..8).map(js).collect()).await;
+    let by: Vec<String> = replies
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let r = r.unwrap();
+            assert_eq!(r.stamp_ns, i as u64);
+            r.names[0].clone()
+        })
+        .collect();
+    assert_eq!(by[0], "a-leaves", "{by:?}");
+    assert!(by[1..].iter().all(|w| w == "b-stays"), "{by:?}");
+    assert_eq!(pool.live(), vec!["b-stays".to_string()]);
 }

@@ -266,6 +266,45 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, CodecError> {
     Ok(value)
 }
 
+/// Encodes several messages into one payload: their envelopes one after
+/// another (each carries its own length, so a sequence of one is exactly
+/// [`encode`]'s output).
+pub fn encode_all<M: Message>(msgs: &[&M]) -> Result<Vec<u8>, CodecError> {
+    let mut out = Vec::new();
+    for m in msgs {
+        out.extend_from_slice(&encode(*m)?);
+        if out.len() > MAX_MESSAGE_BYTES {
+            return Err(CodecError::TooLarge { len: out.len() });
+        }
+    }
+    Ok(out)
+}
+
+/// Decodes a payload of [`encode_all`]: one or more envelopes, each
+/// checked as [`decode`] checks one. An empty payload is
+/// [`CodecError::TooShort`], like one shorter than a header.
+pub fn decode_all<M: Message>(bytes: &[u8]) -> Result<Vec<M>, CodecError> {
+    if bytes.len() > MAX_MESSAGE_BYTES + HEADER_LEN {
+        return Err(CodecError::TooLarge { len: bytes.len() });
+    }
+    let mut out = Vec::new();
+    let mut rest = bytes;
+    loop {
+        if rest.len() < HEADER_LEN {
+            return Err(CodecError::TooShort { len: rest.len() });
+        }
+        let declared = u32::from_le_bytes([rest[8], rest[9], rest[10], rest[11]]) as usize;
+        // The header's own checks (magic, version, length) come from
+        // `decode` on exactly this envelope's bytes.
+        let end = HEADER_LEN.saturating_add(declared).min(rest.len());
+        out.push(decode::<M>(&rest[..end])?);
+        rest = &rest[end..];
+        if rest.is_empty() {
+            return Ok(out);
+        }
+    }
+}
+
 /// Why a JSON payload could not be read.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("malformed JSON payload: {0}")]

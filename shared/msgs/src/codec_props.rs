@@ -161,6 +161,51 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, .. ProptestConfig::default() })]
+
+    #[test]
+    fn a_sequence_round_trips_and_a_sequence_of_one_is_one_message(
+        msgs in prop::collection::vec(any::<PlanRequest>(), 1..6),
+    ) {
+        let refs: Vec<&PlanRequest> = msgs.iter().collect();
+        let bytes = encode_all(&refs).unwrap();
+        let back: Vec<PlanRequest> = decode_all(&bytes).unwrap();
+        prop_assert_eq!(back.len(), msgs.len());
+        let again: Vec<&PlanRequest> = back.iter().collect();
+        prop_assert_eq!(encode_all(&again).unwrap(), bytes);
+        let one = encode_all(&refs[..1]).unwrap();
+        prop_assert_eq!(&one, &encode(refs[0]).unwrap());
+        prop_assert!(decode::<PlanRequest>(&one).is_ok());
+    }
+
+    #[test]
+    fn a_cut_or_padded_sequence_is_an_error(
+        msgs in prop::collection::vec(any::<PlanRequest>(), 1..6),
+        cut in any::<prop::sample::Index>(),
+        extra in 1usize..16,
+    ) {
+        let refs: Vec<&PlanRequest> = msgs.iter().collect();
+        let bytes = encode_all(&refs).unwrap();
+        let n = cut.index(bytes.len());
+        prop_assert!(decode_all::<PlanRequest>(&bytes[..n]).is_err());
+        let mut padded = bytes.clone();
+        padded.extend(std::iter::repeat_n(0u8, extra));
+        prop_assert!(decode_all::<PlanRequest>(&padded).is_err());
+        // Another kind anywhere in the sequence is an error.
+        let mut mixed = bytes;
+        mixed.extend_from_slice(&encode(&JointState::default()).unwrap());
+        let wrong = matches!(decode_all::<PlanRequest>(&mixed), Err(CodecError::WrongKind { .. }));
+        prop_assert!(wrong);
+    }
+
+    #[test]
+    fn hostile_sequences_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..512)) {
+        let _ = decode_all::<PlanRequest>(&bytes);
+        let _ = decode_all::<JointState>(&bytes);
+    }
+}
+
 #[test]
 fn kinds_are_unique_and_complete() {
     let mut codes: Vec<u16> = MessageKind::ALL.iter().map(|k| *k as u16).collect();
