@@ -38,9 +38,10 @@ pub struct ParallelBenchArgs {
     /// Scenes (each contributes one grasp check and one pick per object).
     #[arg(long, default_value_t = 3)]
     pub scenes: u64,
-    /// Rounds of (1 worker, 2 workers), the order alternating; the figures
-    /// are the rounds' medians (this machine's timings vary from run to run).
-    #[arg(long, default_value_t = 3)]
+    /// Rounds of (1 worker, 2 workers) over every scene, the order
+    /// alternating; the figures are the rounds' medians (this machine's
+    /// timings vary from run to run). A round takes about 1.5 s.
+    #[arg(long, default_value_t = 15)]
     pub rounds: usize,
     /// The most requests the pool sends in one query (1: one query per
     /// request); the task planner's `plan_chunk_max`.
@@ -119,9 +120,10 @@ pub struct ParallelFigures {
     /// The same with two workers: above `planning_s_1` when the planning
     /// waits for a core (compare `worker_main_cpu_s_2`).
     pub planning_s_2: f64,
-    /// CPU time of this process (the pool's client and the router) per
-    /// request during the batches with one worker (ms), median of the
-    /// rounds; absent where the OS does not report threads' CPU time.
+    /// CPU time of this process (the pool's client and the router; the
+    /// other set-up's router and session idle meanwhile) per request
+    /// during the batches with one worker (ms), median of the rounds;
+    /// absent where the OS does not report threads' CPU time.
     pub client_cpu_ms_per_request_1: Option<f64>,
     /// The same with two workers.
     pub client_cpu_ms_per_request_2: Option<f64>,
@@ -173,10 +175,13 @@ struct BatchRun {
     worker_switches: Option<u64>,
 }
 
-/// Runs `bench parallel`: the same batch through the pool with 1 and 2
+/// Runs `bench parallel`: the same batches through the pool with 1 and 2
 /// worker processes (`rummage serve motion-planner`) over Zenoh, `rounds`
-/// times, the order of the two alternating from round to round; the
-/// figures are the rounds' medians.
+/// times. Both set-ups (each its own router and workers) stand through
+/// every round and take turns scene by scene, the order alternating, so
+/// the two batches of a scene run a moment apart; a round's speedup is
+/// its one-worker time over its two-worker time, and the figures are the
+/// rounds' medians.
 pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
     let problems = sensed_problems(a.objects, a.scenes)?;
     let exe = std::env::current_exe().context("locating the rummage binary")?;
@@ -196,11 +201,37 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
         // switches per request.
         let (mut client_sw, mut worker_sw) = (PerCount::default(), PerCount::default());
         let mut requests = 0;
+        // Both set-ups stand through every round (the idle one's workers
+        // wait without planning), so the two batches of a pair run a
+        // moment apart and a burst of load from elsewhere on the machine
+        // is less likely to fall on only one of them.
+        let mut setups = Vec::new();
+        for workers in [1, 2] {
+            setups.push(Setup::start(&exe, &problems, workers, a.chunk_max).await?);
+        }
+        let mut version = 0;
         for round in 0..rounds {
-            let order = if round % 2 == 0 { [1, 2] } else { [2, 1] };
+            let mut runs = [BatchRun::zero(), BatchRun::zero()];
+            for (pi, p) in problems.iter().enumerate() {
+                version += 1;
+                for s in &setups {
+                    s.publish(p, version).await?;
+                }
+                // Let the workers build the scene before the batch.
+                tokio::time::sleep(Duration::from_millis(300)).await;
+                let order = if (round + pi) % 2 == 0 {
+                    [1, 2]
+                } else {
+                    [2, 1]
+                };
+                for workers in order {
+                    let run = setups[workers - 1].batch(p, pi, version).await?;
+                    runs[workers - 1].absorb(run);
+                }
+            }
             let mut t = [0.0; 2];
-            for workers in order {
-                let run = run_batch(&exe, &problems, workers, a.chunk_max).await?;
+            for (w, run) in runs.into_iter().enumerate() {
+                let workers = w + 1;
                 let (s, n, lat) = (run.wall_s, run.requests, run.planning_ms);
                 requests = n;
                 t[workers - 1] = s;
@@ -238,6 +269,9 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
             one.push(t[0]);
             two.push(t[1]);
             speedups.push(t[0] / t[1].max(1e-9));
+        }
+        for s in setups {
+            s.stop().await;
         }
         let med = |v: &[f64]| median_p95(v.to_vec()).0;
         let med_some = |v: &[f64]| (!v.is_empty()).then(|| med(v));
@@ -290,65 +324,115 @@ pub fn spawn_motion_worker(
         .spawn()
 }
 
-/// One batch of every problem's requests (a grasp check and a pick per
-/// object) through a fresh router and `workers` worker processes.
-async fn run_batch(
-    exe: &std::path::Path,
-    problems: &[MotionProblem],
-    workers: usize,
-    chunk_max: usize,
-) -> Result<BatchRun> {
-    let router = Router::start_local().await?;
-    let cfg = BusConfig::client_of(router.endpoint(), &format!("bench{workers}"));
-    let bus = Bus::open(&cfg).await?;
-    let keys = bus.keys().clone();
-    let mut children = Vec::new();
-    for w in 0..workers {
-        children.push(
-            spawn_motion_worker(exe, router.endpoint(), &cfg.cell, &format!("b{w}"))
-                .context("starting a worker process")?,
-        );
+impl BatchRun {
+    /// Nothing measured yet (every figure known, at zero).
+    fn zero() -> BatchRun {
+        BatchRun {
+            wall_s: 0.0,
+            requests: 0,
+            planning_ms: Vec::new(),
+            client_cpu_s: Some(0.0),
+            worker_main_cpu_s: Some(0.0),
+            worker_cpu_s: Some(0.0),
+            client_switches: Some(0),
+            worker_switches: Some(0),
+        }
     }
-    let pool = WorkerPool::new(&bus, Duration::from_secs(60))
-        .await?
-        .with_chunk_max(chunk_max);
-    let (mut batch_s, mut requests, mut lat) = (0.0, 0, Vec::new());
-    let pids: Vec<Option<u32>> = children.iter().map(|c| c.id()).collect();
-    // This process's threads and each worker's, before and after a batch.
-    let cpu_now = || {
-        let workers: Vec<Option<ThreadTimes>> =
-            pids.iter().map(|p| p.and_then(ThreadTimes::of)).collect();
-        (ThreadTimes::own(), workers)
-    };
-    // This process's, the workers' main threads' and the workers' CPU
-    // time (ns), then this process's and the workers' context switches,
-    // summed over the batches.
-    let mut cpu_sum = [Some(0u64); 3];
-    let mut switch_sum = [Some(0u64); 2];
-    for (pi, p) in problems.iter().enumerate() {
-        // Serve the library and publish this problem's inputs.
-        let lib = p.library.clone();
-        let q = bus.queryable(&keys.models()).await?;
+
+    /// Adds `other`'s figures to these (a figure either lacks stays unknown).
+    fn absorb(&mut self, other: BatchRun) {
+        fn sum<T: std::ops::Add<Output = T>>(a: Option<T>, b: Option<T>) -> Option<T> {
+            Some(a? + b?)
+        }
+        self.wall_s += other.wall_s;
+        self.requests += other.requests;
+        self.planning_ms.extend(other.planning_ms);
+        self.client_cpu_s = sum(self.client_cpu_s, other.client_cpu_s);
+        self.worker_main_cpu_s = sum(self.worker_main_cpu_s, other.worker_main_cpu_s);
+        self.worker_cpu_s = sum(self.worker_cpu_s, other.worker_cpu_s);
+        self.client_switches = sum(self.client_switches, other.client_switches);
+        self.worker_switches = sum(self.worker_switches, other.worker_switches);
+    }
+}
+
+/// One worker count's standing set-up: a fresh router, this process's
+/// session and pool on it, the model library served, and the worker
+/// processes.
+struct Setup {
+    router: Router,
+    bus: Bus,
+    pool: WorkerPool,
+    children: Vec<tokio::process::Child>,
+    pids: Vec<Option<u32>>,
+    serve: tokio::task::JoinHandle<()>,
+}
+
+impl Setup {
+    /// Starts `workers` worker processes of `exe` on a new router and
+    /// waits until the pool sees them all.
+    async fn start(
+        exe: &std::path::Path,
+        problems: &[MotionProblem],
+        workers: usize,
+        chunk_max: usize,
+    ) -> Result<Setup> {
+        let router = Router::start_local().await?;
+        let cfg = BusConfig::client_of(router.endpoint(), &format!("bench{workers}"));
+        let bus = Bus::open(&cfg).await?;
+        // Every generated scene uses the same model library.
+        let lib = problems
+            .first()
+            .context("bench parallel needs at least one scene")?
+            .library
+            .clone();
+        let q = bus.queryable(&bus.keys().models()).await?;
         let serve = tokio::spawn(async move {
             while let Some(i) = q.recv().await {
                 let _ = i.reply(&lib).await;
             }
         });
+        let mut children = Vec::new();
+        for w in 0..workers {
+            children.push(
+                spawn_motion_worker(exe, router.endpoint(), &cfg.cell, &format!("b{w}"))
+                    .context("starting a worker process")?,
+            );
+        }
+        let pids = children.iter().map(|c| c.id()).collect();
+        let pool = WorkerPool::new(&bus, Duration::from_secs(60))
+            .await?
+            .with_chunk_max(chunk_max);
         anyhow::ensure!(
             pool.wait_for(workers, Duration::from_secs(30)).await >= workers,
             "workers did not come up"
         );
-        // Each scene under its own versions, as the mapping service would
-        // publish them.
-        let version = pi as u64 + 1;
+        Ok(Setup {
+            router,
+            bus,
+            pool,
+            children,
+            pids,
+            serve,
+        })
+    }
+
+    /// Publishes problem `p`'s inputs under `version`, as the mapping
+    /// service would publish a new scene.
+    async fn publish(&self, p: &MotionProblem, version: u64) -> Result<()> {
+        let keys = self.bus.keys();
         let mut objects = p.objects.clone();
         objects.version = version;
         let mut map = p.map.clone();
         map.version = version;
         map.objects_version = version;
-        bus.put(&keys.objects(), &objects).await?;
-        bus.put(&keys.map_voxels(), &map).await?;
-        tokio::time::sleep(Duration::from_millis(300)).await;
+        self.bus.put(&keys.objects(), &objects).await?;
+        self.bus.put(&keys.map_voxels(), &map).await?;
+        Ok(())
+    }
+
+    /// One batch of problem `p`'s requests (a grasp check and a pick per
+    /// object, numbered from `pi` × 1000) against `version`, measured.
+    async fn batch(&self, p: &MotionProblem, pi: usize, version: u64) -> Result<BatchRun> {
         let reqs: Vec<PlanRequest> = p
             .objects
             .objects
@@ -373,16 +457,26 @@ async fn run_batch(
                 strict_unseen: false,
             })
             .collect();
-        requests += reqs.len();
+        let requests = reqs.len();
+        // This process's threads and each worker's, before and after.
+        let cpu_now = || {
+            let workers: Vec<Option<ThreadTimes>> = self
+                .pids
+                .iter()
+                .map(|p| p.and_then(ThreadTimes::of))
+                .collect();
+            (ThreadTimes::own(), workers)
+        };
         let before = cpu_now();
         let t = Instant::now();
-        let replies: Vec<Result<PlanReply, _>> = pool.request_all(reqs).await;
-        batch_s += t.elapsed().as_secs_f64();
+        let replies: Vec<Result<PlanReply, _>> = self.pool.request_all(reqs).await;
+        let wall_s = t.elapsed().as_secs_f64();
         let after = cpu_now();
         let (own, own_switches) = match (&before.0, &after.0) {
             (Some(b), Some(a)) => (Some(a.since(b).0), Some(a.switches_since(b))),
             _ => (None, None),
         };
+        // (all threads' CPU, main threads' CPU, switches), summed over workers.
         let mut workers = Some((0, 0, 0));
         for (b, a) in before.1.iter().zip(&after.1) {
             workers = match (workers, b, a) {
@@ -393,34 +487,31 @@ async fn run_batch(
                 _ => None,
             };
         }
-        let add = |sum: Option<u64>, d: Option<u64>| Some(sum? + d?);
-        cpu_sum[0] = add(cpu_sum[0], own);
-        cpu_sum[1] = add(cpu_sum[1], workers.map(|w| w.1));
-        cpu_sum[2] = add(cpu_sum[2], workers.map(|w| w.0));
-        switch_sum[0] = add(switch_sum[0], own_switches);
-        switch_sum[1] = add(switch_sum[1], workers.map(|w| w.2));
-        lat.extend(
-            replies
+        let secs = |ns: u64| ns as f64 / 1e9;
+        Ok(BatchRun {
+            wall_s,
+            requests,
+            planning_ms: replies
                 .into_iter()
                 .filter_map(|r| r.ok())
                 .map(|r| r.planning_ms)
-                .filter(|v| v.is_finite()),
-        );
-        serve.abort();
+                .filter(|v| v.is_finite())
+                .collect(),
+            client_cpu_s: own.map(secs),
+            worker_main_cpu_s: workers.map(|w| secs(w.1)),
+            worker_cpu_s: workers.map(|w| secs(w.0)),
+            client_switches: own_switches,
+            worker_switches: workers.map(|w| w.2),
+        })
     }
-    for mut c in children {
-        let _ = c.kill().await;
+
+    /// Stops the workers, the session and the router.
+    async fn stop(mut self) {
+        self.serve.abort();
+        for c in &mut self.children {
+            let _ = c.kill().await;
+        }
+        self.bus.close().await.ok();
+        self.router.close().await.ok();
     }
-    bus.close().await.ok();
-    router.close().await.ok();
-    Ok(BatchRun {
-        wall_s: batch_s,
-        requests,
-        planning_ms: lat,
-        client_cpu_s: cpu_sum[0].map(|v| v as f64 / 1e9),
-        worker_main_cpu_s: cpu_sum[1].map(|v| v as f64 / 1e9),
-        worker_cpu_s: cpu_sum[2].map(|v| v as f64 / 1e9),
-        client_switches: switch_sum[0],
-        worker_switches: switch_sum[1],
-    })
 }
