@@ -1,5 +1,6 @@
 //! The worker pool over real `rummage serve motion-planner` processes: a
-//! worker killed in the middle of a batch loses no request.
+//! worker killed in the middle of a batch loses no request, and a
+//! malformed query is answered with an error.
 
 use rummage_bus::{Bus, BusConfig, Router, WorkerPool};
 use rummage_msgs::motion::{PlanGoal, PlanReply, PlanRequest, PlanResolution};
@@ -69,6 +70,7 @@ async fn killed_worker_loses_no_request() {
         .status()
         .unwrap()
         .success());
+    let reqs_again = reqs.clone();
     let p = pool.clone();
     let batch = tokio::spawn(async move { p.request_all::<PlanRequest, PlanReply>(reqs).await });
     tokio::time::sleep(Duration::from_millis(300)).await;
@@ -89,4 +91,30 @@ async fn killed_worker_loses_no_request() {
     // After the kill the pool only knows the survivor.
     tokio::time::sleep(Duration::from_millis(500)).await;
     assert_eq!(pool.live(), vec!["survivor".to_string()]);
+
+    // A malformed query gets an error reply naming it, and the worker
+    // goes on answering: a plain query of one request reads the first of
+    // its (position-stamped) replies.
+    let key = keys.motion_worker("survivor").unwrap();
+    let bad = bus
+        .query_bytes(
+            &key,
+            Some((
+                b"not a plan request".to_vec(),
+                zenoh::bytes::Encoding::default(),
+            )),
+            Duration::from_secs(10),
+        )
+        .await;
+    match bad {
+        Err(rummage_bus::BusError::Remote { message, .. }) => {
+            assert!(message.contains("malformed plan request"), "{message}")
+        }
+        other => panic!("expected an error reply, got {other:?}"),
+    }
+    let one: PlanReply = bus
+        .query(&key, &reqs_again[0], Duration::from_secs(30))
+        .await
+        .unwrap();
+    assert_eq!((one.request_id, one.worker.as_str()), (0, "survivor"));
 }

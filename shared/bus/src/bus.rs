@@ -30,6 +30,11 @@ pub struct BatchReplies<Rep> {
 }
 
 impl<Rep: Message> BatchReplies<Rep> {
+    /// The key the batch was sent to.
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+
     /// The next reply; `None` once the query is finished (every reply
     /// in, or its timeout passed).
     pub async fn next(&self) -> Option<BatchItem<Rep>> {
@@ -335,11 +340,7 @@ impl Incoming {
 
     /// Decodes the query's payload; a malformed one is counted and logged.
     pub fn decode<M: Message>(&self) -> Result<M, CodecError> {
-        let bytes = self
-            .query
-            .payload()
-            .map(|p| p.to_bytes().into_owned())
-            .unwrap_or_default();
+        let bytes = self.payload_bytes();
         codec::decode::<M>(&bytes).inspect_err(|e| self.bus.count_malformed(&self.key(), e))
     }
 
@@ -347,22 +348,22 @@ impl Incoming {
     /// a plain [`Bus::query`] carries one); a malformed one is counted
     /// and logged.
     pub fn decode_batch<M: Message>(&self) -> Result<Vec<M>, CodecError> {
-        let bytes = self
-            .query
-            .payload()
-            .map(|p| p.to_bytes().into_owned())
-            .unwrap_or_default();
+        let bytes = self.payload_bytes();
         codec::decode_all::<M>(&bytes).inspect_err(|e| self.bus.count_malformed(&self.key(), e))
     }
 
     /// Decodes a JSON payload.
     pub fn decode_json<T: DeserializeOwned>(&self) -> Result<T, codec::JsonError> {
-        let bytes = self
-            .query
+        let bytes = self.payload_bytes();
+        codec::from_json(&bytes).inspect_err(|e| self.bus.count_malformed(&self.key(), e))
+    }
+
+    /// The query's payload (empty when it has none).
+    fn payload_bytes(&self) -> Vec<u8> {
+        self.query
             .payload()
             .map(|p| p.to_bytes().into_owned())
-            .unwrap_or_default();
-        codec::from_json(&bytes).inspect_err(|e| self.bus.count_malformed(&self.key(), e))
+            .unwrap_or_default()
     }
 
     /// True when the query carries a payload.
@@ -379,15 +380,7 @@ impl Incoming {
 
     /// Replies with a binary message.
     pub async fn reply<M: Message>(&self, msg: &M) -> Result<(), BusError> {
-        let key = self.key();
-        let bytes = codec::encode(msg).map_err(|source| BusError::Codec {
-            key: key.clone(),
-            source,
-        })?;
-        self.query
-            .reply(self.query.key_expr().clone(), bytes)
-            .encoding(binary_encoding::<M>())
-            .await?;
+        self.binary_reply(msg)?.await?;
         Ok(())
     }
 
@@ -395,21 +388,29 @@ impl Incoming {
     /// ([`Incoming::decode_batch`]); the position travels in the reply's
     /// attachment, and [`Bus::query`] reads the first reply as usual.
     pub async fn reply_item<M: Message>(&self, index: usize, msg: &M) -> Result<(), BusError> {
-        let key = self.key();
-        let bytes = codec::encode(msg).map_err(|source| BusError::Codec {
-            key: key.clone(),
-            source,
-        })?;
         let index = u32::try_from(index).map_err(|_| BusError::Codec {
-            key,
+            key: self.key(),
             source: CodecError::TooLarge { len: index },
         })?;
-        self.query
-            .reply(self.query.key_expr().clone(), bytes)
-            .encoding(binary_encoding::<M>())
+        self.binary_reply(msg)?
             .attachment(index.to_le_bytes().to_vec())
             .await?;
         Ok(())
+    }
+
+    /// A reply carrying `msg` in the binary codec, ready to send.
+    fn binary_reply<M: Message>(
+        &self,
+        msg: &M,
+    ) -> Result<zenoh::query::ReplyBuilder<'_, '_, zenoh::query::ReplyBuilderPut>, BusError> {
+        let bytes = codec::encode(msg).map_err(|source| BusError::Codec {
+            key: self.key(),
+            source,
+        })?;
+        Ok(self
+            .query
+            .reply(self.query.key_expr().clone(), bytes)
+            .encoding(binary_encoding::<M>()))
     }
 
     /// Replies with JSON.

@@ -133,8 +133,7 @@ struct Chunk<Req, Rep> {
 impl<Req, Rep> Chunk<Req, Rep> {
     /// The batch indices not answered yet (all taken: the chunk is over).
     fn take_open(&mut self) -> Vec<usize> {
-        let lost = self
-            .indices
+        self.indices
             .iter()
             .zip(&mut self.open)
             .filter(|(_, o)| **o)
@@ -142,8 +141,7 @@ impl<Req, Rep> Chunk<Req, Rep> {
                 *o = false;
                 i
             })
-            .collect();
-        lost
+            .collect()
     }
 
     fn has_open(&self) -> bool {
@@ -554,18 +552,15 @@ impl WorkerPool {
         self,
         mut c: Chunk<Req, Rep>,
     ) -> (Chunk<Req, Rep>, Step<Rep>) {
-        let key = match self.bus.keys().motion_worker(&c.id) {
-            Ok(k) => k,
-            Err(e) => {
-                let lost = c.take_open();
-                return (c, Step::Lost(lost, Some(e.into())));
-            }
-        };
         if c.replies.is_none() {
             let refs: Vec<&Req> = c.reqs.iter().map(|r| r.as_ref()).collect();
             // The query's own limit only backs up the per-answer one below.
             let whole = self.timeout.saturating_mul(refs.len() as u32 + 1);
-            match self.bus.query_batch::<Req, Rep>(&key, &refs, whole).await {
+            let sent = match self.bus.keys().motion_worker(&c.id) {
+                Ok(key) => self.bus.query_batch::<Req, Rep>(&key, &refs, whole).await,
+                Err(e) => Err(e.into()),
+            };
+            match sent {
                 Ok(r) => {
                     c.replies = Some(r);
                     c.reqs.clear();
@@ -577,20 +572,24 @@ impl WorkerPool {
             }
         }
         loop {
-            let Chunk { replies, alive, .. } = &mut c;
-            let Some(replies) = replies.as_ref() else {
-                break;
+            let Chunk {
+                replies: Some(replies),
+                alive,
+                ..
+            } = &mut c
+            else {
+                unreachable!("a chunk's query is sent before its replies are awaited");
             };
             let next = tokio::select! {
                 r = tokio::time::timeout(self.timeout, replies.next()) => Some(r),
                 _ = alive.wait_for(|a| !*a) => None,
             };
-            let Some(next) = next else {
-                let lost = c.take_open();
-                return (c, Step::Lost(lost, None));
-            };
             let why = match next {
-                Ok(Some(BatchItem::Answer(pos, rep))) => {
+                None => {
+                    let lost = c.take_open();
+                    return (c, Step::Lost(lost, None));
+                }
+                Some(Ok(Some(BatchItem::Answer(pos, rep)))) => {
                     if c.open.get(pos).copied().unwrap_or(false) {
                         c.open[pos] = false;
                         c.slots.release_one();
@@ -600,21 +599,19 @@ impl WorkerPool {
                     tracing::warn!(worker = %c.id, position = pos, "a batch reply for no open request; ignored");
                     continue;
                 }
-                Ok(Some(BatchItem::Failed(e))) => e,
-                Ok(None) => BusError::Zenoh(format!(
+                Some(Ok(Some(BatchItem::Failed(e)))) => e,
+                Some(Ok(None)) => BusError::Zenoh(format!(
                     "worker {} ended the query before answering every request",
                     c.id
                 )),
-                Err(_) => BusError::Timeout {
-                    key: key.clone(),
+                Some(Err(_)) => BusError::Timeout {
+                    key: replies.key().to_string(),
                     timeout_ms: self.timeout.as_millis() as u64,
                 },
             };
             let lost = c.take_open();
             return (c, Step::Lost(lost, Some(why)));
         }
-        let lost = c.take_open();
-        (c, Step::Lost(lost, None))
     }
 
     /// Records how attempt `i` on worker `id` ended in batch `b`.
