@@ -187,8 +187,22 @@ proptest! {
     ) {
         let refs: Vec<&PlanRequest> = msgs.iter().collect();
         let bytes = encode_all(&refs).unwrap();
+        // A cut between two envelopes leaves a shorter sequence, which
+        // decodes to the messages before it; a cut anywhere else (or
+        // before the first envelope ends) is an error.
+        let mut ends = Vec::new();
+        for m in &refs {
+            ends.push(ends.last().copied().unwrap_or(0) + encode(*m).unwrap().len());
+        }
         let n = cut.index(bytes.len());
-        prop_assert!(decode_all::<PlanRequest>(&bytes[..n]).is_err());
+        match ends.iter().position(|&e| e == n) {
+            Some(k) => {
+                let back = decode_all::<PlanRequest>(&bytes[..n]).unwrap();
+                let back: Vec<&PlanRequest> = back.iter().collect();
+                prop_assert_eq!(encode_all(&back).unwrap(), encode_all(&refs[..=k]).unwrap());
+            }
+            None => prop_assert!(decode_all::<PlanRequest>(&bytes[..n]).is_err()),
+        }
         let mut padded = bytes.clone();
         padded.extend(std::iter::repeat_n(0u8, extra));
         prop_assert!(decode_all::<PlanRequest>(&padded).is_err());
