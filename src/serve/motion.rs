@@ -4,10 +4,11 @@
 //! `motion/worker/<id>` and holds the liveliness token `motion/alive/<id>`,
 //! so the task planner's pool can find it. A query carries one request or
 //! a chunk of a batch; the worker plans them in order and replies to each
-//! as soon as it is planned, naming its position in the query. It keeps the latest perceived
-//! objects and voxel maps (by version) from their publications, so requests
-//! name versions instead of carrying the map; a request naming a version it
-//! does not have (after a short wait for it to arrive) gets `StaleMap`.
+//! as soon as it is planned, naming its position in the query. It keeps
+//! the latest perceived objects and voxel maps (by version) from their
+//! publications, so requests name versions instead of carrying the map; a
+//! request naming a version it does not have (after a short wait for it to
+//! arrive) gets `StaleMap`.
 //!
 //! The planning scene of a (map, objects) pair is built once and shared by
 //! the requests naming it. With `prebuild_scene`, a worker builds it, with
@@ -216,8 +217,6 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
             q = q.recv() => match q { Some(q) => q, None => break },
             _ = shutdown.changed() => break,
         };
-        // One query carries one request or a chunk of a batch; each is
-        // answered as soon as it is planned.
         let reqs: Vec<PlanRequest> = match incoming.decode_batch() {
             Ok(r) => r,
             Err(e) => {

@@ -26,6 +26,9 @@ pub const SCHEMA_VERSION: u16 = 2;
 pub const HEADER_LEN: usize = 12;
 /// Largest payload accepted or produced (64 MiB).
 pub const MAX_MESSAGE_BYTES: usize = 64 << 20;
+/// Largest sequence of envelopes ([`encode_all`]) accepted or produced:
+/// the size of the largest single envelope.
+pub const MAX_SEQUENCE_BYTES: usize = HEADER_LEN + MAX_MESSAGE_BYTES;
 
 type Config = bincode::config::Configuration<
     bincode::config::LittleEndian,
@@ -268,12 +271,13 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, CodecError> {
 
 /// Encodes several messages into one payload: their envelopes one after
 /// another (each carries its own length, so a sequence of one is exactly
-/// [`encode`]'s output).
+/// [`encode`]'s output). The whole is bounded like one envelope, by
+/// [`MAX_SEQUENCE_BYTES`].
 pub fn encode_all<M: Message>(msgs: &[&M]) -> Result<Vec<u8>, CodecError> {
     let mut out = Vec::new();
     for m in msgs {
         out.extend_from_slice(&encode(*m)?);
-        if out.len() > MAX_MESSAGE_BYTES {
+        if out.len() > MAX_SEQUENCE_BYTES {
             return Err(CodecError::TooLarge { len: out.len() });
         }
     }
@@ -284,7 +288,7 @@ pub fn encode_all<M: Message>(msgs: &[&M]) -> Result<Vec<u8>, CodecError> {
 /// checked as [`decode`] checks one. An empty payload is
 /// [`CodecError::TooShort`], like one shorter than a header.
 pub fn decode_all<M: Message>(bytes: &[u8]) -> Result<Vec<M>, CodecError> {
-    if bytes.len() > MAX_MESSAGE_BYTES + HEADER_LEN {
+    if bytes.len() > MAX_SEQUENCE_BYTES {
         return Err(CodecError::TooLarge { len: bytes.len() });
     }
     let mut out = Vec::new();
