@@ -9,6 +9,8 @@ use rummage_mapping::{MappingConfig, OcclusionMap};
 use rummage_motion_planner::bench::{MotionFigures, MotionProblem};
 use rummage_motion_planner::Planner;
 use rummage_msgs::motion::{PlanGoal, PlanReply, PlanRequest, PlanResolution};
+use rummage_msgs::objects::{ModelLibrary, ObjectModel, PerceivedObjects};
+use rummage_msgs::ModelId;
 use rummage_perception::{Perception, PerceptionConfig};
 use rummage_robot::RobotModel;
 use rummage_sim::{generate, GenerateOptions, World};
@@ -215,7 +217,7 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
             for (pi, p) in problems.iter().enumerate() {
                 version += 1;
                 for s in &setups {
-                    s.publish(p, version).await?;
+                    s.publish(p, pi, version).await?;
                 }
                 // Let the workers build the scene before the batch.
                 tokio::time::sleep(Duration::from_millis(300)).await;
@@ -355,6 +357,41 @@ impl BatchRun {
     }
 }
 
+/// Model ids of one scene of [`scenes_library`] start at its index times this.
+const SCENE_MODEL_STRIDE: u32 = 1000;
+
+/// Scene `pi`'s model `m` in [`scenes_library`].
+fn scene_model(pi: usize, m: ModelId) -> ModelId {
+    ModelId(pi as u32 * SCENE_MODEL_STRIDE + m.0)
+}
+
+/// Every problem's models in one library, problem `pi`'s renumbered by
+/// [`scene_model`].
+fn scenes_library(problems: &[MotionProblem]) -> ModelLibrary {
+    let models = problems
+        .iter()
+        .enumerate()
+        .flat_map(|(pi, p)| {
+            p.library.models.iter().map(move |m| ObjectModel {
+                id: scene_model(pi, m.id),
+                ..m.clone()
+            })
+        })
+        .collect();
+    ModelLibrary { models }
+}
+
+/// Problem `pi`'s perceived objects under `version`, naming their models
+/// as [`scenes_library`] does.
+fn scene_objects(p: &MotionProblem, pi: usize, version: u64) -> PerceivedObjects {
+    let mut objects = p.objects.clone();
+    objects.version = version;
+    for o in &mut objects.objects {
+        o.model = o.model.map(|m| scene_model(pi, m));
+    }
+    objects
+}
+
 /// One worker count's standing set-up: a fresh router, this process's
 /// session and pool on it, the model library served, and the worker
 /// processes.
@@ -379,12 +416,10 @@ impl Setup {
         let router = Router::start_local().await?;
         let cfg = BusConfig::client_of(router.endpoint(), &format!("bench{workers}"));
         let bus = Bus::open(&cfg).await?;
-        // Every generated scene uses the same model library.
-        let lib = problems
-            .first()
-            .context("bench parallel needs at least one scene")?
-            .library
-            .clone();
+        // A worker fetches the library once, and every generated scene
+        // has its own models under the same ids: serve them all, each
+        // scene's under its own ids (see `publish`).
+        let lib = scenes_library(problems);
         let q = bus.queryable(&bus.keys().models()).await?;
         let serve = tokio::spawn(async move {
             while let Some(i) = q.recv().await {
@@ -418,10 +453,11 @@ impl Setup {
 
     /// Publishes problem `p`'s inputs under `version`, as the mapping
     /// service would publish a new scene.
-    async fn publish(&self, p: &MotionProblem, version: u64) -> Result<()> {
+    /// Problem `pi`'s objects name their models by the ids of
+    /// [`scenes_library`].
+    async fn publish(&self, p: &MotionProblem, pi: usize, version: u64) -> Result<()> {
         let keys = self.bus.keys();
-        let mut objects = p.objects.clone();
-        objects.version = version;
+        let objects = scene_objects(p, pi, version);
         let mut map = p.map.clone();
         map.version = version;
         map.objects_version = version;
@@ -513,5 +549,36 @@ impl Setup {
         }
         self.bus.close().await.ok();
         self.router.close().await.ok();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_scenes_library_gives_each_scene_its_own_models() {
+        let ps = sensed_problems(5, 2).unwrap();
+        let lib = scenes_library(&ps);
+        assert_eq!(
+            lib.models.len(),
+            ps.iter().map(|p| p.library.models.len()).sum::<usize>()
+        );
+        let mut differ = false;
+        for (pi, p) in ps.iter().enumerate() {
+            for o in &scene_objects(p, pi, 7).objects {
+                let Some(m) = o.model else { continue };
+                let own = ps[pi]
+                    .library
+                    .get(ModelId(m.0 % SCENE_MODEL_STRIDE))
+                    .unwrap();
+                assert_eq!(lib.get(m).unwrap().shape, own.shape);
+                differ |= ps[1 - pi].library.get(own.id).map(|x| x.shape) != Some(own.shape);
+            }
+        }
+        assert!(
+            differ,
+            "the two scenes share every model: the test shows nothing"
+        );
     }
 }
