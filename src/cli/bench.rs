@@ -335,6 +335,22 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
                 f.speedup_2_workers,
                 each.join(", ")
             );
+            let each: Vec<String> = f
+                .in_process_speedup_rounds
+                .iter()
+                .map(|v| format!("{v:.2}"))
+                .collect();
+            println!(
+                "  the same batches in this process, no messaging: 1 thread {:.2} s, 2 threads {:.2} s, {:.2}x (rounds: {})",
+                f.in_process_1_thread_s,
+                f.in_process_2_threads_s,
+                f.in_process_speedup_2_threads,
+                each.join(", ")
+            );
+            println!(
+                "  two ideal workers taking these requests in order (one thread's planning times): {:.2}x",
+                f.schedule_bound_2_workers
+            );
             if a.json {
                 println!("{}", serde_json::to_string(&f)?);
             }

@@ -7,14 +7,15 @@ use clap::Args;
 use rummage_bus::{Bus, BusConfig, Router, WorkerPool};
 use rummage_mapping::{MappingConfig, OcclusionMap};
 use rummage_motion_planner::bench::{MotionFigures, MotionProblem};
-use rummage_motion_planner::Planner;
-use rummage_msgs::motion::{PlanGoal, PlanReply, PlanRequest, PlanResolution};
+use rummage_motion_planner::{Planner, PlanningScene};
+use rummage_msgs::motion::{PlanGoal, PlanOutcome, PlanReply, PlanRequest, PlanResolution};
 use rummage_msgs::objects::{ModelLibrary, ObjectModel, PerceivedObjects};
 use rummage_msgs::ModelId;
 use rummage_perception::{Perception, PerceptionConfig};
 use rummage_robot::RobotModel;
 use rummage_sim::{generate, GenerateOptions, World};
 use serde::Serialize;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 /// Arguments of `bench motion`.
@@ -112,6 +113,24 @@ pub struct ParallelFigures {
     pub speedup_2_workers: f64,
     /// Each round's throughput ratio.
     pub speedup_rounds: Vec<f64>,
+    /// The same batches planned in this process, without messaging, by one
+    /// thread (s), median of the rounds.
+    pub in_process_1_thread_s: f64,
+    /// The same by two threads, each with its own copy of the scene as
+    /// each worker process has, taking the next request as they finish
+    /// (s), median of the rounds.
+    pub in_process_2_threads_s: f64,
+    /// `in_process_1_thread_s` over `in_process_2_threads_s`, median of the
+    /// rounds' ratios: how far planning alone scales on this machine, the
+    /// bound of `speedup_2_workers` that messaging costs eat into.
+    pub in_process_speedup_2_threads: f64,
+    /// Each round's in-process ratio.
+    pub in_process_speedup_rounds: Vec<f64>,
+    /// The speedup two ideal workers (cores of their own, no messaging)
+    /// would reach on the batches, each taking the next request in order,
+    /// with the one-thread in-process planning times, median of the
+    /// rounds: below 2 by the batch's tail alone.
+    pub schedule_bound_2_workers: f64,
     /// Median request latency with one worker (ms).
     pub latency_ms_median_1: f64,
     /// Median request latency with two workers (ms).
@@ -211,9 +230,22 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
         for workers in [1, 2] {
             setups.push(Setup::start(&exe, &problems, workers, a.chunk_max).await?);
         }
+        // The same batches planned in this process without messaging.
+        let planner = Planner::new(crate::inprocess::default_motion_config());
+        let local = problems
+            .iter()
+            .map(|p| PlanningScene::build(&p.library, &p.objects, Some(&p.map), planner.config()))
+            .collect::<Result<Vec<_>, _>>()
+            .context("building the benchmark scenes")?;
+        let (mut local1, mut local2, mut local_speedups) = (vec![], vec![], vec![]);
+        let mut bounds = vec![];
         let mut version = 0;
         for round in 0..rounds {
             let mut runs = [BatchRun::zero(), BatchRun::zero()];
+            let mut lt = [0.0f64; 2];
+            // One thread's planning times, and how long two ideal workers
+            // would take for them in order.
+            let (mut work, mut scheduled) = (0.0, 0.0);
             for (pi, p) in problems.iter().enumerate() {
                 version += 1;
                 for s in &setups {
@@ -230,7 +262,24 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
                     let run = setups[workers - 1].batch(p, pi, version).await?;
                     runs[workers - 1].absorb(run);
                 }
+                let scene = &local[pi];
+                let reqs = batch_requests(p, pi, scene.map_version(), scene.objects_version());
+                for threads in order {
+                    let (wall, answers) = tokio::task::block_in_place(|| {
+                        local_batch(&planner, scene, &reqs, threads)
+                    });
+                    lt[threads - 1] += wall;
+                    if threads == 1 {
+                        let d: Vec<f64> = answers.iter().map(|a| a.1).collect();
+                        work += d.iter().sum::<f64>();
+                        scheduled += list_schedule(&d, 2);
+                    }
+                }
             }
+            local1.push(lt[0]);
+            local2.push(lt[1]);
+            local_speedups.push(lt[0] / lt[1].max(1e-9));
+            bounds.push(work / scheduled.max(1e-9));
             let mut t = [0.0; 2];
             for (w, run) in runs.into_iter().enumerate() {
                 let workers = w + 1;
@@ -266,6 +315,7 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
                 one_worker_s = t[0],
                 two_workers_s = t[1],
                 speedup = t[0] / t[1].max(1e-9),
+                in_process_speedup = lt[0] / lt[1].max(1e-9),
                 "bench parallel round"
             );
             one.push(t[0]);
@@ -284,6 +334,11 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
             two_workers_s: med(&two),
             speedup_2_workers: med(&speedups),
             speedup_rounds: speedups,
+            in_process_1_thread_s: med(&local1),
+            in_process_2_threads_s: med(&local2),
+            in_process_speedup_2_threads: med(&local_speedups),
+            in_process_speedup_rounds: local_speedups,
+            schedule_bound_2_workers: med(&bounds),
             latency_ms_median_1: med(&lat1),
             latency_ms_median_2: med(&lat2),
             planning_s_1: med(&busy1),
@@ -355,6 +410,93 @@ impl BatchRun {
         self.client_switches = sum(self.client_switches, other.client_switches);
         self.worker_switches = sum(self.worker_switches, other.worker_switches);
     }
+}
+
+/// The batch of problem `pi` (`p`): a grasp check and a pick per object,
+/// numbered from `pi` × 1000, against the given versions.
+fn batch_requests(
+    p: &MotionProblem,
+    pi: usize,
+    map_version: u64,
+    objects_version: u64,
+) -> Vec<PlanRequest> {
+    p.objects
+        .objects
+        .iter()
+        .flat_map(|o| {
+            [
+                PlanGoal::GraspCheck { object: o.id },
+                PlanGoal::Pick { object: o.id },
+            ]
+        })
+        .enumerate()
+        .map(|(i, goal)| PlanRequest {
+            request_id: (pi * 1000 + i) as u64,
+            map_version,
+            objects_version,
+            start: p.start.clone(),
+            held: None,
+            goal,
+            resolution: PlanResolution::default(),
+            seed: i as u64,
+            budget_ms: 2000,
+            strict_unseen: false,
+        })
+        .collect()
+}
+
+/// Plans `reqs` against `scene` on `threads` threads of this process, each
+/// with its own copy of the scene (its caches empty, as a worker's are for
+/// a new scene) and taking the next request when it finishes one; returns
+/// the wall time (s) and the outcomes with each one's planning time (s), in
+/// request order.
+fn local_batch(
+    planner: &Planner,
+    scene: &PlanningScene,
+    reqs: &[PlanRequest],
+    threads: usize,
+) -> (f64, Vec<(PlanOutcome, f64)>) {
+    let copies: Vec<PlanningScene> = (0..threads.max(1)).map(|_| scene.clone()).collect();
+    let next = AtomicUsize::new(0);
+    let t = Instant::now();
+    let mut answered: Vec<(usize, (PlanOutcome, f64))> = std::thread::scope(|sc| {
+        let handles: Vec<_> = copies
+            .iter()
+            .map(|copy| {
+                let next = &next;
+                sc.spawn(move || {
+                    let mut out = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(r) = reqs.get(i) else { break out };
+                        let t = Instant::now();
+                        let outcome = planner.plan(copy, r);
+                        out.push((i, (outcome, t.elapsed().as_secs_f64())));
+                    }
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap_or_default())
+            .collect()
+    });
+    let wall = t.elapsed().as_secs_f64();
+    answered.sort_by_key(|(i, _)| *i);
+    (wall, answered.into_iter().map(|(_, o)| o).collect())
+}
+
+/// How long `workers` ideal workers take for jobs of the given durations,
+/// each taking the next job in order when it finishes one (no messaging,
+/// no sharing of the machine): the batch's own tail.
+fn list_schedule(durations: &[f64], workers: usize) -> f64 {
+    let mut free_at = vec![0.0f64; workers.max(1)];
+    for d in durations {
+        if let Some(w) = free_at.iter_mut().min_by(|a, b| a.total_cmp(b)) {
+            *w += d;
+        }
+    }
+    free_at.into_iter().fold(0.0, f64::max)
 }
 
 /// Model ids of one scene of [`scenes_library`] start at its index times this.
@@ -466,33 +608,10 @@ impl Setup {
         Ok(())
     }
 
-    /// One batch of problem `p`'s requests (a grasp check and a pick per
-    /// object, numbered from `pi` × 1000) against `version`, measured.
+    /// One batch of problem `p`'s requests ([`batch_requests`]) against
+    /// `version`, measured.
     async fn batch(&self, p: &MotionProblem, pi: usize, version: u64) -> Result<BatchRun> {
-        let reqs: Vec<PlanRequest> = p
-            .objects
-            .objects
-            .iter()
-            .flat_map(|o| {
-                [
-                    PlanGoal::GraspCheck { object: o.id },
-                    PlanGoal::Pick { object: o.id },
-                ]
-            })
-            .enumerate()
-            .map(|(i, goal)| PlanRequest {
-                request_id: (pi * 1000 + i) as u64,
-                map_version: version,
-                objects_version: version,
-                start: p.start.clone(),
-                held: None,
-                goal,
-                resolution: PlanResolution::default(),
-                seed: i as u64,
-                budget_ms: 2000,
-                strict_unseen: false,
-            })
-            .collect();
+        let reqs = batch_requests(p, pi, version, version);
         let requests = reqs.len();
         // This process's threads and each worker's, before and after.
         let cpu_now = || {
@@ -557,6 +676,16 @@ mod tests {
     use super::*;
 
     #[test]
+    fn list_scheduling_gives_each_job_to_the_worker_free_first() {
+        // 3 | 1 then 1 → worker 2 (free at 1), then 2 → worker 2 (free at 2).
+        assert_eq!(list_schedule(&[3.0, 1.0, 1.0, 2.0], 2), 4.0);
+        assert_eq!(list_schedule(&[3.0, 1.0, 1.0, 2.0], 1), 7.0);
+        // A long job last leaves the other worker idle.
+        assert_eq!(list_schedule(&[1.0, 1.0, 4.0], 2), 5.0);
+        assert_eq!(list_schedule(&[], 2), 0.0);
+    }
+
+    #[test]
     fn the_scenes_library_gives_each_scene_its_own_models() {
         let ps = sensed_problems(5, 2).unwrap();
         let lib = scenes_library(&ps);
@@ -579,6 +708,31 @@ mod tests {
         assert!(
             differ,
             "the two scenes share every model: the test shows nothing"
+        );
+    }
+
+    #[test]
+    fn two_local_threads_answer_every_request_of_the_batch_as_one_does() {
+        let p = &sensed_problems(5, 1).unwrap()[0];
+        let planner = Planner::new(crate::inprocess::default_motion_config());
+        let scene =
+            PlanningScene::build(&p.library, &p.objects, Some(&p.map), planner.config()).unwrap();
+        let reqs = batch_requests(p, 0, scene.map_version(), scene.objects_version());
+        assert_eq!(reqs.len(), 2 * p.objects.objects.len());
+        let (_, one) = local_batch(&planner, &scene, &reqs, 1);
+        let (_, two) = local_batch(&planner, &scene, &reqs, 2);
+        assert_eq!(one.len(), reqs.len());
+        assert_eq!(two.len(), reqs.len());
+        let planned = |v: &[(PlanOutcome, f64)]| -> Vec<bool> {
+            v.iter()
+                .map(|o| matches!(o.0, PlanOutcome::Planned(_)))
+                .collect()
+        };
+        assert!(one.iter().all(|o| o.1 > 0.0));
+        assert_eq!(planned(&one), planned(&two));
+        assert!(
+            planned(&one).iter().any(|&b| b),
+            "nothing planned: the test shows nothing"
         );
     }
 }
