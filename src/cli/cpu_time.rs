@@ -101,11 +101,16 @@ mod tests {
         let Some(before) = ThreadTimes::own() else {
             return; // no /proc here
         };
-        let spin = |ms: u128| {
+        // Runs until the calling thread has had `ms` of CPU time (by wall
+        // time, a loaded machine would give it less).
+        let spin = |ms: u64| {
+            let own = || schedstat_ns(Path::new("/proc/thread-self")).expect("schedstat");
+            let start = own();
             let mut x = 0u64;
-            let t = std::time::Instant::now();
-            while t.elapsed().as_millis() < ms {
-                x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+            while own() - start < ms * 1_000_000 {
+                for _ in 0..10_000 {
+                    x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+                }
             }
         };
         spin(30);
@@ -124,7 +129,7 @@ mod tests {
         go.send(()).unwrap();
         worker.join().unwrap();
         let (all, main) = after.since(&before);
-        // 30 ms on this thread and 30 ms on the new one.
+        // 30 ms of CPU on this thread and 30 ms on the new one.
         assert!(all >= 50_000_000, "all threads ran {all} ns");
         assert!(main <= all, "all {all} ns, main thread {main} ns");
         // The sleep, and the new thread blocking on its channel.
