@@ -476,9 +476,11 @@ fn local_batch(
                 })
             })
             .collect();
+        // A planning thread that panicked is a bug: the panic goes on
+        // rather than a figure over fewer requests.
         handles
             .into_iter()
-            .flat_map(|h| h.join().unwrap_or_default())
+            .flat_map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
             .collect()
     });
     let wall = t.elapsed().as_secs_f64();
