@@ -202,7 +202,9 @@ struct BatchRun {
 /// every round and take turns scene by scene, the order alternating, so
 /// the two batches of a scene run a moment apart; a round's speedup is
 /// its one-worker time over its two-worker time, and the figures are the
-/// rounds' medians.
+/// rounds' medians. After a scene's two pool batches, the same requests
+/// are planned in this process without messaging, on one thread and on
+/// two ([`local_batch`]), which bounds what the pool can reach here.
 pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
     let problems = sensed_problems(a.objects, a.scenes)?;
     let exe = std::env::current_exe().context("locating the rummage binary")?;
