@@ -3,6 +3,14 @@
 use nalgebra::Isometry3;
 use rummage_robot::{IkConfig, IkTarget, RobotModel};
 
+/// The number of IK solves of the straight line from `from` to `to`: one
+/// per `step` metres and per 0.1 rad of rotation, at least one.
+pub fn line_steps(from: &Isometry3<f64>, to: &Isometry3<f64>, step: f64) -> usize {
+    let dist = (to.translation.vector - from.translation.vector).norm();
+    let ang = from.rotation.angle_to(&to.rotation);
+    ((dist / step.max(1e-4)).ceil().max((ang / 0.1).ceil()) as usize).max(1)
+}
+
 /// Joint waypoints moving the tool in a straight line (linear translation,
 /// slerped rotation) from the pose at `q_from` to `to`, one IK solve per
 /// `step` metres seeded with the previous waypoint. `q_from` is the first
@@ -18,9 +26,7 @@ pub fn straight_line(
     ik_calls: &mut u64,
 ) -> Option<Vec<Vec<f64>>> {
     let from = model.tool_pose(q_from);
-    let dist = (to.translation.vector - from.translation.vector).norm();
-    let ang = from.rotation.angle_to(&to.rotation);
-    let n = ((dist / step.max(1e-4)).ceil().max((ang / 0.1).ceil()) as usize).max(1);
+    let n = line_steps(&from, to, step);
     let cfg = IkConfig {
         max_attempts: 1,
         ..ik.clone()

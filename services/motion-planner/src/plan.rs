@@ -18,7 +18,7 @@
 //! budget that runs out can cut a search short, which is the one source of
 //! timing dependence).
 
-use crate::cartesian::straight_line;
+use crate::cartesian::{line_steps, straight_line};
 use crate::config::PlannerConfig;
 use crate::grasps::{enumerate_grasps, tool_frame, Grasp, GraspGeometry};
 use crate::rrt::{rrt_connect, RrtStats};
@@ -598,6 +598,31 @@ impl<'a> Ctx<'a> {
         r
     }
 
+    /// The arm posture at `standoff` from one IK solve seeded at the grasp
+    /// posture `qg`: `None` when it fails, or when a joint moves further
+    /// than the straight line from `qg` to `standoff` ([`Ctx::line`]) could
+    /// move it (its steps times the largest jump it allows per step).
+    fn standoff_posture(&mut self, qg: &[f64], standoff: &Isometry3<f64>) -> Option<Vec<f64>> {
+        let t = Instant::now();
+        let c = &self.p.cfg;
+        let from = self.model().tool_pose(qg);
+        let reach =
+            line_steps(&from, standoff, c.cartesian_step) as f64 * c.cartesian_max_joint_jump;
+        let ik = IkConfig {
+            max_attempts: 1,
+            ..self.ik.clone()
+        };
+        self.stats.ik_calls += 1;
+        let r = self
+            .model()
+            .solve_ik(&IkTarget::pose(*standoff), Some(qg), &ik)
+            .ok()
+            .map(|s| s.q)
+            .filter(|q| q.iter().zip(qg).all(|(a, b)| (a - b).abs() <= reach));
+        self.stats.ik_s += t.elapsed().as_secs_f64();
+        r
+    }
+
     /// The exact check of configuration `q` in `env` (the plan's own
     /// environment through its prepared data).
     fn exact_config(&self, env: &Environment, q: &[f64], o: &CheckOptions) -> CollisionReport {
@@ -843,18 +868,32 @@ impl<'a> Ctx<'a> {
             ),
             g.grasp.rotation,
         );
-        let Some(mut back) = self.line(&qg, &standoff) else {
-            ev.q_grasp = Some(qg);
-            return ev;
-        };
-        back.reverse();
         let env = self.env;
         let grasp_opts = self.pick_opts(CheckOptions {
             exemptions: Self::fingers(obj.id),
             ..Default::default()
         });
-        let free = self.pick_opts(CheckOptions::default());
         ev.grasp_free = self.config_free_near(env, &qg, &grasp_opts);
+        if !ev.grasp_free {
+            // Blocked at the grasp itself: no approach can make it
+            // feasible, and what blocks it is read at the grasp and at the
+            // stand-off (see `report_inner`), so the stand-off posture of
+            // one solve seeded at the grasp stands in for the end of the
+            // straight line (one IK solve instead of one per centimetre).
+            // The line's own end when that solve fails or jumps further
+            // than the line could.
+            if let Some(q) = self.standoff_posture(&qg, &standoff) {
+                ev.approach = Some(vec![q, qg.clone()]);
+                ev.q_grasp = Some(qg);
+                return ev;
+            }
+        }
+        let Some(mut back) = self.line(&qg, &standoff) else {
+            ev.q_grasp = Some(qg);
+            return ev;
+        };
+        back.reverse();
+        let free = self.pick_opts(CheckOptions::default());
         ev.pre_free = ev.grasp_free && self.config_free_near(env, &back[0], &free);
         if ev.pre_free {
             let n = back.len();

@@ -178,6 +178,25 @@ fn enclosed_object_reports_its_neighbours() {
     let names: Vec<ObjectId> = report.blocked_by.iter().map(|b| b.object).collect();
     assert!(names.iter().all(|id| (2..=5).contains(&id.0)), "{names:?}");
     assert!(names.len() >= 2, "{names:?}");
+    // Every grasp is blocked at the grasp itself (the fingers meet the
+    // walls): its stand-off posture comes from one IK solve, not from the
+    // approach line's solve per centimetre.
+    let (_, st) = pl.plan_with_stats(
+        &scene,
+        &request(
+            PlanGoal::Pick {
+                object: ObjectId(1),
+            },
+            5,
+        ),
+    );
+    assert!(st.grasps_evaluated > 0);
+    assert!(
+        st.ik_calls <= 2 * st.grasps_evaluated,
+        "{} IK calls for {} grasps",
+        st.ik_calls,
+        st.grasps_evaluated
+    );
     // The grasp check gives the same report.
     let s = planned(pl.plan(
         &scene,
