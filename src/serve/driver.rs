@@ -137,6 +137,10 @@ pub async fn run(bus: Bus, cfg: DriverService, scene: Scene, mut shutdown: Shutd
     if let Some(f) = tokio::task::block_in_place(|| capture(&driver, cfg.segmentation)) {
         bus.put(&cam_key, &f).await?;
     }
+    // Declared last: whoever sees it can rely on the inputs above.
+    let _alive = bus
+        .announce(rummage_bus::presence::names::ROBOT_DRIVER)
+        .await?;
     tracing::info!(camera = %camera, "robot driver ready (simulator)");
     loop {
         let incoming = tokio::select! {

@@ -47,6 +47,8 @@ pub async fn run(bus: Bus, cfg: MappingService, mut shutdown: Shutdown) -> Resul
     });
 
     let labels = bus.subscribe::<LabelledFrame>(&keys.labels()).await?;
+    // Declared last: whoever sees it can rely on the inputs above.
+    let _alive = bus.announce(rummage_bus::presence::names::MAPPING).await?;
     tracing::info!("mapping ready");
     loop {
         let lf = tokio::select! {

@@ -71,6 +71,10 @@ pub async fn run(bus: Bus, cfg: PerceptionService, mut shutdown: Shutdown) -> Re
         }
     });
 
+    // Declared last: whoever sees it can rely on the inputs above.
+    let _alive = bus
+        .announce(rummage_bus::presence::names::PERCEPTION)
+        .await?;
     tracing::info!("perception ready");
     let mut last_release: Option<rummage_msgs::robot::Release> = None;
     loop {

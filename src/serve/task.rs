@@ -8,7 +8,8 @@
 
 use super::Shutdown;
 use anyhow::Result;
-use rummage_bus::{Bus, WorkerPool};
+use rummage_bus::presence::names;
+use rummage_bus::{Bus, Presence, WorkerPool};
 use rummage_msgs::map::VoxelMap;
 use rummage_msgs::motion::{PlanReply, PlanRequest};
 use rummage_msgs::objects::{ModelLibrary, PerceivedObjects};
@@ -84,6 +85,7 @@ pub struct ZenohCell {
     pending_seq: Option<u64>,
     cfg: TaskService,
     cancel: Arc<AtomicBool>,
+    presence: Presence,
 }
 
 impl ZenohCell {
@@ -126,7 +128,9 @@ impl ZenohCell {
             .await?
             .with_prefetch(cfg.plan_prefetch)
             .with_chunk_max(cfg.plan_chunk_max);
+        let presence = Presence::watch(bus).await?;
         Ok(ZenohCell {
+            presence,
             bus: bus.clone(),
             rt: tokio::runtime::Handle::current(),
             pool,
@@ -145,8 +149,22 @@ impl ZenohCell {
         &self.pool
     }
 
-    /// Asks the camera for a frame; returns its sequence number.
+    /// Asks the camera for a frame; returns its sequence number. While
+    /// perception or mapping is not up (their liveliness tokens), first
+    /// waits for them up to `recapture_s`: a frame published before they
+    /// subscribe is lost, and only the recapture would notice.
     fn capture(&mut self) -> Result<u64, CellError> {
+        let need = [names::PERCEPTION, names::MAPPING];
+        if !self.presence.missing(&need).is_empty() {
+            let wait = Duration::from_secs_f64(self.cfg.recapture_s);
+            let missing = self.rt.block_on(self.presence.wait_for(&need, wait));
+            if !missing.is_empty() {
+                tracing::warn!(
+                    ?missing,
+                    "capturing although these services are not up: the frame may be lost"
+                );
+            }
+        }
         let key = self
             .bus
             .keys()
@@ -317,6 +335,10 @@ pub async fn run(bus: Bus, cfg: TaskService, mut shutdown: Shutdown) -> Result<(
     ));
     let q_task = bus.queryable(&keys.task_retrieve()).await?;
     let mut task_no = 0u64;
+    // Declared last: whoever sees it can rely on the inputs above.
+    let _alive = bus
+        .announce(rummage_bus::presence::names::TASK_PLANNER)
+        .await?;
     tracing::info!("task planner ready");
     loop {
         let incoming = tokio::select! {

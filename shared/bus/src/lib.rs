@@ -12,17 +12,21 @@
 //!   all through `rummage_msgs::codec`, with the Zenoh encoding set.
 //!   Malformed messages are counted ([`Bus::malformed`]) and logged, never
 //!   fatal.
+//! - [`WorkerPool`] spreads plan requests over the motion-planner workers;
+//!   [`Presence`] follows which services are up ([`Bus::announce`]).
 //!
 //! Zenoh needs tokio's multi-thread runtime.
 
 mod bus;
 mod config;
 pub mod pool;
+pub mod presence;
 mod router;
 
 pub use bus::{BatchItem, BatchReplies, Bus, Incoming, Queryable, Subscriber};
 pub use config::{free_local_endpoint, BusConfig};
 pub use pool::{PoolError, WorkerPool};
+pub use presence::Presence;
 pub use router::Router;
 pub use rummage_msgs::keys::Keys;
 

@@ -416,3 +416,51 @@ async fn a_chunk_cut_short_is_sent_again() {
     assert!(by[1..].iter().all(|w| w == "b-stays"), "{by:?}");
     assert_eq!(pool.live(), vec!["b-stays".to_string()]);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn presence_follows_announced_services_and_waits_for_them() {
+    use rummage_bus::presence::names::{MAPPING, PERCEPTION};
+    use rummage_bus::Presence;
+    let (_router, a, b) = pair("t-presence").await;
+    let other_cell = Bus::open(&BusConfig::client_of(_router.endpoint(), "t-other"))
+        .await
+        .unwrap();
+    let _elsewhere = other_cell.announce(MAPPING).await.unwrap();
+    let early = a.announce(PERCEPTION).await.unwrap();
+    // Declared before the watch: seen through the history.
+    let p = Presence::watch(&b).await.unwrap();
+    let missing = p
+        .wait_for(&[PERCEPTION, MAPPING], Duration::from_millis(500))
+        .await;
+    assert_eq!(
+        missing,
+        vec![MAPPING.to_string()],
+        "another cell's mapping does not count"
+    );
+    // Announced while waiting: the wait ends with it.
+    let a2 = a.clone();
+    let late = tokio::spawn(async move {
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        a2.announce(MAPPING).await.unwrap()
+    });
+    let missing = p
+        .wait_for(&[PERCEPTION, MAPPING], Duration::from_secs(10))
+        .await;
+    assert!(missing.is_empty(), "{missing:?}");
+    let late = late.await.unwrap();
+    assert_eq!(
+        p.alive().into_iter().collect::<Vec<_>>(),
+        vec![MAPPING.to_string(), PERCEPTION.to_string()]
+    );
+    // A dropped token is gone.
+    drop(early);
+    let t = std::time::Instant::now();
+    while p.missing(&[PERCEPTION]).is_empty() && t.elapsed() < Duration::from_secs(10) {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert_eq!(
+        p.missing(&[PERCEPTION, MAPPING]),
+        vec![PERCEPTION.to_string()]
+    );
+    drop(late);
+}

@@ -149,6 +149,24 @@ impl Keys {
         segment(rest).ok()
     }
 
+    /// Liveliness token of the cell's `service` (perception, mapping,
+    /// robot-driver, task-planner), declared once it is ready.
+    pub fn service_alive(&self, service: &str) -> Result<String, BadSegment> {
+        Ok(self.key(&format!("alive/{}", segment(service)?)))
+    }
+
+    /// Every service's liveliness token.
+    pub fn service_alive_any(&self) -> String {
+        self.key("alive/*")
+    }
+
+    /// The service name at the end of a liveliness key, if it is one of
+    /// this cell's.
+    pub fn service_of_alive_key<'a>(&self, key: &'a str) -> Option<&'a str> {
+        let rest = key.strip_prefix(&self.prefix)?.strip_prefix("/alive/")?;
+        segment(rest).ok()
+    }
+
     /// Execute queries (robot driver).
     pub fn robot_execute(&self) -> String {
         self.key("robot/execute")
@@ -203,6 +221,19 @@ mod tests {
             Some("w7")
         );
         assert_eq!(k.worker_of_alive_key("rummage/lab-b/motion/alive/w7"), None);
+        assert_eq!(
+            k.service_alive("perception").unwrap(),
+            "rummage/lab-a/alive/perception"
+        );
+        assert_eq!(
+            k.service_of_alive_key("rummage/lab-a/alive/mapping"),
+            Some("mapping")
+        );
+        assert_eq!(
+            k.service_of_alive_key("rummage/lab-a/motion/alive/w7"),
+            None
+        );
+        assert_eq!(k.worker_of_alive_key("rummage/lab-a/alive/mapping"), None);
     }
 
     #[test]
