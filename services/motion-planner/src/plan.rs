@@ -223,6 +223,8 @@ impl Planner {
             },
             geo: GraspGeometry::from_config(&self.cfg),
             open: None,
+            rrt_quick: false,
+            rrt_cut_short: false,
         };
         let out = match ctx.validate() {
             Err(f) => Err(f),
@@ -323,6 +325,11 @@ struct Ctx<'a> {
     geo: GraspGeometry,
     /// Finger opening of the current plan (`None`: the widest).
     open: Option<f64>,
+    /// Transits run RRT-Connect once with the quick budget
+    /// ([`crate::config::RrtConfig::quick_iterations`]) instead of the full one.
+    rrt_quick: bool,
+    /// The last transit's RRT-Connect ran out of the quick budget.
+    rrt_cut_short: bool,
 }
 
 fn bad(reason: impl Into<String>) -> PlanFailure {
@@ -1337,18 +1344,46 @@ impl<'a> Ctx<'a> {
         ev: &GraspEval,
         last_failure: &mut String,
     ) -> Option<(PlannedMotion, Isometry3<f64>)> {
+        // First every posture with the quick transit budget: a posture
+        // whose transit goal lies in a pocket that RRT-Connect takes
+        // thousands of extensions to enter should not hold up another
+        // posture that it reaches in a few. Then, with the full budget,
+        // those whose transit only ran out of the quick one.
+        self.rrt_quick = self.p.cfg.rrt.quick_iterations > 0;
+        let mut again = Vec::new();
         let mut tries = 0;
         let mut alt: Option<GraspEval> = None;
         loop {
             let cand = alt.as_ref().unwrap_or(ev);
             self.open = cand.open;
+            self.rrt_cut_short = false;
             match self.complete_pick(obj, g, cand) {
+                Ok(done) => {
+                    self.rrt_quick = false;
+                    return Some(done);
+                }
+                Err(e) => *last_failure = e,
+            }
+            if self.rrt_cut_short {
+                again.push(alt.clone().unwrap_or_else(|| ev.clone()));
+            }
+            alt = self.alternative(obj, g, ev, &mut tries);
+            if alt.is_none() {
+                break;
+            }
+        }
+        self.rrt_quick = false;
+        for cand in again {
+            if Instant::now() >= self.deadline {
+                break;
+            }
+            self.open = cand.open;
+            match self.complete_pick(obj, g, &cand) {
                 Ok(done) => return Some(done),
                 Err(e) => *last_failure = e,
             }
-            alt = self.alternative(obj, g, ev, &mut tries);
-            alt.as_ref()?;
         }
+        None
     }
 
     /// A completed pick with its report when configured.
@@ -1653,7 +1688,11 @@ impl<'a> Ctx<'a> {
         let cm = self.view();
         let model = self.model();
         let step = self.req.resolution.max_joint_step_rad;
-        let rrt = self.p.cfg.rrt.clone();
+        let mut rrt = self.p.cfg.rrt.clone();
+        if self.rrt_quick {
+            rrt.attempts = 1;
+            rrt.max_iterations = rrt.quick_iterations.min(rrt.max_iterations);
+        }
         for _ in 0..rrt.attempts.max(1) {
             let mut st = RrtStats::default();
             let stats = &mut self.stats;
@@ -1680,6 +1719,7 @@ impl<'a> Ctx<'a> {
                 return Err(no_path("planning budget exhausted"));
             }
         }
+        self.rrt_cut_short = self.rrt_quick;
         Err(no_path(format!(
             "RRT-Connect found no path in {} attempts of {} iterations",
             rrt.attempts, rrt.max_iterations

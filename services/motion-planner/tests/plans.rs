@@ -710,3 +710,41 @@ fn the_final_check_refuses_motions_into_scene_objects_and_into_what_they_release
     // Both segments are checked (as one run: one mode, no event between).
     assert_eq!(checked.segments, 2);
 }
+
+/// A pick tries each arm posture's transit with the quick RRT budget
+/// first, then gives the full budget to the postures that ran out of it:
+/// with a quick budget of one extension, the picks whose transit needs
+/// RRT-Connect still plan, through the second pass.
+#[test]
+fn a_transit_that_runs_out_of_the_quick_budget_gets_the_full_one() {
+    let pl = planner();
+    let mut quick_cfg = PlannerConfig::default();
+    quick_cfg.rrt.quick_iterations = 1;
+    let quick = rummage_motion_planner::Planner::with_collision_model(cm(), quick_cfg);
+    let mut found = 0;
+    for seed in 101..111 {
+        let p = problem(seed, 14);
+        for o in p.scene.objects() {
+            let r = request(PlanGoal::Pick { object: o.id }, seed);
+            let (out, st) = pl.plan_with_stats(&p.scene, &r);
+            if !matches!(out, PlanOutcome::Planned(_)) || st.rrt_iterations < 10 {
+                continue;
+            }
+            let (out, st) = quick.plan_with_stats(&p.scene, &r);
+            let s = planned(out);
+            assert!(
+                st.rrt_iterations > 1,
+                "scene {seed} pick {}: {} iterations",
+                o.id,
+                st.rrt_iterations
+            );
+            truth_check(&cm(), &p.sim, &s.trajectory, None, 0.02)
+                .unwrap_or_else(|e| panic!("scene {seed} pick {}: {e}", o.id));
+            found += 1;
+        }
+        if found >= 3 {
+            break;
+        }
+    }
+    assert!(found >= 3, "only {found} picks needed RRT-Connect");
+}
