@@ -6,6 +6,9 @@
 //! - `Pick`: grasps in enumeration order; the first with a collision-free
 //!   IK solution at grasp and pre-grasp, a free straight approach and lift
 //!   and a transit path wins: start → pre-grasp → grasp (Attach) → lift.
+//!   A grasp's arm postures (its first IK solution, then alternatives from
+//!   random seeds) each get a quick RRT-Connect attempt first, then the
+//!   full budget ([`crate::config::RrtConfig::quick_iterations`]).
 //! - `Place`: candidates in order; the first whose placed volume is free,
 //!   with IK at place and pre-place, a free descent, a free retreat and a
 //!   transit path wins: start → pre-place → place (Detach) → pre-place.
