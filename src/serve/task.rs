@@ -151,17 +151,19 @@ impl ZenohCell {
 
     /// Asks the camera for a frame; returns its sequence number. While
     /// perception or mapping is not up (their liveliness tokens), first
-    /// waits for them up to `recapture_s`: a frame published before they
+    /// waits for them up to `recapture_s`, once for a service that does not
+    /// come up ([`Presence::wait_once_for`]): a frame published before they
     /// subscribe is lost, and only the recapture would notice.
     fn capture(&mut self) -> Result<u64, CellError> {
         let need = [names::PERCEPTION, names::MAPPING];
         if !self.presence.missing(&need).is_empty() {
             let wait = Duration::from_secs_f64(self.cfg.recapture_s);
-            let missing = self.rt.block_on(self.presence.wait_for(&need, wait));
+            let missing = self.rt.block_on(self.presence.wait_once_for(&need, wait));
             if !missing.is_empty() {
                 tracing::warn!(
                     ?missing,
-                    "capturing although these services are not up: the frame may be lost"
+                    "capturing although these services have not announced themselves: \
+                     the frame may be lost (later captures do not wait for them again)"
                 );
             }
         }

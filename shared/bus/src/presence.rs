@@ -39,6 +39,9 @@ impl Bus {
 #[derive(Clone)]
 pub struct Presence {
     alive: Arc<Mutex<BTreeSet<String>>>,
+    /// Services a [`Presence::wait_once_for`] waited for in vain, and that
+    /// have not come up since.
+    given_up: Arc<Mutex<BTreeSet<String>>>,
     changed: watch::Sender<u64>,
 }
 
@@ -48,6 +51,7 @@ impl Presence {
     pub async fn watch(bus: &Bus) -> Result<Presence, BusError> {
         let p = Presence {
             alive: Arc::default(),
+            given_up: Arc::default(),
             changed: watch::channel(0).0,
         };
         let sub = bus
@@ -68,6 +72,10 @@ impl Presence {
                     SampleKind::Put => {
                         tracing::debug!(service = name, "service up");
                         a.insert(name.to_string());
+                        q.given_up
+                            .lock()
+                            .unwrap_or_else(|e| e.into_inner())
+                            .remove(name);
                     }
                     SampleKind::Delete => {
                         tracing::debug!(service = name, "service gone");
@@ -113,5 +121,28 @@ impl Presence {
         };
         let _ = tokio::time::timeout(deadline, wait).await;
         self.missing(services)
+    }
+
+    /// Like [`Presence::wait_for`], but waits only once for a service that
+    /// does not come up: when a wait ends with some of `services` missing,
+    /// later calls return at once while only those are missing, until they
+    /// have come up (a service that goes again is then waited for again).
+    /// A client calls it before each input it sends, and a service that
+    /// never announces itself (a bridge of the user's own) costs one wait.
+    pub async fn wait_once_for(&self, services: &[&str], deadline: Duration) -> Vec<String> {
+        let missing = self.missing(services);
+        let waited = {
+            let g = self.given_up.lock().unwrap_or_else(|e| e.into_inner());
+            missing.iter().all(|s| g.contains(s))
+        };
+        if waited {
+            return missing;
+        }
+        let still = self.wait_for(services, deadline).await;
+        self.given_up
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .extend(still.iter().cloned());
+        still
     }
 }

@@ -464,3 +464,53 @@ async fn presence_follows_announced_services_and_waits_for_them() {
     );
     drop(late);
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_service_that_does_not_come_up_is_waited_for_once() {
+    use rummage_bus::presence::names::PERCEPTION;
+    use rummage_bus::Presence;
+    use std::time::Instant;
+    let (_router, a, b) = pair("t-wait-once").await;
+    let p = Presence::watch(&b).await.unwrap();
+    let short = Duration::from_millis(300);
+    let t = Instant::now();
+    assert_eq!(
+        p.wait_once_for(&[PERCEPTION], short).await,
+        vec![PERCEPTION]
+    );
+    assert!(t.elapsed() >= short, "the first call waits");
+    // Given up: a later call returns at once, even with a long deadline.
+    let t = Instant::now();
+    let missing = p
+        .wait_once_for(&[PERCEPTION], Duration::from_secs(20))
+        .await;
+    assert_eq!(missing, vec![PERCEPTION]);
+    assert!(t.elapsed() < Duration::from_secs(10), "{:?}", t.elapsed());
+    // It comes up and goes again: it is waited for again.
+    let token = a.announce(PERCEPTION).await.unwrap();
+    let t = Instant::now();
+    while !p.missing(&[PERCEPTION]).is_empty() && t.elapsed() < Duration::from_secs(10) {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert!(p.wait_once_for(&[PERCEPTION], short).await.is_empty());
+    drop(token);
+    let t = Instant::now();
+    while p.missing(&[PERCEPTION]).is_empty() && t.elapsed() < Duration::from_secs(10) {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let a2 = a.clone();
+    let back = tokio::spawn(async move {
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        a2.announce(PERCEPTION).await.unwrap()
+    });
+    let t = Instant::now();
+    let missing = p
+        .wait_once_for(&[PERCEPTION], Duration::from_secs(20))
+        .await;
+    assert!(missing.is_empty(), "{missing:?}");
+    assert!(
+        t.elapsed() >= Duration::from_millis(250),
+        "it waited for it"
+    );
+    drop(back.await.unwrap());
+}
