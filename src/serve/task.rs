@@ -156,16 +156,14 @@ impl ZenohCell {
     /// subscribe is lost, and only the recapture would notice.
     fn capture(&mut self) -> Result<u64, CellError> {
         let need = [names::PERCEPTION, names::MAPPING];
-        if !self.presence.missing(&need).is_empty() {
-            let wait = Duration::from_secs_f64(self.cfg.recapture_s);
-            let missing = self.rt.block_on(self.presence.wait_once_for(&need, wait));
-            if !missing.is_empty() {
-                tracing::warn!(
-                    ?missing,
-                    "capturing although these services have not announced themselves: \
-                     the frame may be lost (later captures do not wait for them again)"
-                );
-            }
+        let wait = Duration::from_secs_f64(self.cfg.recapture_s);
+        let missing = self.rt.block_on(self.presence.wait_once_for(&need, wait));
+        if !missing.is_empty() {
+            tracing::warn!(
+                ?missing,
+                "capturing although these services have not announced themselves: \
+                 the frame may be lost (later captures do not wait for them again)"
+            );
         }
         let key = self
             .bus

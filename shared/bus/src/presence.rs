@@ -96,12 +96,10 @@ impl Presence {
 
     /// Those of `services` that are not up now.
     pub fn missing(&self, services: &[&str]) -> Vec<String> {
-        let a = self.alive.lock().unwrap_or_else(|e| e.into_inner());
-        services
-            .iter()
-            .filter(|s| !a.contains(**s))
-            .map(|s| s.to_string())
-            .collect()
+        missing_in(
+            &self.alive.lock().unwrap_or_else(|e| e.into_inner()),
+            services,
+        )
     }
 
     /// Waits until every one of `services` is up or `deadline` has passed;
@@ -138,11 +136,25 @@ impl Presence {
         if waited {
             return missing;
         }
-        let still = self.wait_for(services, deadline).await;
+        self.wait_for(services, deadline).await;
+        // Read and recorded under the `alive` lock, which the watch task
+        // holds when it clears a service that has come up: one that comes
+        // up right after the wait is not recorded as given up.
+        let alive = self.alive.lock().unwrap_or_else(|e| e.into_inner());
+        let still = missing_in(&alive, services);
         self.given_up
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .extend(still.iter().cloned());
         still
     }
+}
+
+/// Those of `services` not in `alive`.
+fn missing_in(alive: &BTreeSet<String>, services: &[&str]) -> Vec<String> {
+    services
+        .iter()
+        .filter(|s| !alive.contains(**s))
+        .map(|s| s.to_string())
+        .collect()
 }
