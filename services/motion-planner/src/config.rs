@@ -117,9 +117,12 @@ pub struct PlannerConfig {
     /// Largest joint change between consecutive Cartesian waypoints (rad).
     /// Default 0.2.
     pub cartesian_max_joint_jump: f64,
-    /// Tool position for MoveOutOfView: high and to the robot's right, out of
-    /// the camera's view (camera at about (0.33, −0.04, 1.25) looking at the
-    /// table). Default (0.60, −0.50, 1.30).
+    /// Tool position for MoveOutOfView: behind and above the default scene
+    /// camera (at about (0.33, −0.04, 1.25) looking at the table), 96° off
+    /// its axis, reachable with a top-down tool at any yaw. Default
+    /// (0.30, −0.50, 1.50), the documented default the services and the
+    /// launcher use (a configuration file's `[motion_planner.planner]`
+    /// section starts from this default too).
     pub out_of_view_position: [f64; 3],
     /// Tool position where Retrieve carries the target (outside the
     /// workspace region x ∈ [0.67, 1.07], y ∈ [−0.35, 0.35]). Default
@@ -192,7 +195,7 @@ impl Default for PlannerConfig {
             hover_height: 0.15,
             cartesian_step: 0.01,
             cartesian_max_joint_jump: 0.2,
-            out_of_view_position: [0.60, -0.50, 1.30],
+            out_of_view_position: [0.30, -0.50, 1.50],
             retrieve_position: [0.55, -0.55, 1.25],
             ik_attempts: 6,
             ik_iterations: 150,

@@ -383,9 +383,8 @@ fn pick_place_and_out_of_view_are_checked_and_timed() {
         .unwrap();
         let away = &s2.trajectory.points.last().unwrap().positions;
         let tool = model.model().tool_pose(away);
-        assert!(
-            (tool.translation.vector - nalgebra::Vector3::new(0.60, -0.50, 1.30)).norm() < 2e-3
-        );
+        let [x, y, z] = PlannerConfig::default().out_of_view_position;
+        assert!((tool.translation.vector - nalgebra::Vector3::new(x, y, z)).norm() < 2e-3);
         let mut r3 = request(
             PlanGoal::Place {
                 object: o.id,
