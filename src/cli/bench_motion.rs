@@ -7,7 +7,7 @@ use clap::Args;
 use rummage_bus::{Bus, BusConfig, Router, WorkerPool};
 use rummage_mapping::{MappingConfig, OcclusionMap};
 use rummage_motion_planner::bench::{MotionFigures, MotionProblem};
-use rummage_motion_planner::{Planner, PlanningScene};
+use rummage_motion_planner::{Planner, PlannerConfig, PlanningScene};
 use rummage_msgs::motion::{PlanGoal, PlanOutcome, PlanReply, PlanRequest, PlanResolution};
 use rummage_msgs::objects::{ModelLibrary, ObjectModel, PerceivedObjects};
 use rummage_msgs::ModelId;
@@ -30,6 +30,11 @@ pub struct MotionBenchArgs {
     /// Print one JSON object as the last line.
     #[arg(long)]
     pub json: bool,
+    /// Plan with the `[motion_planner.planner]` settings of this
+    /// configuration file (the services' file; other sections are read
+    /// and checked but not used) instead of the defaults.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<std::path::PathBuf>,
 }
 
 /// Arguments of `bench parallel`.
@@ -85,10 +90,25 @@ pub fn sensed_problems(objects: usize, scenes: u64) -> Result<Vec<MotionProblem>
     Ok(out)
 }
 
+/// The planner settings `bench motion` plans with: the
+/// `[motion_planner.planner]` section of the configuration file `path`
+/// (the service's settings), or the service's defaults.
+pub fn bench_planner_config(path: Option<&std::path::Path>) -> Result<PlannerConfig> {
+    Ok(match path {
+        Some(path) => {
+            crate::serve::config::Config::load(path)?
+                .motion_planner
+                .planner
+        }
+        None => crate::inprocess::default_motion_config(),
+    })
+}
+
 /// Runs `bench motion`.
 pub fn motion_bench(a: &MotionBenchArgs) -> Result<MotionFigures> {
+    let cfg = bench_planner_config(a.config.as_deref())?;
     let problems = sensed_problems(a.objects, a.scenes)?;
-    let planner = Planner::new(crate::inprocess::default_motion_config());
+    let planner = Planner::new(cfg);
     Ok(rummage_motion_planner::bench_motion(
         &planner,
         &problems,
@@ -687,6 +707,42 @@ mod tests {
         // A long job last leaves the other worker idle.
         assert_eq!(list_schedule(&[1.0, 1.0, 4.0], 2), 5.0);
         assert_eq!(list_schedule(&[], 2), 0.0);
+    }
+
+    #[test]
+    fn bench_motion_plans_with_the_configuration_files_planner_settings() {
+        let dir = std::env::temp_dir().join(format!("rummage-bench-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let good = dir.join("good.toml");
+        std::fs::write(
+            &good,
+            "[motion_planner.planner]\nik_arm_angle_after = 7\n[mapping.map]\n",
+        )
+        .unwrap();
+        let cfg = bench_planner_config(Some(&good)).unwrap();
+        assert_eq!(cfg.ik_arm_angle_after, 7);
+        // Everything else keeps the service's defaults.
+        let defaults = bench_planner_config(None).unwrap();
+        assert_ne!(defaults.ik_arm_angle_after, 7);
+        assert_eq!(
+            PlannerConfig {
+                ik_arm_angle_after: defaults.ik_arm_angle_after,
+                ..cfg
+            },
+            defaults
+        );
+        let bad = dir.join("bad.toml");
+        std::fs::write(
+            &bad,
+            "[motion_planner.planner]\nik_arm_angle_after = \"x\"\n",
+        )
+        .unwrap();
+        let e = format!("{:#}", bench_planner_config(Some(&bad)).unwrap_err());
+        assert!(
+            e.contains("bad.toml") && e.contains("motion_planner.planner.ik_arm_angle_after"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

@@ -209,6 +209,7 @@ pub fn all_bench(a: &AllBenchArgs) -> Result<AllFigures> {
         objects: 14,
         scenes: 3,
         json: false,
+        config: None,
     })?;
     let parallel = super::bench_motion::parallel_bench(&ParallelBenchArgs {
         objects: 14,
