@@ -20,17 +20,10 @@ use rummage_sim::Scene;
 use rummage_task_planner::cell::{CameraModel, Cell, CellError, Observation};
 use std::sync::Arc;
 
-/// Where the motion planner carries a held object to get it out of the
-/// default camera's view: behind and above the camera (96° off its axis,
-/// reachable with a top-down tool at any yaw).
-pub const OUT_OF_VIEW: [f64; 3] = [0.30, -0.50, 1.50];
-
-/// The motion-planner configuration used with the default scene camera.
+/// The motion-planner configuration used with the default scene camera:
+/// the library's defaults, whose out-of-view pose is for that camera.
 pub fn default_motion_config() -> MotionConfig {
-    MotionConfig {
-        out_of_view_position: OUT_OF_VIEW,
-        ..Default::default()
-    }
+    MotionConfig::default()
 }
 
 /// Settings of an in-process cell.
