@@ -319,13 +319,14 @@ async fn a_batch_goes_in_shrinking_chunks_and_keeps_the_next_waiting_at_a_busy_w
         for (i, r) in replies.into_iter().enumerate() {
             assert_eq!(r.unwrap().stamp_ns, i as u64);
         }
-        let g = seen.lock().unwrap();
-        assert_eq!(
-            (g.most, &g.chunks),
-            (most, &chunks),
-            "requests held at once and per query with chunk_max {chunk_max}, prefetch {prefetch}"
-        );
-        drop(g);
+        {
+            let g = seen.lock().unwrap();
+            assert_eq!(
+                (g.most, &g.chunks),
+                (most, &chunks),
+                "requests held at once and per query with chunk_max {chunk_max}, prefetch {prefetch}"
+            );
+        }
         drop(token);
         bus.close().await.unwrap();
         // The next round's pool must not see this worker.
