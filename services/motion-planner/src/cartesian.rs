@@ -1,7 +1,7 @@
 //! Straight-line Cartesian tool motions solved as chains of IK problems.
 
 use nalgebra::Isometry3;
-use rummage_robot::{IkConfig, IkTarget, RobotModel};
+use rummage_robot::{IkConfig, IkTarget, IkWarmStart, RobotModel};
 
 /// The number of IK solves of the straight line from `from` to `to`: one
 /// per `step` metres and per 0.1 rad of rotation, at least one.
@@ -15,7 +15,10 @@ pub fn line_steps(from: &Isometry3<f64>, to: &Isometry3<f64>, step: f64) -> usiz
 /// slerped rotation) from the pose at `q_from` to `to`, one IK solve per
 /// `step` metres seeded with the previous waypoint. `q_from` is the first
 /// waypoint. `None` when a solve fails or a joint jumps more than
-/// `max_jump` between waypoints (a flip or a singularity).
+/// `max_jump` between waypoints (a flip or a singularity). Each solve
+/// starts from where the last one converged (`warm`, see
+/// [`IkWarmStart`]).
+#[allow(clippy::too_many_arguments)]
 pub fn straight_line(
     model: &RobotModel,
     q_from: &[f64],
@@ -23,6 +26,7 @@ pub fn straight_line(
     step: f64,
     max_jump: f64,
     ik: &IkConfig,
+    warm: &mut IkWarmStart,
     ik_calls: &mut u64,
 ) -> Option<Vec<Vec<f64>>> {
     let from = model.tool_pose(q_from);
@@ -38,7 +42,7 @@ pub fn straight_line(
         *ik_calls += 1;
         let prev = out.last()?;
         let sol = model
-            .solve_ik(&IkTarget::pose(pose), Some(prev), &cfg)
+            .solve_ik_warm(&IkTarget::pose(pose), Some(prev), &cfg, warm)
             .ok()?;
         let jump = sol
             .q

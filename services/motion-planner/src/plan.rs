@@ -43,7 +43,7 @@ use rummage_robot::collision::{
 };
 use rummage_robot::environment::{EnvObject, Environment, HeldObject};
 use rummage_robot::sda10f::{finger_opening_for, finger_opening_for_width};
-use rummage_robot::{CollisionConfig, CollisionModel, IkConfig, IkTarget, RobotModel};
+use rummage_robot::{CollisionConfig, CollisionModel, IkConfig, IkTarget, IkWarmStart, RobotModel};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -226,6 +226,7 @@ impl Planner {
             },
             geo: GraspGeometry::from_config(&self.cfg),
             open: None,
+            warm: IkWarmStart::default(),
             rrt_quick: false,
             rrt_cut_short: false,
         };
@@ -325,6 +326,8 @@ struct Ctx<'a> {
     stats: PlanStats,
     deadline: Instant,
     ik: IkConfig,
+    /// Where the last IK solve converged, for the next solve seeded there.
+    warm: IkWarmStart,
     geo: GraspGeometry,
     /// Finger opening of the current plan (`None`: the widest).
     open: Option<f64>,
@@ -587,7 +590,10 @@ impl<'a> Ctx<'a> {
         let t = Instant::now();
         self.stats.ik_calls += 1;
         self.stats.grasp_ik_calls += 1;
-        let r = self.model().solve_ik(&target, Some(seed), &self.ik).ok();
+        let r = self
+            .model()
+            .solve_ik_warm(&target, Some(seed), &self.ik, &mut self.warm)
+            .ok();
         self.stats.ik_s += t.elapsed().as_secs_f64();
         r.map(|s| s.q)
     }
@@ -602,6 +608,7 @@ impl<'a> Ctx<'a> {
             c.cartesian_step,
             c.cartesian_max_joint_jump,
             &self.ik,
+            &mut self.warm,
             &mut self.stats.ik_calls,
         );
         self.stats.ik_s += t.elapsed().as_secs_f64();
@@ -625,7 +632,7 @@ impl<'a> Ctx<'a> {
         self.stats.ik_calls += 1;
         let r = self
             .model()
-            .solve_ik(&IkTarget::pose(*standoff), Some(qg), &ik)
+            .solve_ik_warm(&IkTarget::pose(*standoff), Some(qg), &ik, &mut self.warm)
             .ok()
             .map(|s| s.q)
             .filter(|q| q.iter().zip(qg).all(|(a, b)| (a - b).abs() <= reach));

@@ -189,7 +189,60 @@ fn pose_error(cur: &Isometry3<f64>, target: &IkTarget) -> (Vector3<f64>, Vector3
     (dp, dr)
 }
 
+/// The tool pose and Jacobian at the configuration where a solve last
+/// converged. A solve seeded with exactly that configuration (the next
+/// waypoint of a straight line, say) starts from them instead of
+/// computing them again: the same iterations, one forward pass fewer.
+#[derive(Clone, Debug, Default)]
+pub struct IkWarmStart {
+    q: Vec<f64>,
+    tool: Isometry3<f64>,
+    cols: Vec<Vector6<f64>>,
+}
+
+impl IkWarmStart {
+    /// The kept tool pose and Jacobian (into `cols`) when they are the ones
+    /// at `q` (bit for bit).
+    fn at(&self, q: &[f64], cols: &mut [Vector6<f64>]) -> Option<Isometry3<f64>> {
+        let same = self.q.len() == q.len()
+            && self
+                .q
+                .iter()
+                .zip(q)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+        if !same {
+            return None;
+        }
+        cols[..self.cols.len()].copy_from_slice(&self.cols);
+        Some(self.tool)
+    }
+
+    /// Keeps the tool pose and Jacobian at `q`.
+    fn keep(&mut self, q: &[f64], tool: Isometry3<f64>, cols: &[Vector6<f64>]) {
+        self.q.clear();
+        self.q.extend_from_slice(q);
+        self.tool = tool;
+        self.cols.clear();
+        self.cols.extend_from_slice(cols);
+    }
+}
+
 impl RobotModel {
+    /// [`RobotModel::solve_ik`] keeping in `warm` the tool pose and
+    /// Jacobian where it converges, and starting from the ones `warm`
+    /// holds when its seed is that configuration: the same answer, with
+    /// less work for chains of solves each seeded with the last one's
+    /// solution.
+    pub fn solve_ik_warm(
+        &self,
+        target: &IkTarget,
+        seed: Option<&[f64]>,
+        cfg: &IkConfig,
+        warm: &mut IkWarmStart,
+    ) -> Result<IkSolution, IkError> {
+        self.solve_ik_in(target, seed, cfg, warm)
+    }
+
     /// Solves IK for `target`, trying `seed` (if any), the home
     /// configuration, then deterministic random seeds; a target beyond the
     /// chain's reach is refused first (see [`IkConfig::reach_check`]). On
@@ -201,6 +254,16 @@ impl RobotModel {
         target: &IkTarget,
         seed: Option<&[f64]>,
         cfg: &IkConfig,
+    ) -> Result<IkSolution, IkError> {
+        self.solve_ik_in(target, seed, cfg, &mut IkWarmStart::default())
+    }
+
+    fn solve_ik_in(
+        &self,
+        target: &IkTarget,
+        seed: Option<&[f64]>,
+        cfg: &IkConfig,
+        warm: &mut IkWarmStart,
     ) -> Result<IkSolution, IkError> {
         let n = self.dof();
         if let Some(s) = seed {
@@ -251,7 +314,7 @@ impl RobotModel {
             };
             q.copy_from_slice(s);
             self.clamp(&mut q);
-            let e = self.dls(target, &mut q, cfg, &mut scratch, iterations);
+            let e = self.dls(target, &mut q, cfg, &mut scratch, iterations, warm);
             if converged(e) {
                 return Ok(solution(q, e, 1));
             }
@@ -271,7 +334,7 @@ impl RobotModel {
                 if let Some(qc) = polish_from {
                     q.copy_from_slice(&qc);
                     self.clamp(&mut q);
-                    let e = self.dls(target, &mut q, cfg, &mut scratch, cfg.max_iterations);
+                    let e = self.dls(target, &mut q, cfg, &mut scratch, cfg.max_iterations, warm);
                     if converged(e) {
                         return Ok(solution(q, e, 2));
                     }
@@ -298,7 +361,7 @@ impl RobotModel {
             }
             attempt += 1;
             self.clamp(&mut q);
-            let e = self.dls(target, &mut q, cfg, &mut scratch, cfg.max_iterations);
+            let e = self.dls(target, &mut q, cfg, &mut scratch, cfg.max_iterations, warm);
             if converged(e) {
                 return Ok(solution(q, e, attempt));
             }
@@ -349,7 +412,10 @@ impl RobotModel {
     }
 
     /// One DLS descent from `q` (modified in place) of at most `iterations`
-    /// iterations; returns the final errors.
+    /// iterations; returns the final errors. Starts from `warm`'s tool pose
+    /// and Jacobian when they are those at `q`, and keeps there the ones
+    /// where it converges.
+    #[allow(clippy::too_many_arguments)]
     fn dls(
         &self,
         target: &IkTarget,
@@ -357,16 +423,21 @@ impl RobotModel {
         cfg: &IkConfig,
         s: &mut IkScratch,
         iterations: usize,
+        warm: &mut IkWarmStart,
     ) -> (f64, f64) {
         let n = self.dof();
         let lambda2 = cfg.damping * cfg.damping;
         let mut last = f64::INFINITY;
         let mut stall = 0;
-        for _ in 0..iterations {
-            let tool = self.jacobian_into(q, &mut s.cols);
+        for it in 0..iterations {
+            let tool = match (it == 0).then(|| warm.at(q, &mut s.cols)).flatten() {
+                Some(tool) => tool,
+                None => self.jacobian_into(q, &mut s.cols),
+            };
             let (dp, dr) = pose_error(&tool, target);
             let (pe, oe) = (dp.norm(), dr.norm());
             if pe <= cfg.position_tolerance && oe <= cfg.orientation_tolerance {
+                warm.keep(q, tool, &s.cols[..n]);
                 return (pe, oe);
             }
             // Stall detection: restart from another seed early.

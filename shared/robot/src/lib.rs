@@ -90,7 +90,7 @@ pub use collision::{
 pub use environment::{EnvObject, Environment, HeldObject, WorkspaceBox};
 pub use error::RobotError;
 pub use geometry::{CollisionGeom, LinkShape};
-pub use ik::{IkConfig, IkError, IkSolution, IkTarget};
+pub use ik::{IkConfig, IkError, IkSolution, IkTarget, IkWarmStart};
 pub use inspect::{inspect_file, InspectReport};
 pub use model::{ModelSpec, RobotModel};
 pub use reach_bound::ReachBound;

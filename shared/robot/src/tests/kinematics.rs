@@ -198,3 +198,44 @@ fn a_step_in_one_product_is_its_origin_times_its_joint_motion() {
         }
     }
 }
+
+#[test]
+fn a_warm_started_chain_of_solves_gives_the_cold_answers_bit_for_bit() {
+    use crate::ik::IkWarmStart;
+    for m in models() {
+        let mut rng = SplitMix64::new(77);
+        let cfg = IkConfig {
+            max_attempts: 1,
+            ..IkConfig::default()
+        };
+        let mut warm = IkWarmStart::default();
+        let (mut chains, mut solved) = (0, 0);
+        for _ in 0..40 {
+            // A straight line of 1 cm steps from a random posture, each solve
+            // seeded with the last solution (as Cartesian segments are).
+            let q0 = m.random_config(&mut rng);
+            let from = m.tool_pose(&q0);
+            let dir = nalgebra::Vector3::new(rng.next_f64() - 0.5, rng.next_f64() - 0.5, 0.3);
+            let dir = dir.normalize() * 0.01;
+            let (mut cold_q, mut warm_q) = (q0.clone(), q0.clone());
+            chains += 1;
+            for k in 1..=15 {
+                let mut pose = from;
+                pose.translation.vector += dir * k as f64;
+                let target = IkTarget::pose(pose);
+                let cold = m.solve_ik(&target, Some(&cold_q), &cfg);
+                let hot = m.solve_ik_warm(&target, Some(&warm_q), &cfg, &mut warm);
+                assert_eq!(cold, hot, "step {k}");
+                match cold {
+                    Ok(s) => {
+                        solved += 1;
+                        cold_q = s.q.clone();
+                        warm_q = s.q;
+                    }
+                    Err(_) => break,
+                }
+            }
+        }
+        assert!(solved > 10 * chains / 2, "{solved} solves in {chains} chains");
+    }
+}
