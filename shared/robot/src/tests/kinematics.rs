@@ -236,6 +236,9 @@ fn a_warm_started_chain_of_solves_gives_the_cold_answers_bit_for_bit() {
                 }
             }
         }
-        assert!(solved > 10 * chains / 2, "{solved} solves in {chains} chains");
+        assert!(
+            solved > 10 * chains / 2,
+            "{solved} solves in {chains} chains"
+        );
     }
 }
