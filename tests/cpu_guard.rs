@@ -26,8 +26,9 @@ fn qemu() -> Option<&'static str> {
     Some("qemu-x86_64")
 }
 
-fn run_as(cpu: &str) -> std::process::Output {
-    Command::new(qemu().unwrap())
+/// `rummage --version` run by `qemu` as CPU model `cpu`.
+fn run_as(qemu: &str, cpu: &str) -> std::process::Output {
+    Command::new(qemu)
         .args(["-cpu", cpu, env!("CARGO_BIN_EXE_rummage"), "--version"])
         .output()
         .unwrap()
@@ -35,11 +36,9 @@ fn run_as(cpu: &str) -> std::process::Output {
 
 #[test]
 fn a_cpu_without_avx2_gets_a_message_and_status_2() {
-    if qemu().is_none() {
-        return;
-    }
+    let Some(qemu) = qemu() else { return };
     // Westmere (2010): SSE4.2 and POPCNT, no AVX, FMA or BMI.
-    let out = run_as("Westmere");
+    let out = run_as(qemu, "Westmere");
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("built for x86-64-v3"), "{err}");
@@ -52,10 +51,8 @@ fn a_cpu_without_avx2_gets_a_message_and_status_2() {
 
 #[test]
 fn a_cpu_with_them_runs_the_command() {
-    if qemu().is_none() {
-        return;
-    }
-    let out = run_as("Haswell");
+    let Some(qemu) = qemu() else { return };
+    let out = run_as(qemu, "Haswell");
     assert!(
         out.status.success(),
         "{}",

@@ -240,31 +240,6 @@ impl RobotModel {
         cfg: &IkConfig,
         warm: &mut IkWarmStart,
     ) -> Result<IkSolution, IkError> {
-        self.solve_ik_in(target, seed, cfg, warm)
-    }
-
-    /// Solves IK for `target`, trying `seed` (if any), the home
-    /// configuration, then deterministic random seeds; a target beyond the
-    /// chain's reach is refused first (see [`IkConfig::reach_check`]). On
-    /// an S-R-S arm, the closed form decides after a descent from `seed`
-    /// that failed or ran [`IkConfig::arm_angle_after`] iterations (see
-    /// [`IkConfig::arm_angle_samples`]).
-    pub fn solve_ik(
-        &self,
-        target: &IkTarget,
-        seed: Option<&[f64]>,
-        cfg: &IkConfig,
-    ) -> Result<IkSolution, IkError> {
-        self.solve_ik_in(target, seed, cfg, &mut IkWarmStart::default())
-    }
-
-    fn solve_ik_in(
-        &self,
-        target: &IkTarget,
-        seed: Option<&[f64]>,
-        cfg: &IkConfig,
-        warm: &mut IkWarmStart,
-    ) -> Result<IkSolution, IkError> {
         let n = self.dof();
         if let Some(s) = seed {
             if s.len() != n {
@@ -374,6 +349,21 @@ impl RobotModel {
             best_position_error: best.0,
             best_orientation_error: best.1,
         })
+    }
+
+    /// Solves IK for `target`, trying `seed` (if any), the home
+    /// configuration, then deterministic random seeds; a target beyond the
+    /// chain's reach is refused first (see [`IkConfig::reach_check`]). On
+    /// an S-R-S arm, the closed form decides after a descent from `seed`
+    /// that failed or ran [`IkConfig::arm_angle_after`] iterations (see
+    /// [`IkConfig::arm_angle_samples`]).
+    pub fn solve_ik(
+        &self,
+        target: &IkTarget,
+        seed: Option<&[f64]>,
+        cfg: &IkConfig,
+    ) -> Result<IkSolution, IkError> {
+        self.solve_ik_warm(target, seed, cfg, &mut IkWarmStart::default())
     }
 
     /// Whether the closed form ([`RobotModel::closed_form`]) can answer
