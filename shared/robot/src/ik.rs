@@ -193,6 +193,8 @@ fn pose_error(cur: &Isometry3<f64>, target: &IkTarget) -> (Vector3<f64>, Vector3
 /// converged. A solve seeded with exactly that configuration (the next
 /// waypoint of a straight line, say) starts from them instead of
 /// computing them again: the same iterations, one forward pass fewer.
+/// Keep one per robot model: it does not record which model it was
+/// computed for.
 #[derive(Clone, Debug, Default)]
 pub struct IkWarmStart {
     q: Vec<f64>,
