@@ -42,10 +42,18 @@ fn a_cpu_without_avx2_gets_a_message_and_status_2() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("built for x86-64-v3"), "{err}");
+    // The features named after "missing:" (whole words: "avx" is not
+    // found inside "avx2").
+    let named: Vec<&str> = err
+        .lines()
+        .next()
+        .and_then(|l| l.split_once("missing:"))
+        .map(|(_, rest)| rest.split_whitespace().collect())
+        .unwrap_or_default();
     for f in ["avx2", "fma", "bmi2", "avx"] {
-        assert!(err.contains(&format!(" {f}")), "{f} not named: {err}");
+        assert!(named.contains(&f), "{f} not named: {err}");
     }
-    assert!(!err.contains("sse4.2"), "{err}");
+    assert!(!named.contains(&"sse4.2"), "{err}");
     assert!(err.contains("RUSTFLAGS= cargo build --release"), "{err}");
 }
 
