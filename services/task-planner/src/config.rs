@@ -93,6 +93,12 @@ pub struct PlannerConfig {
     /// object occupies now, so TryMoveOne failing means "no placement except
     /// its current spot" (the paper's detectable failure); default `true`.
     pub avoid_current_spot: bool,
+    /// When a sink the target depends on (a path from the target reaches
+    /// it) can be put down nowhere, TryMoveOne tries next the later sinks
+    /// whose leaving would open a placement for it (their occupied columns and the shadow they cast; see
+    /// [`crate::place_blockers`]), and keep their new spots off the opened
+    /// place (RC variants; beyond the paper); default `true`.
+    pub place_blockers_first: bool,
     /// Resolution escalation levels after the first; default `2`.
     pub max_escalations: u32,
     /// Iterations after a failed place during which TryMoveOne tries that
@@ -154,6 +160,7 @@ impl Default for PlannerConfig {
             shadow_pool: 2048,
             allow_restacking: false,
             avoid_current_spot: true,
+            place_blockers_first: true,
             max_escalations: 2,
             stall_iterations: 6,
             place_failure_backoff: 2,

@@ -39,6 +39,7 @@ pub mod gridworld;
 pub mod log;
 pub mod oracle;
 pub mod pipeline;
+pub mod place_blockers;
 pub mod placement;
 pub mod progress;
 pub mod random;

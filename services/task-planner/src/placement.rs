@@ -111,7 +111,7 @@ pub struct PlacementScene<'a> {
 }
 
 /// World xy of the centre of column `(i, j)`.
-fn column_xy(grid: &GridSpec, i: u32, j: u32) -> [f64; 2] {
+pub(crate) fn column_xy(grid: &GridSpec, i: u32, j: u32) -> [f64; 2] {
     [
         grid.origin[0] + (i as f64 + 0.5) * grid.resolution,
         grid.origin[1] + (j as f64 + 0.5) * grid.resolution,
@@ -130,7 +130,7 @@ fn offsets(kernel: &Mask2) -> Vec<(i64, i64)> {
 }
 
 /// Yaw of step `s` of `steps` over π.
-fn yaw_of(s: u32, steps: u32) -> f64 {
+pub(crate) fn yaw_of(s: u32, steps: u32) -> f64 {
     std::f64::consts::PI * s as f64 / steps.max(1) as f64
 }
 
@@ -431,15 +431,20 @@ pub fn own_columns(grid: &GridSpec, states: &[VoxelState], object: ObjectId) -> 
 /// True when the (unpadded) footprint of `shape` at `placement` covers a
 /// set cell of `columns` (e.g. the object's current spot).
 pub fn overlaps(columns: &Mask2, shape: &Shape, placement: &Placement, resolution: f64) -> bool {
-    offsets(&Mask2::footprint(shape, placement.yaw, resolution, 0))
+    overlaps_at(columns, shape, placement.cell, placement.yaw, resolution)
+}
+
+/// [`overlaps`] for a placement centred on column `cell` at `yaw`.
+pub fn overlaps_at(
+    columns: &Mask2,
+    shape: &Shape,
+    cell: [u32; 2],
+    yaw: f64,
+    resolution: f64,
+) -> bool {
+    offsets(&Mask2::footprint(shape, yaw, resolution, 0))
         .iter()
-        .any(|&(di, dj)| {
-            columns.get_or(
-                placement.cell[0] as i64 + di,
-                placement.cell[1] as i64 + dj,
-                false,
-            )
-        })
+        .any(|&(di, dj)| columns.get_or(cell[0] as i64 + di, cell[1] as i64 + dj, false))
 }
 
 #[cfg(test)]

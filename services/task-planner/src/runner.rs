@@ -231,6 +231,22 @@ pub(crate) struct Runner<'a, C: Cell + ?Sized> {
     pub blocking_spots: BTreeMap<ObjectId, Vec<[f64; 2]>>,
     /// Per object, the last iteration in which planning its place failed.
     pub place_failed_at: BTreeMap<ObjectId, u64>,
+    /// Per object, in the current TryMoveOne call: the places (xy, and the
+    /// footprint radius of the object they would take) that its leaving
+    /// would open for an object that fits nowhere now; its new spots keep
+    /// clear of them.
+    pub opened_by: BTreeMap<ObjectId, Vec<([f64; 2], f64)>>,
+    /// The sinks a path from the target reaches in the current iteration
+    /// (every sink, when none does): only their lack of a place makes
+    /// TryMoveOne try what would open one first.
+    pub relevant: BTreeSet<ObjectId>,
+    /// `(s, x)`: sink `x` was tried early because its leaving would open a
+    /// place for `s`, and it moved, yet `s` has not been placed since. It
+    /// is not tried early for `s` again (its new spot may block the same
+    /// place), so a blocker never shuttles for nothing.
+    pub opening_tried: BTreeSet<(ObjectId, ObjectId)>,
+    /// The `(s, x)` pairs of the current TryMoveOne call's order.
+    pub opening_now: Vec<(ObjectId, ObjectId)>,
     request_seq: u64,
 }
 
@@ -265,6 +281,10 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             blocking_spots: BTreeMap::new(),
             refused_picks: BTreeSet::new(),
             place_failed_at: BTreeMap::new(),
+            opened_by: BTreeMap::new(),
+            relevant: BTreeSet::new(),
+            opening_tried: BTreeSet::new(),
+            opening_now: Vec::new(),
             request_seq: 0,
         }
     }
@@ -304,7 +324,9 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
     ///   corridor the arm reaches them through (`keep_clear_corridor_m`
     ///   towards `reach_origin_xy`, half as wide);
     /// - the spots where `object` itself stood while it blocked a grasp
-    ///   (`keep_clear_m`, centre to centre).
+    ///   (`keep_clear_m`, centre to centre);
+    /// - the places its leaving opens for an object that fits nowhere now
+    ///   ([`Runner::opened_by`]; the two footprint radii, centre to centre).
     pub fn keep_clear_of(&self, scene: &Scene, object: ObjectId, reach: f64) -> Vec<KeepClear> {
         let c = &self.cfg;
         if self.algorithm == Algorithm::Random || c.keep_clear_m <= 0.0 {
@@ -331,6 +353,9 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
         }
         if let Some(spots) = self.blocking_spots.get(&object) {
             out.extend(spots.iter().map(|&s| KeepClear::disc(s, c.keep_clear_m)));
+        }
+        if let Some(opened) = self.opened_by.get(&object) {
+            out.extend(opened.iter().map(|&(at, r)| KeepClear::disc(at, r + reach)));
         }
         out
     }
@@ -553,32 +578,28 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
         out
     }
 
-    /// Placement candidates for `object` in `scene` (best first, at most the
-    /// configured number); `uniform` ignores the shadow bias (the random
-    /// baseline). Never on the target when re-stacking.
-    pub fn placements(
+    /// How `object` is placed at the current resolution: its shape (the
+    /// held object's when it is not in the scene), the sampling's
+    /// parameters, and its footprint radius (m); `None` without a shape.
+    pub fn placement_setup(
         &self,
         scene: &Scene,
         object: ObjectId,
-        attempt: u64,
         uniform: bool,
-    ) -> Vec<Pose> {
+    ) -> Option<(rummage_msgs::Shape, PlacementParams, f64)> {
         let known = self
             .held
             .as_ref()
             .filter(|h| h.object == object)
             .and_then(|h| h.shape);
-        let Some(shape) = scene
+        let shape = scene
             .obs
             .objects
             .objects
             .iter()
             .find(|o| o.id == object)
             .and_then(|o| shape_of(o, &scene.obs.library))
-            .or(known)
-        else {
-            return vec![];
-        };
+            .or(known)?;
         let lvl = self.level();
         let grid = &scene.obs.map.grid;
         let yaw_steps = match shape {
@@ -604,6 +625,23 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             rummage_msgs::Shape::Box { size } => 0.5 * size[0].hypot(size[1]),
             rummage_msgs::Shape::Cylinder { radius, .. } => radius,
         };
+        Some((shape, params, reach))
+    }
+
+    /// Placement candidates for `object` in `scene` (best first, at most the
+    /// configured number); `uniform` ignores the shadow bias (the random
+    /// baseline). Never on the target when re-stacking.
+    pub fn placements(
+        &self,
+        scene: &Scene,
+        object: ObjectId,
+        attempt: u64,
+        uniform: bool,
+    ) -> Vec<Pose> {
+        let Some((shape, params, reach)) = self.placement_setup(scene, object, uniform) else {
+            return vec![];
+        };
+        let grid = &scene.obs.map.grid;
         let keep_clear = self.keep_clear_of(scene, object, reach);
         let ps = PlacementScene {
             grid,

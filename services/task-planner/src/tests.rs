@@ -372,7 +372,13 @@ fn random_baseline_retrieves_the_hidden_target() {
             &request(Algorithm::Random, seed),
             &PlannerConfig::default(),
         );
-        assert!(out.success, "seed {seed}: {:?}", out.failure);
+        let log: Vec<String> = out
+            .state
+            .actions
+            .iter()
+            .map(|a| format!("{} {:?} {:?}", a.kind, a.object, a.outcome))
+            .collect();
+        assert!(out.success, "seed {seed}: {:?} {log:#?}", out.failure);
         assert_eq!(out.state.algorithm, Algorithm::Random);
         assert_eq!(cell.retrieved, Some(ObjectId(9)));
     }
@@ -622,4 +628,94 @@ fn an_object_that_cannot_be_put_down_stops_the_task() {
         .iter()
         .any(|a| a.kind == "place" && matches!(a.outcome, ActionOutcome::Failed { .. })));
     assert_eq!(out.state.phase, Phase::Failed);
+}
+
+/// The wall (1) hides the target (9) and fits nowhere: the back of the
+/// table and the front around the wall are unseen forever (thin slabs at
+/// table level), a 16 × 16 cm square (front left) holds one cube but not
+/// the wall, and the 16 × 29 cm strip front right is in cube 2's shadow.
+/// Cubes 3 and 4 cast none.
+fn wall_fits_behind_cube_2() -> MockCell {
+    let mut m = MockCell::new();
+    m.add(1, 2, 0.80, 0.02, TABLE_Z)
+        .add(9, 0, 0.92, 0.0, TABLE_Z)
+        .add(2, 1, 1.00, -0.25, TABLE_Z)
+        .add(3, 1, 1.00, 0.25, TABLE_Z)
+        .add(4, 1, 0.95, -0.15, TABLE_Z);
+    let slab = |by: Option<u32>, x: [f64; 2], y: [f64; 2]| Region {
+        by: by.map(ObjectId),
+        min: [x[0], y[0], 0.90],
+        max: [x[1], y[1], 0.905],
+    };
+    m.regions.push(Region {
+        by: Some(ObjectId(1)),
+        min: [0.84, -0.09, 0.90],
+        max: [1.07, 0.09, 1.06],
+    });
+    m.regions.push(slab(None, [0.83, 1.07], [-0.35, 0.35]));
+    // Around the wall's own spot (a gap too small for anything).
+    m.regions.push(slab(None, [0.67, 0.78], [-0.06, 0.19]));
+    m.regions.push(slab(None, [0.78, 0.83], [0.10, 0.19]));
+    m.regions.push(slab(Some(2), [0.67, 0.83], [-0.35, -0.06]));
+    m
+}
+
+/// The objects in the order they were first moved (picked and placed).
+fn first_moves(out: &TaskOutcome) -> Vec<ObjectId> {
+    let mut seen = Vec::new();
+    for a in &out.state.actions {
+        if a.kind == "place" && a.outcome == ActionOutcome::Executed {
+            if let Some(o) = a.object.filter(|o| !seen.contains(o)) {
+                seen.push(o);
+            }
+        }
+    }
+    seen
+}
+
+#[test]
+fn the_object_whose_shadow_holds_the_only_place_of_an_unplaceable_wall_moves_next() {
+    let (wall, cube2) = (ObjectId(1), ObjectId(2));
+    for seed in 0..8 {
+        let mut cell = wall_fits_behind_cube_2();
+        let out = go(
+            &mut cell,
+            &request(Algorithm::RcHeuristic, seed),
+            &PlannerConfig::default(),
+        );
+        let log: Vec<String> = out
+            .state
+            .actions
+            .iter()
+            .map(|a| format!("{} {:?} {:?}", a.kind, a.object, a.outcome))
+            .collect();
+        assert!(out.success, "seed {seed}: {:?} {log:#?}", out.failure);
+        // The wall was tried first and fitted nowhere; cube 2 moved next,
+        // then the wall, into the strip cube 2 no longer shadows.
+        let place_failed = |a: &&rummage_msgs::task::ActionRecord| {
+            a.kind == "place"
+                && a.object == Some(wall)
+                && matches!(&a.outcome, ActionOutcome::Failed { reason } if reason == "no valid placement")
+        };
+        assert!(
+            out.state.actions.iter().any(|a| place_failed(&a)),
+            "seed {seed}"
+        );
+        assert_eq!(first_moves(&out)[..2], [cube2, wall], "seed {seed}");
+        let w = cell.objects.iter().find(|o| o.id == wall).unwrap();
+        assert!(w.pose.position[1] < -0.05, "seed {seed}: {:?}", w.pose);
+    }
+    // The paper's order tries the cubes alike: on some seed a cube that
+    // opens nothing takes the one free square first.
+    let distractor_first = (0..8).any(|seed| {
+        let mut cell = wall_fits_behind_cube_2();
+        let cfg = PlannerConfig {
+            place_blockers_first: false,
+            time_limit_s: 60.0,
+            ..PlannerConfig::default()
+        };
+        let out = go(&mut cell, &request(Algorithm::RcHeuristic, seed), &cfg);
+        first_moves(&out).first().is_some_and(|&o| o != cube2)
+    });
+    assert!(distractor_first);
 }
