@@ -94,12 +94,12 @@ pub struct PlannerConfig {
     /// its current spot" (the paper's detectable failure); default `true`.
     pub avoid_current_spot: bool,
     /// When a sink the target depends on (a path from the target reaches
-    /// it) can be put down nowhere, TryMoveOne tries next the later sinks
-    /// whose leaving would open a placement for it (the columns they
-    /// occupy and directly shadow; see [`crate::place_blockers`]), once
-    /// each until it is placed, and (with `keep_clear_m` > 0) keeps their
-    /// new spots off the opened place (RC variants; beyond the paper);
-    /// default `true`.
+    /// it) has no free table placement off its current spot, TryMoveOne
+    /// tries next the later sinks whose leaving would open one for it
+    /// (the columns they occupy and directly shadow; see
+    /// [`crate::place_blockers`]), once each until it is placed, and (with
+    /// `keep_clear_m` > 0) keeps their new spots off the opened place (RC
+    /// variants; beyond the paper); default `true`.
     pub place_blockers_first: bool,
     /// Resolution escalation levels after the first; default `2`.
     pub max_escalations: u32,

@@ -111,7 +111,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
         let attempt = try_attempt(call);
         let mut picked = false;
         let mut unmovable = Vec::new();
-        let (order, mut sampled) = self.place_blockers_first(scene, order, attempt, uniform_places);
+        let order = self.place_blockers_first(scene, order, attempt, uniform_places);
         for chunk in order.chunks(k) {
             self.check_limits()?;
             let start = scene.obs.joints.positions.clone();
@@ -141,15 +141,9 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                     place: None,
                 };
                 if let Ok(p) = &c.pick {
-                    c.candidates = match sampled.remove(&o) {
-                        Some(cands) => cands,
-                        None => {
-                            let t0 = Instant::now();
-                            let cands = self.placements(scene, o, attempt, uniform_places);
-                            self.tracker.add_planning(t0.elapsed().as_secs_f64());
-                            cands
-                        }
-                    };
+                    let t0 = Instant::now();
+                    c.candidates = self.placements(scene, o, attempt, uniform_places);
+                    self.tracker.add_planning(t0.elapsed().as_secs_f64());
                     if !c.candidates.is_empty() {
                         let seed = self.seed_for(Purpose::Place, o, attempt);
                         let held = HeldObject {
@@ -267,91 +261,98 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
         Ok((MoveResult::NotMoved { picked }, unmovable))
     }
 
-    /// The order TryMoveOne tries the sinks in, and the placements it
-    /// sampled for them on the way (to be used as they are). With
-    /// `place_blockers_first` (RC variants), every sink in `order` that a
-    /// path from the target reaches ([`Runner::relevant`]) and whose
-    /// placements come out empty is followed by the later sinks whose
-    /// leaving would open one for it ([`crate::place_blockers`], most
-    /// opened first), and their new spots keep clear of the opened places
-    /// ([`Runner::opened_by`]); a sink already moved once for the same
-    /// object to no avail ([`Runner::opening_tried`]) keeps its place in
-    /// the order. The order depends only on the scene and the moves so
-    /// far, never on how many sinks are planned at once. Otherwise `order`
-    /// as it is.
+    /// The order TryMoveOne tries the sinks in. With `place_blockers_first`
+    /// (RC variants), every sink in `order` that a path from the target
+    /// reaches ([`Runner::relevant`]) and that has no free table placement
+    /// off its current spot (nor, with `allow_restacking`, any placement)
+    /// is followed by the later sinks whose leaving would open one for it
+    /// ([`crate::place_blockers`], most opened first), and their new spots
+    /// keep clear of the opened places ([`Runner::opened_by`]); a sink
+    /// already moved once for the same object to no avail
+    /// ([`Runner::opening_tried`]) keeps its place in the order. The order
+    /// depends only on the scene and the moves so far, never on how many
+    /// sinks are planned at once. Otherwise `order` as it is.
     fn place_blockers_first(
         &mut self,
         scene: &Scene,
         order: &[ObjectId],
         attempt: u64,
         uniform_places: bool,
-    ) -> (Vec<ObjectId>, BTreeMap<ObjectId, Vec<rummage_msgs::Pose>>) {
+    ) -> Vec<ObjectId> {
         self.opened_by.clear();
         self.opening_now.clear();
-        let mut sampled = BTreeMap::new();
+        let mut out = order.to_vec();
         if !self.cfg.place_blockers_first || self.algorithm == Algorithm::Random {
-            return (order.to_vec(), sampled);
+            return out;
         }
         let t0 = Instant::now();
-        let mut out = order.to_vec();
+        let grid = &scene.obs.map.grid;
         let mut i = 0;
         while i < out.len() {
             let s = out[i];
-            let cands = self.placements(scene, s, attempt, uniform_places);
-            if cands.is_empty() && self.relevant.contains(&s) {
-                if let Some((shape, params, reach)) = self.placement_setup(scene, s, uniform_places)
-                {
-                    let grid = &scene.obs.map.grid;
-                    let own = self
-                        .cfg
-                        .avoid_current_spot
-                        .then(|| crate::placement::own_columns(grid, &scene.states, s));
-                    let later: Vec<ObjectId> = out[i + 1..]
-                        .iter()
-                        .copied()
-                        .filter(|&x| !self.opening_tried.contains(&(s, x)))
-                        .collect();
-                    let found = crate::place_blockers::placement_blockers(
-                        grid,
-                        &scene.states,
-                        s,
-                        &shape,
-                        &params,
-                        own.as_ref(),
-                        &later,
-                    );
-                    if !found.is_empty() {
-                        let ids: Vec<ObjectId> = found.iter().map(|f| f.object).collect();
-                        self.tracker.event(&format!(
-                            "{s} fits nowhere; moving {} would open a place for it: tried next",
-                            ids.iter()
-                                .map(|o| o.to_string())
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        ));
-                        let rest: Vec<ObjectId> = out[i + 1..]
-                            .iter()
-                            .copied()
-                            .filter(|o| !ids.contains(o))
-                            .collect();
-                        out.truncate(i + 1);
-                        out.extend(&ids);
-                        out.extend(rest);
-                        for f in &found {
-                            self.opened_by
-                                .entry(f.object)
-                                .or_default()
-                                .push((f.at, reach));
-                            self.opening_now.push((s, f.object));
-                        }
-                    }
-                }
-            }
-            sampled.insert(s, cands);
             i += 1;
+            if !self.relevant.contains(&s) {
+                continue;
+            }
+            let Some((shape, params, reach)) = self.placement_setup(scene, s, uniform_places)
+            else {
+                continue;
+            };
+            // Re-stacking spots are not in the top-down mask: ask the sampler.
+            if self.cfg.allow_restacking
+                && !self
+                    .placements(scene, s, attempt, uniform_places)
+                    .is_empty()
+            {
+                continue;
+            }
+            let own = self
+                .cfg
+                .avoid_current_spot
+                .then(|| crate::placement::own_columns(grid, &scene.states, s));
+            let later: Vec<ObjectId> = out[i..]
+                .iter()
+                .copied()
+                .filter(|&x| !self.opening_tried.contains(&(s, x)))
+                .collect();
+            let found = crate::place_blockers::placement_blockers(
+                grid,
+                &scene.states,
+                s,
+                &shape,
+                &params,
+                own.as_ref(),
+                &later,
+            );
+            if found.is_empty() {
+                continue;
+            }
+            let ids: Vec<ObjectId> = found.iter().map(|f| f.object).collect();
+            self.tracker.event(&format!(
+                "{s} fits nowhere; moving {} would open a place for it: tried next",
+                ids.iter()
+                    .map(|o| o.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+            let rest: Vec<ObjectId> = out[i..]
+                .iter()
+                .copied()
+                .filter(|o| !ids.contains(o))
+                .collect();
+            out.truncate(i);
+            out.extend(&ids);
+            out.extend(rest);
+            for f in &found {
+                self.opened_by
+                    .entry(f.object)
+                    .or_default()
+                    .push((f.at, reach));
+                self.opening_now.push((s, f.object));
+            }
         }
         self.tracker.add_planning(t0.elapsed().as_secs_f64());
-        (out, sampled)
+        out
     }
 
     /// Bookkeeping of [`Runner::opening_tried`] after TryMoveOne moved

@@ -372,12 +372,7 @@ fn random_baseline_retrieves_the_hidden_target() {
             &request(Algorithm::Random, seed),
             &PlannerConfig::default(),
         );
-        let log: Vec<String> = out
-            .state
-            .actions
-            .iter()
-            .map(|a| format!("{} {:?} {:?}", a.kind, a.object, a.outcome))
-            .collect();
+        let log = action_log(&out);
         assert!(out.success, "seed {seed}: {:?} {log:#?}", out.failure);
         assert_eq!(out.state.algorithm, Algorithm::Random);
         assert_eq!(cell.retrieved, Some(ObjectId(9)));
@@ -660,6 +655,15 @@ fn wall_fits_behind_cube_2() -> MockCell {
     m
 }
 
+/// One line per action (kind, object, outcome), for failure messages.
+fn action_log(out: &TaskOutcome) -> Vec<String> {
+    out.state
+        .actions
+        .iter()
+        .map(|a| format!("{} {:?} {:?}", a.kind, a.object, a.outcome))
+        .collect()
+}
+
 /// The objects in the order they were first moved (picked and placed).
 fn first_moves(out: &TaskOutcome) -> Vec<ObjectId> {
     let mut seen = Vec::new();
@@ -683,12 +687,7 @@ fn the_object_whose_shadow_holds_the_only_place_of_an_unplaceable_wall_moves_nex
             &request(Algorithm::RcHeuristic, seed),
             &PlannerConfig::default(),
         );
-        let log: Vec<String> = out
-            .state
-            .actions
-            .iter()
-            .map(|a| format!("{} {:?} {:?}", a.kind, a.object, a.outcome))
-            .collect();
+        let log = action_log(&out);
         assert!(out.success, "seed {seed}: {:?} {log:#?}", out.failure);
         // The wall was tried first and fitted nowhere; cube 2 moved next,
         // then the wall, into the strip cube 2 no longer shadows.
