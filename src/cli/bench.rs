@@ -286,8 +286,12 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
         }
         BenchCommand::Parallel(a) => {
             let f = super::bench_motion::parallel_bench(&a)?;
+            let from = match f.pool_session {
+                super::bench_motion::PoolSession::Router => "the router's own session",
+                super::bench_motion::PoolSession::Client => "a client session of the router",
+            };
             println!(
-                "{} plan requests through the worker pool over Zenoh, {} rounds (medians)",
+                "{} plan requests through the worker pool over Zenoh, from {from}, {} rounds (medians)",
                 f.requests, f.rounds
             );
             println!(

@@ -55,9 +55,26 @@ pub struct ParallelBenchArgs {
     /// request); the task planner's `plan_chunk_max`.
     #[arg(long, default_value_t = 8)]
     pub chunk_max: usize,
+    /// Which session the pool sends through: `router`, the router's own
+    /// (the pool in the router's process, as with `rummage serve
+    /// task-planner --host-router` and in `rummage up`), or `client`, a
+    /// client session of its own (the pool in a process apart from the
+    /// router, as with a stand-alone `rummage router`).
+    #[arg(long, value_enum, default_value_t = PoolSession::Router)]
+    pub pool_session: PoolSession,
     /// Print one JSON object as the last line.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Where the pool of `bench parallel` sends from.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PoolSession {
+    /// The router's own session.
+    Router,
+    /// A client session of the router, in the router's process.
+    Client,
 }
 
 /// Renders each scene, runs perception and mapping on the frame, and
@@ -122,6 +139,8 @@ pub fn motion_bench(a: &MotionBenchArgs) -> Result<MotionFigures> {
 pub struct ParallelFigures {
     /// Requests in the batch.
     pub requests: usize,
+    /// The session the pool sent through (`--pool-session`).
+    pub pool_session: PoolSession,
     /// Rounds measured.
     pub rounds: usize,
     /// Batch wall time with one worker process (s), median of the rounds.
@@ -216,9 +235,9 @@ struct BatchRun {
     worker_switches: Option<u64>,
 }
 
-/// Runs `bench parallel`: the same batches through the pool with 1 and 2
-/// worker processes (`rummage serve motion-planner`) over Zenoh, `rounds`
-/// times. Both set-ups (each its own router and workers) stand through
+/// Runs `bench parallel`: the same batches through the pool (on the
+/// session `--pool-session` names) with 1 and 2 worker processes
+/// (`rummage serve motion-planner`) over Zenoh, `rounds` times. Both set-ups (each its own router and workers) stand through
 /// every round and take turns scene by scene, the order alternating, so
 /// the two batches of a scene run a moment apart; a round's speedup is
 /// its one-worker time over its two-worker time, and the figures are the
@@ -250,7 +269,7 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
         // is less likely to fall on only one of them.
         let mut setups = Vec::new();
         for workers in [1, 2] {
-            setups.push(Setup::start(&exe, &problems, workers, a.chunk_max).await?);
+            setups.push(Setup::start(&exe, &problems, workers, a.chunk_max, a.pool_session).await?);
         }
         // The same batches planned in this process without messaging.
         let planner = Planner::new(crate::inprocess::default_motion_config());
@@ -351,6 +370,7 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
         let med_some = |v: &[f64]| (!v.is_empty()).then(|| med(v));
         Ok(ParallelFigures {
             requests,
+            pool_session: a.pool_session,
             rounds,
             one_worker_s: med(&one),
             two_workers_s: med(&two),
@@ -568,20 +588,26 @@ struct Setup {
     children: Vec<tokio::process::Child>,
     pids: Vec<Option<u32>>,
     serve: tokio::task::JoinHandle<()>,
+    /// The bus is the router's own session.
+    shares_router: bool,
 }
 
 impl Setup {
     /// Starts `workers` worker processes of `exe` on a new router and
-    /// waits until the pool sees them all.
+    /// the pool on `pool_session`, and waits until the pool sees them all.
     async fn start(
         exe: &std::path::Path,
         problems: &[MotionProblem],
         workers: usize,
         chunk_max: usize,
+        pool_session: PoolSession,
     ) -> Result<Setup> {
         let router = Router::start_local().await?;
         let cfg = BusConfig::client_of(router.endpoint(), &format!("bench{workers}"));
-        let bus = Bus::open(&cfg).await?;
+        let bus = match pool_session {
+            PoolSession::Router => router.bus(&cfg.cell)?,
+            PoolSession::Client => Bus::open(&cfg).await?,
+        };
         // A worker fetches the library once, and every generated scene
         // has its own models under the same ids: serve them all, each
         // scene's under its own ids (see `publish`).
@@ -614,6 +640,7 @@ impl Setup {
             children,
             pids,
             serve,
+            shares_router: pool_session == PoolSession::Router,
         })
     }
 
@@ -690,7 +717,10 @@ impl Setup {
         for c in &mut self.children {
             let _ = c.kill().await;
         }
-        self.bus.close().await.ok();
+        // A bus on the router's session closes with the router.
+        if !self.shares_router {
+            self.bus.close().await.ok();
+        }
         self.router.close().await.ok();
     }
 }

@@ -216,6 +216,7 @@ pub fn all_bench(a: &AllBenchArgs) -> Result<AllFigures> {
         scenes: 2,
         rounds: 1,
         chunk_max: 8,
+        pool_session: super::bench_motion::PoolSession::Router,
         json: false,
     })?;
     let transport = transport_bench(&TransportBenchArgs {

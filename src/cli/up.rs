@@ -165,7 +165,14 @@ pub async fn run_up(a: UpArgs, verbose: bool) -> Result<Report> {
         }
     } else {
         for s in services.iter().copied() {
-            let bus = Bus::open(&cfg.bus).await?;
+            // The task planner's pool sends every plan request: it runs on
+            // the router's own session, as `serve task-planner
+            // --host-router` does, one hop shorter each way.
+            let bus = if s == Service::TaskPlanner {
+                router.bus(&cfg.bus.cell)?
+            } else {
+                Bus::open(&cfg.bus).await?
+            };
             let (cfg, stop) = (cfg.clone(), stop.clone());
             tasks.push(tokio::spawn(
                 async move { run_service(s, bus, cfg, stop).await },

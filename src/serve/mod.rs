@@ -65,6 +65,19 @@ pub struct ServeArgs {
     /// Motion-planner worker id (default: unique per process).
     #[arg(long)]
     pub worker_id: Option<String>,
+    /// Host the cell's Zenoh router in this process, listening on
+    /// `--listen` (else `bus.listen`, else `tcp/127.0.0.1:7447`), and run
+    /// the service on the router's own session instead of a client
+    /// session of a router elsewhere. Meant for the task planner, whose
+    /// worker pool sends every plan request: each request then crosses
+    /// one socket less each way. The other services and clients connect
+    /// to this process as they would to `rummage router`.
+    #[arg(long, conflicts_with = "connect")]
+    pub host_router: bool,
+    /// With `--host-router`: endpoint to listen on (repeatable; overrides
+    /// `bus.listen`).
+    #[arg(long, requires = "host_router")]
+    pub listen: Vec<String>,
     /// Print the default configuration (TOML) and exit.
     #[arg(long)]
     pub print_default_config: bool,
@@ -170,10 +183,31 @@ pub fn serve(a: ServeArgs) -> Result<ExitCode> {
         cfg.robot_driver.seed = s;
         cfg.robot_driver.scene = None;
     }
+    if !a.listen.is_empty() {
+        cfg.bus.listen = a.listen.clone();
+    }
     runtime()?.block_on(async move {
-        let bus = Bus::open(&cfg.bus)
-            .await
-            .context("connecting to the Zenoh router")?;
+        // With `--host-router`, the router lives (and stops) with the service.
+        let router = if a.host_router {
+            // The hosted router listens; it links to no other router.
+            let rcfg = BusConfig {
+                connect: Vec::new(),
+                ..cfg.bus.clone()
+            };
+            let router = Router::start(&rcfg)
+                .await
+                .context("starting the Zenoh router")?;
+            tracing::info!(endpoints = ?router.endpoints(), "hosting the cell's zenoh router");
+            Some(router)
+        } else {
+            None
+        };
+        let bus = match &router {
+            Some(r) => r.bus(&cfg.bus.cell)?,
+            None => Bus::open(&cfg.bus)
+                .await
+                .context("connecting to the Zenoh router")?,
+        };
         let (tx, rx) = watch::channel(false);
         tokio::spawn(async move {
             stop_signal().await;
@@ -182,7 +216,10 @@ pub fn serve(a: ServeArgs) -> Result<ExitCode> {
         tracing::info!(service = ?a.service, cell = %cfg.bus.cell, "service starting");
         run_service(a.service, bus.clone(), cfg, rx).await?;
         tracing::info!(service = ?a.service, malformed = bus.malformed(), "service stopped");
-        bus.close().await.ok();
+        match router {
+            Some(r) => r.close().await.ok(),
+            None => bus.close().await.ok(),
+        };
         Ok(ExitCode::SUCCESS)
     })
 }

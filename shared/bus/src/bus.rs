@@ -90,6 +90,16 @@ impl Bus {
         })
     }
 
+    /// A bus over an already open session (the router's own: see
+    /// [`crate::Router::bus`]).
+    pub(crate) fn on_session(session: zenoh::Session, cell: &str) -> Result<Bus, BusError> {
+        Ok(Bus {
+            session,
+            keys: Keys::new(cell)?,
+            malformed: Arc::new(AtomicU64::new(0)),
+        })
+    }
+
     /// The cell's keys.
     pub fn keys(&self) -> &Keys {
         &self.keys
@@ -263,7 +273,8 @@ impl Bus {
         })
     }
 
-    /// Closes the session.
+    /// Closes the session (for a bus on a router's session
+    /// ([`crate::Router::bus`]), that stops the router).
     pub async fn close(self) -> Result<(), BusError> {
         self.session.close().await?;
         Ok(())

@@ -42,6 +42,16 @@ impl Router {
         &self.endpoints[0]
     }
 
+    /// A bus on the router's own session, for a service living in the
+    /// router's process (`rummage serve … --host-router`, the task planner
+    /// of `rummage up`): what it sends and receives goes straight between
+    /// the router and the other sessions, without a second session in the
+    /// process and a loopback hop to the router and back. Closing the bus
+    /// stops the router.
+    pub fn bus(&self, cell: &str) -> Result<crate::Bus, BusError> {
+        crate::Bus::on_session(self.session.clone(), cell)
+    }
+
     /// Stops the router.
     pub async fn close(self) -> Result<(), BusError> {
         self.session.close().await?;

@@ -165,9 +165,26 @@ async fn spawn_worker_with(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn pool_spreads_requests_and_survives_a_vanishing_worker() {
+    spreads_and_survives_a_vanishing_worker(false).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_pool_on_the_routers_own_session_spreads_requests_and_survives_a_vanishing_worker() {
+    spreads_and_survives_a_vanishing_worker(true).await;
+}
+
+/// Two workers share a batch and a vanishing third one's request is
+/// re-sent, with the pool on a client session or on the router's own
+/// (`on_router`), whose liveliness and replies reach it without a socket.
+async fn spreads_and_survives_a_vanishing_worker(on_router: bool) {
     let router = Router::start_local().await.unwrap();
-    let cfg = BusConfig::client_of(router.endpoint(), "t3");
-    let client = Bus::open(&cfg).await.unwrap();
+    let cell = if on_router { "t3r" } else { "t3" };
+    let cfg = BusConfig::client_of(router.endpoint(), cell);
+    let client = if on_router {
+        router.bus(cell).unwrap()
+    } else {
+        Bus::open(&cfg).await.unwrap()
+    };
     let w1 = Bus::open(&cfg).await.unwrap();
     let w2 = Bus::open(&cfg).await.unwrap();
     let _t1 = spawn_worker(w1.clone(), "w1", Duration::from_millis(200)).await;
