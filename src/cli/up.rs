@@ -75,7 +75,8 @@ pub struct Report {
     pub execution_s: f64,
     /// Wall-clock time of the retrieval (s).
     pub wall_s: f64,
-    /// Ground-truth collisions detected by the driver.
+    /// Trajectories the driver refused because they would have collided
+    /// with the true world (its pre-flight check; nothing moved).
     pub collisions: u64,
     /// Trajectories the driver refused.
     pub refusals: u64,
@@ -400,14 +401,14 @@ async fn drive(a: &UpArgs, client: &Bus, n_objects: usize, verbose: bool) -> Res
     }
     if verbose {
         eprintln!(
-            "rummage up: {} after {} actions, {:.2} s wall ({:.2} s planning, {:.2} s execution), {} collisions, {} refusals{}",
+            "rummage up: {} after {} actions, {:.2} s wall ({:.2} s planning, {:.2} s execution), {} trajectories refused before moving ({} of them as colliding with the true world){}",
             if report.success { "target retrieved" } else { "target NOT retrieved" },
             report.actions,
             report.wall_s,
             report.planning_s,
             report.execution_s,
-            report.collisions,
             report.refusals,
+            report.collisions,
             report.failure.as_ref().map(|f| format!(": {f}")).unwrap_or_default()
         );
     }

@@ -12,7 +12,12 @@
 //!   voxel obstacles. The held or grasped object can then be exempted
 //!   exactly (the robot crate ignores the held object's record and the
 //!   fingers may touch the grasped one at the grasp), and other objects are
-//!   checked with their exact shapes instead of 1 cm blocks.
+//!   checked with their exact shapes instead of 1 cm blocks. **Except**
+//!   the voxels that reach below the object's bottom face (by more than
+//!   half a millimetre) when it does not stand on the grid's floor: below
+//!   that face is whatever it stands on, which may be recognised by
+//!   nobody (hidden under it, or seen only in part), so they stay
+//!   blocked, attributed to the object above.
 //! - **Partially seen** objects stay voxels: their `Occupied` voxels and the
 //!   voxels containing their points are blocked and attributed to them.
 //! - Every other voxel that is not `Free` (`Occluded`, `Unknown`, occupied
@@ -24,7 +29,8 @@
 //!   of "occluded" space beside its visible faces — exactly where the
 //!   fingers of a grasp go. When the map names the camera, a voxel hidden
 //!   by one recognised object `X` alone (its occluder set is `{X}`) is
-//!   unblocked if none of a 4 × 4 × 4 lattice of its points (2.5 mm apart,
+//!   unblocked (unless it holds a partially seen object's points) if
+//!   none of a 4 × 4 × 4 lattice of its points (2.5 mm apart,
 //!   corners included) lies in the shadow that `X`, grown by
 //!   [`PlannerConfig::shadow_margin`], casts from the camera. The voxel is
 //!   then provably seen free, up to the margin: every point of it is in
@@ -38,7 +44,8 @@
 //!   1-voxel boxes with id [`shell_id`]`(X)`, so a plan that picks `X` can
 //!   let the **fingers alone** enter them; every other link, the held
 //!   object, and every plan that does not pick `X` still treat them as
-//!   blocked. This is the one place where the planner accepts unseen space,
+//!   blocked. A voxel holding a partially seen object's points is never
+//!   part of a shell. This is the one place where the planner accepts unseen space,
 //!   bounded to a few centimetres next to the object being grasped (the
 //!   paper's MoveIt set-up removed octomap cells around the target the same
 //!   way); the driver's pre-flight check against the true world refuses a
@@ -216,6 +223,16 @@ impl PickEnvironment {
     }
 }
 
+/// How far (m) a voxel may reach below a recognised object's bottom face
+/// and still count as the object's own (pose estimates are a fraction of a
+/// millimetre off).
+const RIM_BOTTOM_TOLERANCE: f64 = 0.0005;
+
+/// An object whose bottom face is less than this (m) above the floor of
+/// the map's grid stands on that floor (the table top): nothing can be
+/// under it.
+const ON_FLOOR: f64 = 0.005;
+
 /// Bit that marks the environment id of an own-shadow shell.
 pub const SHELL_BIT: u32 = 0x8000_0000;
 
@@ -321,16 +338,36 @@ impl PlanningScene {
         let mut blocked = Vec::with_capacity(states.len());
         let mut owner = vec![None; states.len()];
         let known = |id: ObjectId| is_rec(id) || objects.objects.iter().any(|o| o.id == id);
-        let shadow = states
+        let mut shadow: Vec<Option<ObjectId>> = states
             .iter()
             .map(|s| match *s {
                 VoxelState::Occluded { direct, .. } if known(direct) => Some(direct),
                 _ => None,
             })
             .collect();
+        // A voxel reaching below a recognised object's bottom face (by
+        // more than the tolerance) holds what the object stands on as well
+        // as the object: see the rims below.
+        let bottoms: HashMap<ObjectId, f64> = self
+            .objects
+            .iter()
+            .map(|o| (o.id, o.shape.world_aabb(&o.pose).mins.z))
+            .filter(|&(_, z)| z >= g.origin[2] + ON_FLOOR)
+            .map(|(id, z)| (id, z - RIM_BOTTOM_TOLERANCE))
+            .collect();
+        let below = |id: ObjectId, idx: usize| {
+            bottoms
+                .get(&id)
+                .is_some_and(|&b| g.center(g.ijk(idx)).z - g.resolution * 0.5 < b)
+        };
         for (i, s) in states.iter().enumerate() {
             let b = match *s {
                 VoxelState::Free => false,
+                // Hidden under the object: moving it reveals the voxel.
+                VoxelState::Occupied(id) if is_rec(id) && below(id, i) => {
+                    shadow[i] = Some(id);
+                    true
+                }
                 VoxelState::Occupied(id) if is_rec(id) => false,
                 VoxelState::Occupied(id) => {
                     owner[i] = Some(id);
@@ -354,7 +391,12 @@ impl PlanningScene {
                 }
             }
         }
-        // Recognised objects' rims: voxels whose cube meets the exact shape.
+        // Recognised objects' rims: voxels whose cube meets the exact shape,
+        // except those reaching below its bottom face. Below that face is
+        // whatever the object stands on (the table lies below the grid), and
+        // a support perception does not recognise (hidden under the object,
+        // or seen only in part) has nothing but these voxels to stand for
+        // its top.
         let cube = Cuboid::new(Vector3::repeat(g.resolution * 0.5));
         for o in &self.objects {
             let aabb = o.shape.world_aabb(&o.pose);
@@ -365,6 +407,9 @@ impl PlanningScene {
             let sp = o.pose * local;
             let rim: Vec<usize> = blocked_in(&g, &blocked, lo, hi)
                 .filter(|&idx| {
+                    if below(o.id, idx) {
+                        return false;
+                    }
                     let c = g.center(g.ijk(idx));
                     let cp = Isometry3::translation(c.x, c.y, c.z);
                     intersection_test(&sp, s.as_ref(), &cp, &cube).unwrap_or(false)
@@ -376,10 +421,10 @@ impl PlanningScene {
             }
         }
         if let (Some(eye), true) = (map.camera_eye, self.shadow_margin >= 0.0) {
-            self.replace_outlines(map, &states, eye, &mut blocked);
+            self.replace_outlines(map, &states, eye, &mut blocked, &owner);
         }
         if self.own_shadow_reach >= 0.0 {
-            self.collect_shells(map, &states, &blocked);
+            self.collect_shells(map, &states, &blocked, &owner);
         }
         self.owner = owner;
         self.shadow = shadow;
@@ -491,6 +536,7 @@ impl PlanningScene {
         states: &[VoxelState],
         eye: [f64; 3],
         blocked: &mut [bool],
+        owner: &[Option<ObjectId>],
     ) {
         let g = map.grid;
         let eye = Point3::from(eye);
@@ -509,7 +555,12 @@ impl PlanningScene {
             else {
                 continue;
             };
-            for idx in hidden_by_alone(map, states, blocked, o.id, lo, hi) {
+            // A voxel holding another object's points stays blocked, lit
+            // or not.
+            for idx in hidden_by_alone(map, states, blocked, o.id, lo, hi)
+                .into_iter()
+                .filter(|&idx| owner[idx].is_none())
+            {
                 let c = g.center(g.ijk(idx));
                 let lit = (0..N * N * N).all(|n| {
                     let f = |d: usize| (d as f64 / (N - 1) as f64 - 0.5) * r;
@@ -529,7 +580,13 @@ impl PlanningScene {
     }
 
     /// Records every recognised object's own-shadow shell (module docs).
-    fn collect_shells(&mut self, map: &VoxelMap, states: &[VoxelState], blocked: &[bool]) {
+    fn collect_shells(
+        &mut self,
+        map: &VoxelMap,
+        states: &[VoxelState],
+        blocked: &[bool],
+        owner: &[Option<ObjectId>],
+    ) {
         let g = map.grid;
         let r = g.resolution;
         let cube = Cuboid::new(Vector3::repeat(r * 0.5));
@@ -544,6 +601,7 @@ impl PlanningScene {
             };
             let mut cells: Vec<usize> = hidden_by_alone(map, states, blocked, o.id, lo, hi)
                 .into_iter()
+                .filter(|&idx| owner[idx].is_none())
                 .filter(|&idx| {
                     let c = g.center(g.ijk(idx));
                     let cp = Isometry3::translation(c.x, c.y, c.z);
@@ -928,6 +986,14 @@ mod tests {
     }
 
     fn scene_with(cfg: PlannerConfig) -> (PlanningScene, GridSpec) {
+        scene_with_objects(cfg, vec![])
+    }
+
+    /// [`scene_with`] where perception also reports `extra` objects.
+    fn scene_with_objects(
+        cfg: PlannerConfig,
+        extra: Vec<PerceivedObject>,
+    ) -> (PlanningScene, GridSpec) {
         let grid = GridSpec::covering([0.6, -0.2, 0.9], [1.0, 0.2, 1.2], 0.01).unwrap();
         let shape = Shape::Box {
             size: [0.04, 0.04, 0.08],
@@ -980,7 +1046,10 @@ mod tests {
                 status: ObjectStatus::Recognised,
                 points: vec![],
                 last_seen_seq: 1,
-            }],
+            }]
+            .into_iter()
+            .chain(extra)
+            .collect(),
             discovered: vec![X],
         };
         let scene = PlanningScene::build(&library, &objects, Some(&map), &cfg).unwrap();
@@ -1043,6 +1112,127 @@ mod tests {
         });
         assert_eq!(off.outline_voxels_cleared(), 0);
         assert!(blocked_at(&off, side.into()));
+    }
+
+    #[test]
+    fn a_voxel_holding_a_partially_seen_objects_points_stays_blocked() {
+        let cfg = PlannerConfig {
+            static_boxes: vec![],
+            ..Default::default()
+        };
+        let (alone, g) = scene_with(cfg.clone());
+        let at = |p: [f64; 3]| g.linear(g.locate(&Point3::from(p)).unwrap());
+        // Points of another object, seen in part: one in a voxel of X's
+        // shell (behind its back corner), one in a voxel of X's outline
+        // that is lit (seen free) without them.
+        let (in_shell, lit) = ([0.845, 0.045, 0.925], [0.835, 0.0, 0.965]);
+        assert!(alone.shell(X).contains(&at(in_shell)));
+        let field =
+            |s: &PlanningScene, i: usize| s.environment().voxels.as_ref().unwrap().blocked()[i];
+        assert!(!field(&alone, at(lit)));
+        let sliver = PerceivedObject {
+            id: ObjectId(9),
+            model: None,
+            pose: Pose::from_xyz_yaw(in_shell, 0.0),
+            confidence: 0.2,
+            visible_fraction: 0.05,
+            status: ObjectStatus::PartiallySeen,
+            points: vec![in_shell.map(|v| v as f32), lit.map(|v| v as f32)],
+            last_seen_seq: 1,
+        };
+        let (with, _) = scene_with_objects(cfg, vec![sliver]);
+        for p in [in_shell, lit] {
+            assert!(field(&with, at(p)), "{p:?}");
+            assert!(!with.shell(X).contains(&at(p)), "{p:?}");
+        }
+        // The rest of the shell is what it was.
+        let mut want = alone.shell(X).to_vec();
+        want.retain(|&i| i != at(in_shell));
+        assert_eq!(with.shell(X), want.as_slice());
+    }
+
+    /// A recognised 4 × 4 × 8 cm box whose bottom face is at `bottom`,
+    /// mapped as the mapping would: voxels whose centre is inside it
+    /// occupied by it, the column under it hidden by it, the rest free.
+    fn standing_box(bottom: f64) -> (PlanningScene, GridSpec) {
+        let grid = GridSpec::covering([0.6, -0.2, 0.9], [1.0, 0.2, 1.2], 0.01).unwrap();
+        let shape = Shape::Box {
+            size: [0.04, 0.04, 0.08],
+        };
+        let pose = Pose::from_xyz_yaw([0.8, 0.0, bottom + 0.04], 0.0);
+        let iso = pose.to_isometry();
+        let states: Vec<VoxelState> = (0..grid.len())
+            .map(|i| {
+                let c = grid.center(grid.ijk(i));
+                if shape.contains_world(&iso, &c) {
+                    VoxelState::Occupied(X)
+                } else if c.z < bottom && (c.x - 0.8).abs() < 0.02 && c.y.abs() < 0.02 {
+                    VoxelState::Occluded { direct: X, set: 0 }
+                } else {
+                    VoxelState::Free
+                }
+            })
+            .collect();
+        let map = VoxelMap {
+            version: 1,
+            frame_seq: 1,
+            objects_version: 1,
+            grid,
+            runs: VoxelMap::encode_runs(&states),
+            occluder_sets: vec![vec![X]],
+            volumes: vec![],
+            stacks: vec![],
+            camera_eye: None,
+        };
+        let library = ModelLibrary {
+            models: vec![ObjectModel {
+                id: ModelId(1),
+                name: "box".into(),
+                shape,
+                color: [200, 0, 0],
+            }],
+        };
+        let objects = PerceivedObjects {
+            version: 1,
+            frame_seq: 1,
+            objects: vec![PerceivedObject {
+                id: X,
+                model: Some(ModelId(1)),
+                pose,
+                confidence: 1.0,
+                visible_fraction: 1.0,
+                status: ObjectStatus::Recognised,
+                points: vec![],
+                last_seen_seq: 1,
+            }],
+            discovered: vec![X],
+        };
+        let cfg = PlannerConfig {
+            static_boxes: vec![],
+            ..Default::default()
+        };
+        let scene = PlanningScene::build(&library, &objects, Some(&map), &cfg).unwrap();
+        (scene, grid)
+    }
+
+    #[test]
+    fn the_voxels_reaching_under_a_stacked_object_keep_its_hidden_support() {
+        // Standing on something 10 cm above the table: the voxel layer
+        // from 1.00 to 1.01 m holds the box's bottom 8.5 mm and the top
+        // 1.5 mm of whatever it stands on, which nobody recognised.
+        let (s, _) = standing_box(1.0015);
+        assert!(blocked_at(&s, [0.8, 0.0, 1.005]));
+        let c = |p: [f64; 3]| Contact {
+            body: rummage_robot::collision::Body::Link(0),
+            obstacle: Obstacle::Voxel(s.grid.unwrap().locate(&Point3::from(p)).unwrap()),
+        };
+        assert_eq!(s.attribute(&c([0.8, 0.0, 1.005])), Blocker::Object(X));
+        // Above that layer the box's exact shape replaces its voxels.
+        assert!(!blocked_at(&s, [0.8, 0.0, 1.015]));
+        // On the table (the grid's floor) nothing is under it: the bottom
+        // layer is the box's alone.
+        let (t, _) = standing_box(0.9015);
+        assert!(!blocked_at(&t, [0.8, 0.0, 0.905]));
     }
 
     #[test]
