@@ -7,6 +7,22 @@ use rummage_bus::{Bus, BusConfig, Router, WorkerPool};
 use rummage_msgs::motion::{PlanGoal, PlanOutcome, PlanReply, PlanRequest, PlanResolution};
 use std::time::Duration;
 
+/// A sensed 10-object problem, its model library served on `bus` as the
+/// robot driver serves it (workers fetch it when they start).
+async fn serve_a_sensed_problem(bus: &Bus) -> rummage_motion_planner::bench::MotionProblem {
+    let problem = rummage::cli::bench_motion::sensed_problems(10, 1)
+        .unwrap()
+        .remove(0);
+    let lib = problem.library.clone();
+    let q = bus.queryable(&bus.keys().models()).await.unwrap();
+    tokio::spawn(async move {
+        while let Some(i) = q.recv().await {
+            let _ = i.reply(&lib).await;
+        }
+    });
+    problem
+}
+
 /// Pick (even `i`) or grasp check (odd) `i` of `problem`'s objects, in turn.
 fn request(problem: &rummage_motion_planner::bench::MotionProblem, i: usize) -> PlanRequest {
     let o = &problem.objects.objects[i % problem.objects.objects.len()];
@@ -37,16 +53,7 @@ async fn killed_worker_loses_no_request() {
     // a pool on a client session).
     let bus = router.bus(&cfg.cell).unwrap();
     let keys = bus.keys().clone();
-    let problem = rummage::cli::bench_motion::sensed_problems(10, 1)
-        .unwrap()
-        .remove(0);
-    let lib = problem.library.clone();
-    let q = bus.queryable(&keys.models()).await.unwrap();
-    tokio::spawn(async move {
-        while let Some(i) = q.recv().await {
-            let _ = i.reply(&lib).await;
-        }
-    });
+    let problem = serve_a_sensed_problem(&bus).await;
     let spawn = |id: &str| {
         rummage::cli::bench_motion::spawn_motion_worker(
             std::path::Path::new(env!("CARGO_BIN_EXE_rummage")),
@@ -147,16 +154,7 @@ async fn a_service_hosting_the_router_serves_the_clients_that_connect_to_it() {
     }
     let bus = bus.expect("the hosted router never listened");
     let keys = bus.keys().clone();
-    let problem = rummage::cli::bench_motion::sensed_problems(10, 1)
-        .unwrap()
-        .remove(0);
-    let lib = problem.library.clone();
-    let q = bus.queryable(&keys.models()).await.unwrap();
-    tokio::spawn(async move {
-        while let Some(i) = q.recv().await {
-            let _ = i.reply(&lib).await;
-        }
-    });
+    let problem = serve_a_sensed_problem(&bus).await;
     let pool = WorkerPool::new(&bus, Duration::from_secs(30))
         .await
         .unwrap();

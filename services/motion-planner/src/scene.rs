@@ -1015,16 +1015,34 @@ mod tests {
                 }
             })
             .collect();
+        let scene = box_scene(
+            (grid, &states, Some([0.8, -0.8, 1.4])),
+            (shape, pose),
+            extra,
+            &cfg,
+        );
+        (scene, grid)
+    }
+
+    /// The scene of a map (`grid`, its voxels, the camera's position)
+    /// whose one occluder set is `{X}`, with X recognised as a box model
+    /// (`shape` at `pose`) and perception reporting `extra` objects too.
+    fn box_scene(
+        (grid, states, camera_eye): (GridSpec, &[VoxelState], Option<[f64; 3]>),
+        (shape, pose): (Shape, Pose),
+        extra: Vec<PerceivedObject>,
+        cfg: &PlannerConfig,
+    ) -> PlanningScene {
         let map = VoxelMap {
             version: 1,
             frame_seq: 1,
             objects_version: 1,
             grid,
-            runs: VoxelMap::encode_runs(&states),
+            runs: VoxelMap::encode_runs(states),
             occluder_sets: vec![vec![X]],
             volumes: vec![],
             stacks: vec![],
-            camera_eye: Some([0.8, -0.8, 1.4]),
+            camera_eye,
         };
         let library = ModelLibrary {
             models: vec![ObjectModel {
@@ -1052,8 +1070,7 @@ mod tests {
             .collect(),
             discovered: vec![X],
         };
-        let scene = PlanningScene::build(&library, &objects, Some(&map), &cfg).unwrap();
-        (scene, grid)
+        PlanningScene::build(&library, &objects, Some(&map), cfg).unwrap()
     }
 
     #[test]
@@ -1173,45 +1190,11 @@ mod tests {
                 }
             })
             .collect();
-        let map = VoxelMap {
-            version: 1,
-            frame_seq: 1,
-            objects_version: 1,
-            grid,
-            runs: VoxelMap::encode_runs(&states),
-            occluder_sets: vec![vec![X]],
-            volumes: vec![],
-            stacks: vec![],
-            camera_eye: None,
-        };
-        let library = ModelLibrary {
-            models: vec![ObjectModel {
-                id: ModelId(1),
-                name: "box".into(),
-                shape,
-                color: [200, 0, 0],
-            }],
-        };
-        let objects = PerceivedObjects {
-            version: 1,
-            frame_seq: 1,
-            objects: vec![PerceivedObject {
-                id: X,
-                model: Some(ModelId(1)),
-                pose,
-                confidence: 1.0,
-                visible_fraction: 1.0,
-                status: ObjectStatus::Recognised,
-                points: vec![],
-                last_seen_seq: 1,
-            }],
-            discovered: vec![X],
-        };
         let cfg = PlannerConfig {
             static_boxes: vec![],
             ..Default::default()
         };
-        let scene = PlanningScene::build(&library, &objects, Some(&map), &cfg).unwrap();
+        let scene = box_scene((grid, &states, None), (shape, pose), vec![], &cfg);
         (scene, grid)
     }
 

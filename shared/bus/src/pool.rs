@@ -415,12 +415,17 @@ impl WorkerPool {
                 set.push(Box::pin(self.clone().step(chunk)));
             }
             if set.is_empty() {
-                // Nothing in flight and nothing could be sent: no worker.
+                // Nothing in flight and nothing could be sent: no worker,
+                // or none that may take what waits now (busy with other
+                // batches, or failed it while another is live).
                 if self.wait_for(1, self.timeout).await == 0 {
                     for i in b.pending.drain(..) {
                         b.out[i] = Some(Err(PoolError::NoWorkers));
                         b.left -= 1;
                     }
+                } else {
+                    // Until a worker frees a slot, comes or goes.
+                    let _ = tokio::time::timeout(self.timeout, changed).await;
                 }
                 continue;
             }
@@ -473,8 +478,13 @@ impl WorkerPool {
 
     /// Takes the next chunk of batch `b`'s waiting requests for worker
     /// `id`: up to `len` that have not failed on it, in order, or (when
-    /// every waiting request has) the first of them.
-    fn take_chunk<Rep>(b: &mut Batch<Rep>, id: &str, len: usize) -> Vec<usize> {
+    /// every waiting request has) the first of them if it has failed on
+    /// every `live` worker too, else none: a request that failed on a
+    /// worker waits for another while there is one. (A worker that has
+    /// just died looks free until its liveliness token's deletion
+    /// arrives, and a query to it fails at once: without this, a request
+    /// could use up its attempts on it in that moment.)
+    fn take_chunk<Rep>(b: &mut Batch<Rep>, id: &str, len: usize, live: &[String]) -> Vec<usize> {
         let mut chunk = Vec::new();
         let mut k = 0;
         while k < b.pending.len() && chunk.len() < len {
@@ -486,7 +496,9 @@ impl WorkerPool {
                 b.pending.remove(k);
             }
         }
-        if chunk.is_empty() {
+        let failed_everywhere =
+            |i: usize| live.iter().all(|w| b.failed[i].1.iter().any(|f| f == w));
+        if chunk.is_empty() && b.pending.front().is_some_and(|&i| failed_everywhere(i)) {
             chunk.extend(b.pending.pop_front());
         }
         chunk
@@ -504,6 +516,7 @@ impl WorkerPool {
     ) -> Option<(String, Vec<usize>, watch::Receiver<bool>)> {
         let mut w = self.workers.lock().unwrap_or_else(|e| e.into_inner());
         let live = w.len();
+        let live_ids: Vec<String> = w.keys().cloned().collect();
         let free: Vec<String> = w
             .iter()
             .filter(|(_, wk)| wk.inflight == 0)
@@ -513,8 +526,11 @@ impl WorkerPool {
         for id in &free {
             if !b.pending.is_empty() {
                 let len = self.chunk_len(b.pending.len(), live);
-                pick = Some((id.clone(), Self::take_chunk(b, id, len)));
-                break;
+                let chunk = Self::take_chunk(b, id, len, &live_ids);
+                if !chunk.is_empty() {
+                    pick = Some((id.clone(), chunk));
+                    break;
+                }
             }
             let queued =
                 b.at.iter()
@@ -535,9 +551,10 @@ impl WorkerPool {
                 .min_by_key(|(_, wk)| wk.inflight)
                 .map(|(id, _)| id.clone())
                 .map(|id| {
-                    let chunk = Self::take_chunk(b, &id, len);
+                    let chunk = Self::take_chunk(b, &id, len, &live_ids);
                     (id, chunk)
-                });
+                })
+                .filter(|(_, chunk)| !chunk.is_empty());
         }
         let (id, chunk) = pick?;
         let wk = w.get_mut(&id)?;
@@ -666,5 +683,62 @@ impl WorkerPool {
             }));
             b.left -= 1;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A batch of `n` waiting requests, `failed[i]` the workers request
+    /// `i` failed on.
+    fn batch(failed: &[&[&str]]) -> Batch<()> {
+        let n = failed.len();
+        Batch {
+            pending: (0..n).collect(),
+            at: BTreeMap::new(),
+            copies: vec![0; n],
+            failed: failed
+                .iter()
+                .map(|f| {
+                    (
+                        f.len() as u32,
+                        f.iter().map(|s| s.to_string()).collect(),
+                        None,
+                    )
+                })
+                .collect(),
+            out: (0..n).map(|_| None).collect(),
+            left: n,
+        }
+    }
+
+    #[test]
+    fn a_request_that_failed_on_a_worker_waits_for_another_while_there_is_one() {
+        let live = |ids: &[&str]| ids.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        // Request 0 failed on a; request 1 did not: a takes request 1 only.
+        let mut b = batch(&[&["a"], &[]]);
+        assert_eq!(
+            WorkerPool::take_chunk(&mut b, "a", 2, &live(&["a", "b"])),
+            vec![1]
+        );
+        // Only request 0 waits: not for a while b is live, b takes it.
+        assert!(WorkerPool::take_chunk(&mut b, "a", 2, &live(&["a", "b"])).is_empty());
+        assert_eq!(
+            WorkerPool::take_chunk(&mut b, "b", 2, &live(&["a", "b"])),
+            vec![0]
+        );
+        // With a the only worker left, a tries it again.
+        let mut b = batch(&[&["a"]]);
+        assert_eq!(
+            WorkerPool::take_chunk(&mut b, "a", 2, &live(&["a"])),
+            vec![0]
+        );
+        // Failed on both live workers: either tries it again.
+        let mut b = batch(&[&["a", "b"]]);
+        assert_eq!(
+            WorkerPool::take_chunk(&mut b, "a", 2, &live(&["a", "b"])),
+            vec![0]
+        );
     }
 }
