@@ -7,8 +7,9 @@
 //! as soon as it is planned, naming its position in the query. It keeps
 //! the latest perceived objects and voxel maps (by version) from their
 //! publications, so requests name versions instead of carrying the map; a
-//! request naming a version it does not have (after a short wait for it to
-//! arrive) gets `StaleMap`.
+//! request naming a version it does not have gets `StaleMap`: at once when
+//! a later version has arrived since (it was dropped from the history of
+//! the last 8 arrivals, or never sent), else after a short wait for it.
 //!
 //! The planning scene of a (map, objects) pair is built once and shared by
 //! the requests naming it. With `prebuild_scene`, a worker builds it, with
@@ -27,7 +28,6 @@ use rummage_msgs::map::VoxelMap;
 use rummage_msgs::motion::{PlanFailure, PlanOutcome, PlanReply, PlanRequest};
 use rummage_msgs::objects::PerceivedObjects;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -71,10 +71,57 @@ type SceneCell = std::sync::OnceLock<Result<Arc<PlanningScene>, PlanFailure>>;
 /// flight may still name).
 const SCENES: usize = 2;
 
+/// The last [`HISTORY`] versions of one input, in the order they arrived
+/// (not by number: a restarted publisher counts from 1 again, and its
+/// new versions must not be the first evicted).
+struct Versions<T> {
+    items: Vec<(u64, Arc<T>)>,
+}
+
+impl<T> Default for Versions<T> {
+    fn default() -> Self {
+        Versions { items: Vec::new() }
+    }
+}
+
+impl<T: PartialEq> Versions<T> {
+    /// Version `v`, if held.
+    fn get(&self, v: u64) -> Option<&Arc<T>> {
+        self.items.iter().find(|(k, _)| *k == v).map(|(_, x)| x)
+    }
+
+    /// The version that arrived last, with its contents.
+    fn newest(&self) -> Option<(u64, &Arc<T>)> {
+        self.items.last().map(|(k, x)| (*k, x))
+    }
+
+    /// Keeps `item` as version `v` (the newest arrival; the oldest beyond
+    /// [`HISTORY`] go); true when `v` was held with other contents.
+    fn keep(&mut self, v: u64, item: T) -> bool {
+        let old = self.items.iter().position(|(k, _)| *k == v);
+        let replaced = old.is_some_and(|i| *self.items[i].1 != item);
+        if let Some(i) = old {
+            self.items.remove(i);
+        }
+        self.items.push((v, Arc::new(item)));
+        if self.items.len() > HISTORY {
+            self.items.remove(0);
+        }
+        replaced
+    }
+
+    /// True when version `v` is not held and never will be: a later
+    /// version has arrived since (versions of one publisher arrive in
+    /// order), so `v` was dropped from the history or never sent.
+    fn superseded(&self, v: u64) -> bool {
+        self.get(v).is_none() && self.newest().is_some_and(|(last, _)| v < last)
+    }
+}
+
 #[derive(Default)]
 struct Inputs {
-    objects: BTreeMap<u64, Arc<PerceivedObjects>>,
-    maps: BTreeMap<u64, Arc<VoxelMap>>,
+    objects: Versions<PerceivedObjects>,
+    maps: Versions<VoxelMap>,
     scenes: Vec<((u64, u64), Arc<SceneCell>)>,
 }
 
@@ -85,7 +132,7 @@ impl Inputs {
     /// map. Returns true when that happened.
     fn store_map(&mut self, m: VoxelMap) -> bool {
         let v = m.version;
-        let replaced = keep(&mut self.maps, v, m);
+        let replaced = self.maps.keep(v, m);
         if replaced {
             self.scenes.retain(|((mv, _), _)| *mv != v);
         }
@@ -95,7 +142,7 @@ impl Inputs {
     /// Keeps objects `o`, like [`Inputs::store_map`].
     fn store_objects(&mut self, o: PerceivedObjects) -> bool {
         let v = o.version;
-        let replaced = keep(&mut self.objects, v, o);
+        let replaced = self.objects.keep(v, o);
         if replaced {
             self.scenes.retain(|((_, ov), _)| *ov != v);
         }
@@ -110,9 +157,9 @@ impl Inputs {
     /// Its scene's cell is taken here, so a second arrival before the
     /// build starts does not ask for a second one.
     fn prebuild_due(&mut self) -> Option<(u64, u64)> {
-        let (mv, m) = self.maps.iter().next_back()?;
-        let pair = (*mv, m.objects_version);
-        if !self.objects.contains_key(&pair.1) || self.scenes.iter().any(|(k, _)| *k == pair) {
+        let (mv, m) = self.maps.newest()?;
+        let pair = (mv, m.objects_version);
+        if self.objects.get(pair.1).is_none() || self.scenes.iter().any(|(k, _)| *k == pair) {
             return None;
         }
         self.cell(pair);
@@ -132,17 +179,6 @@ impl Inputs {
         }
         c
     }
-}
-
-/// Keeps `item` as version `v` of `m` (the newest [`HISTORY`] versions
-/// stay); true when `m` held that version with other contents.
-fn keep<T: PartialEq>(m: &mut BTreeMap<u64, Arc<T>>, v: u64, item: T) -> bool {
-    let replaced = m.get(&v).is_some_and(|old| **old != item);
-    m.insert(v, Arc::new(item));
-    while m.len() > HISTORY {
-        m.pop_first();
-    }
-    replaced
 }
 
 static NEXT_WORKER: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
@@ -240,7 +276,8 @@ pub async fn run(bus: Bus, cfg: MotionService, mut shutdown: Shutdown) -> Result
 }
 
 /// Plans `req` in the scene of the versions it names (waiting up to
-/// `version_wait_ms` for them to arrive).
+/// `version_wait_ms` for them to arrive, unless a later version has
+/// arrived since: then they never will).
 async fn plan_one(
     inputs: &Mutex<Inputs>,
     library: &rummage_msgs::objects::ModelLibrary,
@@ -263,8 +300,9 @@ async fn plan_one(
         });
         match found {
             Ok(s) => break Ok(s),
-            Err(f) if Instant::now() >= deadline => break Err(f),
-            Err(_) => tokio::time::sleep(Duration::from_millis(10)).await,
+            Err(NoScene::Final(f)) => break Err(f),
+            Err(NoScene::NotYet(f)) if Instant::now() >= deadline => break Err(f),
+            Err(NoScene::NotYet(_)) => tokio::time::sleep(Duration::from_millis(10)).await,
         }
     };
     let outcome = match scene {
@@ -337,6 +375,16 @@ fn prebuild_scene(
     }
 }
 
+/// Why [`scene_for`] has no scene for a request.
+#[derive(Debug)]
+enum NoScene {
+    /// A version it names has not arrived yet: worth waiting for.
+    NotYet(PlanFailure),
+    /// It never will (a later version came since), or the scene cannot
+    /// be built: the reply goes at once.
+    Final(PlanFailure),
+}
+
 /// The planning scene of the map and objects versions named, built on
 /// first use (a second caller waits for the first's build); `StaleMap`
 /// when either version is missing.
@@ -346,16 +394,21 @@ fn scene_for(
     cfg: &PlannerConfig,
     map_version: u64,
     objects_version: u64,
-) -> Result<Arc<PlanningScene>, PlanFailure> {
+) -> Result<Arc<PlanningScene>, NoScene> {
     let key = (map_version, objects_version);
     let (cell, inputs) = {
         let mut g = inputs.lock().unwrap_or_else(|e| e.into_inner());
-        let latest = g.maps.keys().next_back().copied().unwrap_or(0);
-        let (Some(map), Some(objs)) = (g.maps.get(&map_version), g.objects.get(&objects_version))
+        let (Some(map), Some(objs)) = (g.maps.get(map_version), g.objects.get(objects_version))
         else {
-            return Err(PlanFailure::StaleMap {
+            let stale = PlanFailure::StaleMap {
                 requested: map_version,
-                latest,
+                latest: g.maps.newest().map_or(0, |(v, _)| v),
+            };
+            let never = g.maps.superseded(map_version) || g.objects.superseded(objects_version);
+            return Err(if never {
+                NoScene::Final(stale)
+            } else {
+                NoScene::NotYet(stale)
             });
         };
         let pair = (map.clone(), objs.clone());
@@ -369,6 +422,7 @@ fn scene_for(
             })
     })
     .clone()
+    .map_err(NoScene::Final)
 }
 
 #[cfg(test)]
@@ -461,7 +515,7 @@ mod tests {
         let get = |mv, ov| scene_for(&inputs, &p.library, &cfg, mv, ov);
         assert!(matches!(
             get(1, 1),
-            Err(PlanFailure::StaleMap { requested: 1, .. })
+            Err(NoScene::NotYet(PlanFailure::StaleMap { requested: 1, .. }))
         ));
         store(&inputs, p, 1, 1);
         // Two callers at once: one builds, the other waits and shares it.
@@ -482,5 +536,51 @@ mod tests {
         let rebuilt = get(1, 1).unwrap();
         assert!(!Arc::ptr_eq(&rebuilt, &a));
         assert_eq!(inputs.lock().unwrap().scenes.len(), SCENES);
+    }
+
+    #[test]
+    fn versions_are_kept_by_arrival_and_a_dropped_one_is_known_never_to_come() {
+        let mut v = Versions::<u64>::default();
+        assert!(!v.superseded(1), "nothing arrived yet: wait");
+        for k in 1..=10u64 {
+            assert!(!v.keep(k, k));
+        }
+        // The last HISTORY arrivals stay; an older one will not come back.
+        assert!(v.get(2).is_none() && v.get(3).is_some());
+        assert!(v.superseded(2));
+        assert!(!v.superseded(3), "held");
+        assert!(!v.superseded(11), "not yet arrived");
+        // A restarted publisher counts from 1 again: its versions are the
+        // newest arrivals, kept while the old ones are dropped.
+        for k in 1..=3u64 {
+            assert!(!v.keep(k, 100 + k));
+        }
+        assert_eq!(v.newest().map(|(k, x)| (k, **x)), Some((3, 103)));
+        assert_eq!(v.get(1).map(|x| **x), Some(101));
+        assert!(
+            v.get(4).is_none() && !v.superseded(4),
+            "the new run's 4 is still to come"
+        );
+        assert!(v.keep(3, 7), "other contents under a held version");
+    }
+
+    #[test]
+    fn a_request_naming_a_dropped_version_is_answered_at_once() {
+        let p = &crate::cli::bench_motion::sensed_problems(5, 1).unwrap()[0];
+        let cfg = crate::inprocess::default_motion_config();
+        let inputs = Mutex::new(Inputs::default());
+        for k in 1..=(HISTORY as u64 + 1) {
+            store(&inputs, p, k, k);
+        }
+        let get = |mv, ov| scene_for(&inputs, &p.library, &cfg, mv, ov);
+        assert!(matches!(
+            get(1, 1),
+            Err(NoScene::Final(PlanFailure::StaleMap { requested: 1, latest })) if latest == HISTORY as u64 + 1
+        ));
+        assert!(matches!(
+            get(HISTORY as u64 + 2, 2),
+            Err(NoScene::NotYet(_))
+        ));
+        assert!(get(2, 2).is_ok());
     }
 }
