@@ -631,8 +631,12 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             MoveResult::NotMoved { picked } => picked,
         };
         let mut failure = true;
+        // The scene after the last put-down: each lift and put-down
+        // changes the map, and plans must name the latest one.
+        let mut now: Option<Box<Scene>> = None;
         for (n, &sink) in order.iter().enumerate() {
-            match r.move_or_placeback(&scene, sink, n as u64)? {
+            let current = now.as_deref().unwrap_or(&scene);
+            match r.move_or_placeback(current, sink, n as u64)? {
                 MopResult::Failed { picked } => {
                     any_pick |= picked;
                 }
@@ -663,7 +667,7 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
                             failure = false;
                             break;
                         }
-                        MoveResult::NotMoved { .. } => {}
+                        MoveResult::NotMoved { .. } => now = Some(fresh),
                     }
                 }
             }

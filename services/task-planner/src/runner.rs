@@ -497,8 +497,10 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
         seeds::derive(self.seed, purpose, self.iteration, object.0 as u64, attempt)
     }
 
-    /// Plans a batch; requests refused with `StaleMap` are re-sent a few
-    /// times (same request, same seed). Planning wall time is accounted.
+    /// Plans a batch; requests refused with `StaleMap` by a worker that has
+    /// not received their map yet are re-sent a few times (same request,
+    /// same seed); a worker already past it never will. Planning wall
+    /// time is accounted.
     pub fn plan_batch(&mut self, requests: Vec<PlanRequest>) -> Vec<Result<PlanReply, CellError>> {
         if requests.is_empty() {
             return vec![];
@@ -514,9 +516,9 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
                     matches!(
                         r,
                         Ok(PlanReply {
-                            outcome: PlanOutcome::Failed(PlanFailure::StaleMap { .. }),
+                            outcome: PlanOutcome::Failed(PlanFailure::StaleMap { requested, latest }),
                             ..
-                        })
+                        }) if latest < requested
                     )
                 })
                 .map(|(i, _)| i)

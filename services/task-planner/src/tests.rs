@@ -306,6 +306,50 @@ fn no_free_placement_fails_with_no_object_can_be_placed() {
 }
 
 #[test]
+fn move_or_placeback_plans_each_sink_in_the_map_left_by_the_one_before() {
+    // No free placement anywhere: every level lifts each cube out of view
+    // and puts it back. Each lift and put-down makes a new map, and the
+    // second cube's pick must name it, not the iteration's first map.
+    let mut cell = MockCell::new();
+    cell.unknown_space = true;
+    cell.add(1, 1, 0.8, 0.0, TABLE_Z)
+        .add(2, 1, 0.8, 0.2, TABLE_Z);
+    hide_forever(&mut cell);
+    let out = go(
+        &mut cell,
+        &request(Algorithm::RcHeuristic, 0),
+        &PlannerConfig::default(),
+    );
+    let f = out.failure.unwrap();
+    assert!(f.ends_with("no object can be placed"), "{f}");
+    let stale: Vec<&str> = out
+        .state
+        .actions
+        .iter()
+        .filter_map(|a| match &a.outcome {
+            ActionOutcome::Failed { reason } if reason.contains("stale map") => {
+                Some(a.description.as_str())
+            }
+            _ => None,
+        })
+        .collect();
+    assert!(stale.is_empty(), "planned in an old map: {stale:?}");
+    let lifted: Vec<Option<ObjectId>> = out
+        .state
+        .actions
+        .iter()
+        .filter(|a| a.outcome == ActionOutcome::Executed && a.kind == "move_out_of_view")
+        .map(|a| a.object)
+        .collect();
+    assert_eq!(
+        lifted.len(),
+        6,
+        "both cubes at each of the 3 levels: {lifted:?}"
+    );
+    assert!(lifted.contains(&Some(ObjectId(1))) && lifted.contains(&Some(ObjectId(2))));
+}
+
+#[test]
 fn move_or_placeback_discovers_the_target_then_retrieves_it() {
     let mut cell = MockCell::new();
     cell.unknown_space = true;
