@@ -112,6 +112,11 @@ pub struct PlannerConfig {
     /// count as a detected failure (see [`crate::progress`]); `0` = never
     /// (the paper's behaviour); default `6`.
     pub stall_iterations: u32,
+    /// Moves of one object to a new spot, while the dependency graph stays
+    /// the same, after which TryMoveOne tries it after every other sink
+    /// until the graph changes (a juggle, see [`crate::progress`]; it is
+    /// still tried); `0` = never; default `2`.
+    pub juggle_moves: u32,
     /// How each level refines; default [`Refinement::default`].
     pub refinement: Refinement,
     /// Budget of one plan request (ms); default `14000` (the paper's 14 s).
@@ -165,6 +170,7 @@ impl Default for PlannerConfig {
             place_blockers_first: true,
             max_escalations: 2,
             stall_iterations: 6,
+            juggle_moves: 2,
             place_failure_backoff: 2,
             refinement: Refinement::default(),
             plan_budget_ms: 14_000,

@@ -59,6 +59,9 @@ pub struct MockCell {
     pub regions: Vec<Region>,
     /// `(a, b)`: a's grasps are blocked by b while b is at its initial spot.
     pub blocks: Vec<(ObjectId, ObjectId)>,
+    /// `(a, b)`: a's grasps are blocked by b wherever b stands (every spot
+    /// b can be put down on lies in a's approach).
+    pub blocks_anywhere: Vec<(ObjectId, ObjectId)>,
     /// Every non-object voxel is unknown (no free placement anywhere).
     pub unknown_space: bool,
     pub place_fails: bool,
@@ -111,6 +114,7 @@ impl MockCell {
             grid: GridSpec::covering([0.67, -0.35, 0.90], [1.07, 0.35, 1.20], 0.01).unwrap(),
             regions: vec![],
             blocks: vec![],
+            blocks_anywhere: vec![],
             unknown_space: false,
             place_fails: false,
             pick_fail_mod: None,
@@ -214,6 +218,12 @@ impl MockCell {
         let mut b = self.above(id);
         for &(a, by) in &self.blocks {
             if a == id && self.at_initial(by) && !b.contains(&by) {
+                b.push(by);
+            }
+        }
+        for &(a, by) in &self.blocks_anywhere {
+            let standing = self.held != Some(by) && self.retrieved != Some(by);
+            if a == id && standing && !b.contains(&by) {
                 b.push(by);
             }
         }

@@ -39,7 +39,7 @@ use crate::graph::{self, ContactParams, GraphInput};
 use crate::log::{pose_text, ActionKind};
 use crate::progress::{Progress, Signature};
 use crate::rank::{sample_order, RankMode};
-use crate::runner::{Exec, Halt, Held, PickPlan, RetrieveResult, Runner, Scene};
+use crate::runner::{demote, Exec, Halt, Held, PickPlan, RetrieveResult, Runner, Scene};
 use crate::seeds::{self, Purpose};
 use rummage_msgs::motion::{HeldObject, PlanGoal};
 use rummage_msgs::task::{ActionOutcome, Algorithm, Phase};
@@ -620,6 +620,17 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             mode
         };
         let order = r.after_recent_place_failures(sample_order(&ranks, mode_now, &mut rng));
+        let juggled = progress.juggled(r.cfg.juggle_moves);
+        if order.first().is_some_and(|o| juggled.contains(o)) && order.len() > juggled.len() {
+            let names: Vec<String> = juggled.iter().map(|o| o.to_string()).collect();
+            r.tracker.event(&format!(
+                "{} moved {}+ times while the dependency graph stayed the same: \
+                 tried after the other pickable objects",
+                names.join(", "),
+                r.cfg.juggle_moves
+            ));
+        }
+        let order = demote(order, |o| juggled.contains(o));
         let (moved, unmovable) = r.try_move_one(&scene, &order, 0, false)?;
         progress.could_not_move(unmovable);
         let mut any_pick = match moved {

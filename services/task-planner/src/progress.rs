@@ -22,10 +22,18 @@
 //! deadlock). A stall is no proof of infeasibility, so it never ends the
 //! task: at the finest resolution the pipeline samples every sink
 //! uniformly until the graph changes, and goes on.
+//!
+//! A **juggle** is the one loop the stall check cannot see: the paper's
+//! own caveat, an object moved back and forth between spots where it
+//! blocks the same grasps. Its moves keep the signature unchanged, but as
+//! the best-ranked sink it is chosen every time, so the other sinks never
+//! move and the stall never comes. [`Progress::juggled`] names the sinks
+//! moved at least `limit` times since the signature last changed; the
+//! pipeline tries them after every other sink (nothing is dropped).
 
 use rummage_msgs::graph::{DependencyGraph, Relation};
 use rummage_msgs::ObjectId;
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 
 /// What the progress check compares between iterations.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -64,6 +72,8 @@ pub struct Progress {
     last: Option<Signature>,
     unchanged: u32,
     moved: BTreeSet<ObjectId>,
+    /// Moves to a new spot per object since the signature last changed.
+    moves: BTreeMap<ObjectId, u32>,
 }
 
 impl Progress {
@@ -83,6 +93,20 @@ impl Progress {
     /// Records that `object` was moved to a new spot.
     pub fn moved(&mut self, object: ObjectId) {
         self.moved.insert(object);
+        *self.moves.entry(object).or_default() += 1;
+    }
+
+    /// The objects moved to a new spot at least `limit` times since the
+    /// signature last changed (0 disables the check): juggled (module docs).
+    pub fn juggled(&self, limit: u32) -> BTreeSet<ObjectId> {
+        if limit == 0 {
+            return BTreeSet::new();
+        }
+        self.moves
+            .iter()
+            .filter(|(_, &n)| n >= limit)
+            .map(|(&o, _)| o)
+            .collect()
     }
 
     /// Records that TryMoveOne tried `objects` and could not move them:
@@ -108,6 +132,7 @@ impl Progress {
         self.last = None;
         self.unchanged = 0;
         self.moved.clear();
+        self.moves.clear();
     }
 }
 
@@ -230,5 +255,27 @@ mod tests {
         assert!(!p.stalled(&sinks, 3), "sink 3 was never tried");
         p.could_not_move([ObjectId(3)]);
         assert!(p.stalled(&sinks, 3));
+    }
+
+    /// An object moved again and again while the graph stays the same is
+    /// juggled; a change of the graph, or a sink tried and not movable,
+    /// is not a move.
+    #[test]
+    fn an_object_moved_repeatedly_without_a_change_is_juggled() {
+        let g = graph(vec![edge(1, 2, Relation::GraspBlockedBy, 0.5)]);
+        let mut p = Progress::default();
+        p.observe(Signature::of(&g, false));
+        p.moved(ObjectId(3));
+        p.could_not_move([ObjectId(4)]);
+        p.observe(Signature::of(&g, false));
+        assert!(p.juggled(2).is_empty());
+        p.moved(ObjectId(3));
+        p.observe(Signature::of(&g, false));
+        assert_eq!(p.juggled(2), BTreeSet::from([ObjectId(3)]));
+        assert!(p.juggled(3).is_empty());
+        assert!(p.juggled(0).is_empty(), "0 turns the check off");
+        // The graph changes: the count starts again.
+        p.observe(Signature::of(&graph(vec![]), false));
+        assert!(p.juggled(1).is_empty());
     }
 }

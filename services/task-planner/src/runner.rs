@@ -193,13 +193,17 @@ pub fn demote_recent(
     iteration: u64,
     back: u64,
 ) -> Vec<ObjectId> {
-    let recent = |o: &ObjectId| {
+    demote(order, |o| {
         failed_at
             .get(o)
             .is_some_and(|&i| back > 0 && iteration <= i + back)
-    };
-    let (late, mut early): (Vec<ObjectId>, Vec<ObjectId>) =
-        order.into_iter().partition(|o| recent(o));
+    })
+}
+
+/// `order` with the objects for which `late` holds moved to the end, both
+/// parts in their order. Nothing is dropped.
+pub fn demote(order: Vec<ObjectId>, late: impl Fn(&ObjectId) -> bool) -> Vec<ObjectId> {
+    let (late, mut early): (Vec<ObjectId>, Vec<ObjectId>) = order.into_iter().partition(late);
     early.extend(late);
     early
 }

@@ -277,6 +277,66 @@ fn a_deadlock_beside_a_movable_object_escalates_then_explores_without_giving_up(
     assert_eq!(out.resolution_level, 0);
 }
 
+/// The moved objects of `cell`'s executed picks, in order.
+fn moved_objects(cell: &MockCell) -> Vec<String> {
+    cell.executed
+        .iter()
+        .filter(|(_, what)| what.starts_with("pick "))
+        .map(|(_, what)| what.trim_start_matches("pick ").to_string())
+        .collect()
+}
+
+#[test]
+fn an_object_juggled_between_blocking_spots_is_tried_after_the_others() {
+    // The wall (2) hides the target; a cube (1) blocks the wall's grasps
+    // wherever it is put down, so moving it changes nothing (the paper's
+    // "juggling"); it is the only sink a path from the target reaches,
+    // so TryMoveOne picks it first every time. A free cube (3) stands aside.
+    let scene = || {
+        let mut m = MockCell::new();
+        m.add(2, 2, 0.82, 0.0, TABLE_Z)
+            .add(9, 0, 0.92, 0.0, TABLE_Z)
+            .add(1, 1, 0.75, 0.12, TABLE_Z)
+            .add(3, 1, 0.75, -0.25, TABLE_Z);
+        m.blocks_anywhere = vec![(ObjectId(2), ObjectId(1))];
+        m.regions.push(Region {
+            by: Some(ObjectId(2)),
+            min: [0.84, -0.09, 0.90],
+            max: [1.07, 0.09, 1.06],
+        });
+        m
+    };
+    let run_with = |juggle_moves: u32| {
+        let cfg = PlannerConfig {
+            juggle_moves,
+            max_iterations: 8,
+            ..PlannerConfig::default()
+        };
+        let mut c = scene();
+        let mut events = Vec::new();
+        let mut observe = |_: &PlannerState, msg: &str| events.push(msg.to_string());
+        let out = run(
+            &mut c,
+            &request(Algorithm::RcHeuristic, 5),
+            &cfg,
+            &mut observe,
+        );
+        assert!(c.violations.is_empty(), "{:?}", c.violations);
+        assert!(!out.success);
+        (moved_objects(&c), events)
+    };
+    let (off, _) = run_with(0);
+    assert_eq!(off[..3], ["o1", "o1", "o1"], "{off:?}");
+    let (on, events) = run_with(2);
+    assert_eq!(on[..3], ["o1", "o1", "o3"], "{on:?}");
+    assert!(
+        events
+            .iter()
+            .any(|e| e.starts_with("o1 moved 2+ times while the dependency graph stayed the same")),
+        "{events:?}"
+    );
+}
+
 #[test]
 fn no_free_placement_fails_with_no_object_can_be_placed() {
     let mut cell = MockCell::new();
