@@ -8,7 +8,8 @@
 //!   estimated pose), reported by id. Its voxels are *replaced* by that
 //!   shape: every `Occupied(id)` voxel of a recognised object, and every
 //!   other blocked voxel whose cube intersects a recognised object's shape
-//!   (the object's own rim, at most one voxel thick), is removed from the
+//!   (the object's own rim, at most one voxel thick, unless it holds a
+//!   partially seen object's voxel or points), is removed from the
 //!   voxel obstacles. The held or grasped object can then be exempted
 //!   exactly (the robot crate ignores the held object's record and the
 //!   fingers may touch the grasped one at the grasp), and other objects are
@@ -392,7 +393,8 @@ impl PlanningScene {
             }
         }
         // Recognised objects' rims: voxels whose cube meets the exact shape,
-        // except those reaching below its bottom face. Below that face is
+        // except those of a partially seen object (its voxels, or its
+        // points) and those reaching below its bottom face. Below that face is
         // whatever the object stands on (the table lies below the grid), and
         // a support perception does not recognise (hidden under the object,
         // or seen only in part) has nothing but these voxels to stand for
@@ -407,7 +409,9 @@ impl PlanningScene {
             let sp = o.pose * local;
             let rim: Vec<usize> = blocked_in(&g, &blocked, lo, hi)
                 .filter(|&idx| {
-                    if below(o.id, idx) {
+                    // Below its bottom, or holding a partially seen
+                    // neighbour: not the object's alone.
+                    if below(o.id, idx) || owner[idx].is_some_and(|y| y != o.id) {
                         return false;
                     }
                     let c = g.center(g.ijk(idx));
@@ -1166,6 +1170,40 @@ mod tests {
         let mut want = alone.shell(X).to_vec();
         want.retain(|&i| i != at(in_shell));
         assert_eq!(with.shell(X), want.as_slice());
+    }
+
+    /// A voxel of a recognised object's rim that also holds points of a
+    /// partially seen neighbour touching it is that neighbour's: it stays
+    /// blocked (the rim is replaced by the recognised object's exact
+    /// shape, which does not cover the neighbour).
+    #[test]
+    fn a_rim_voxel_holding_a_partially_seen_neighbours_points_stays_blocked() {
+        let cfg = PlannerConfig {
+            static_boxes: vec![],
+            ..Default::default()
+        };
+        let (alone, g) = scene_with(cfg.clone());
+        let at = |p: [f64; 3]| g.linear(g.locate(&Point3::from(p)).unwrap());
+        let field =
+            |s: &PlanningScene, i: usize| s.environment().voxels.as_ref().unwrap().blocked()[i];
+        // Just beyond X's +x face (x = 0.82), in the voxel layer touching it.
+        let touching = [0.8215, 0.005, 0.955];
+        assert!(
+            !field(&alone, at(touching)),
+            "a rim voxel of X alone is X's shape"
+        );
+        let neighbour = PerceivedObject {
+            id: ObjectId(9),
+            model: None,
+            pose: Pose::from_xyz_yaw([0.84, 0.0, 0.95], 0.0),
+            confidence: 0.2,
+            visible_fraction: 0.05,
+            status: ObjectStatus::PartiallySeen,
+            points: vec![touching.map(|v| v as f32)],
+            last_seen_seq: 1,
+        };
+        let (with, _) = scene_with_objects(cfg, vec![neighbour]);
+        assert!(field(&with, at(touching)));
     }
 
     /// A recognised 4 × 4 × 8 cm box whose bottom face is at `bottom`,
