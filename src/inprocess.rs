@@ -12,7 +12,7 @@ use rummage_motion_planner::{Planner, PlannerConfig as MotionConfig, PlanningSce
 use rummage_msgs::map::VoxelMap;
 use rummage_msgs::motion::{PlanFailure, PlanOutcome, PlanReply, PlanRequest};
 use rummage_msgs::objects::{ModelLibrary, PerceivedObjects};
-use rummage_msgs::robot::{DriverStats, ExecuteReply, ExecuteRequest};
+use rummage_msgs::robot::{DriverStats, ExecuteReply, ExecuteRequest, Release};
 use rummage_perception::{Perception, PerceptionConfig};
 use rummage_robot::RobotModel;
 use rummage_robot_driver::{Driver, RobotBackend, SimBackend};
@@ -48,6 +48,8 @@ pub struct InProcessCell {
     motion: MotionConfig,
     library: ModelLibrary,
     latest: Option<(PerceivedObjects, VoxelMap, Arc<PlanningScene>)>,
+    /// The driver's last release told to perception.
+    last_release: Option<Release>,
     workers: usize,
     pool: rayon::ThreadPool,
     /// Planning time spent inside this cell (s).
@@ -69,6 +71,7 @@ impl InProcessCell {
             motion,
             library,
             latest: None,
+            last_release: None,
             workers,
             pool: rayon::ThreadPoolBuilder::new()
                 .num_threads(workers)
@@ -90,6 +93,17 @@ impl InProcessCell {
 
 impl Cell for InProcessCell {
     fn sense(&mut self) -> Result<Observation, CellError> {
+        // As the perception service does: a release the driver reports is
+        // told to perception before the frame that follows it, so an
+        // object put down where the arm still hides it stays known.
+        let joints = self.driver.backend().joint_state();
+        if let Some(r) = joints
+            .last_release
+            .filter(|r| Some(*r) != self.last_release)
+        {
+            self.last_release = Some(r);
+            self.perception.released(r.object, r.pose);
+        }
         let frame = self
             .driver
             .backend_mut()
@@ -110,7 +124,7 @@ impl Cell for InProcessCell {
             library: self.library.clone(),
             objects: out.objects,
             map,
-            joints: self.driver.backend().joint_state(),
+            joints,
             camera: CameraModel {
                 intrinsics: frame.intrinsics,
                 pose: frame.camera_pose,
