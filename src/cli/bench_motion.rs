@@ -48,8 +48,10 @@ pub struct ParallelBenchArgs {
     pub scenes: u64,
     /// Rounds of (1 worker, 2 workers) over every scene, the order
     /// alternating; the figures are the rounds' medians (this machine's
-    /// timings vary from run to run). A round takes about 1.5 s.
-    #[arg(long, default_value_t = 15)]
+    /// timings vary from round to round, and bursts of load from
+    /// elsewhere last seconds: 15 rounds gave medians of 1.62-1.85x over
+    /// 13 runs, 40 rounds 1.78-1.81x over 3). A round takes about 2 s.
+    #[arg(long, default_value_t = 40)]
     pub rounds: usize,
     /// The most requests the pool sends in one query (1: one query per
     /// request); the task planner's `plan_chunk_max`.
