@@ -1151,16 +1151,7 @@ mod tests {
         let field =
             |s: &PlanningScene, i: usize| s.environment().voxels.as_ref().unwrap().blocked()[i];
         assert!(!field(&alone, at(lit)));
-        let sliver = PerceivedObject {
-            id: ObjectId(9),
-            model: None,
-            pose: Pose::from_xyz_yaw(in_shell, 0.0),
-            confidence: 0.2,
-            visible_fraction: 0.05,
-            status: ObjectStatus::PartiallySeen,
-            points: vec![in_shell.map(|v| v as f32), lit.map(|v| v as f32)],
-            last_seen_seq: 1,
-        };
+        let sliver = partially_seen(in_shell, &[in_shell, lit]);
         let (with, _) = scene_with_objects(cfg, vec![sliver]);
         for p in [in_shell, lit] {
             assert!(field(&with, at(p)), "{p:?}");
@@ -1182,28 +1173,30 @@ mod tests {
             static_boxes: vec![],
             ..Default::default()
         };
-        let (alone, g) = scene_with(cfg.clone());
-        let at = |p: [f64; 3]| g.linear(g.locate(&Point3::from(p)).unwrap());
-        let field =
-            |s: &PlanningScene, i: usize| s.environment().voxels.as_ref().unwrap().blocked()[i];
+        let (alone, _) = scene_with(cfg.clone());
         // Just beyond X's +x face (x = 0.82), in the voxel layer touching it.
         let touching = [0.8215, 0.005, 0.955];
         assert!(
-            !field(&alone, at(touching)),
+            !blocked_at(&alone, touching),
             "a rim voxel of X alone is X's shape"
         );
-        let neighbour = PerceivedObject {
+        let neighbour = partially_seen([0.84, 0.0, 0.95], &[touching]);
+        let (with, _) = scene_with_objects(cfg, vec![neighbour]);
+        assert!(blocked_at(&with, touching));
+    }
+
+    /// Object 9, seen only in part at `at`, with `points`.
+    fn partially_seen(at: [f64; 3], points: &[[f64; 3]]) -> PerceivedObject {
+        PerceivedObject {
             id: ObjectId(9),
             model: None,
-            pose: Pose::from_xyz_yaw([0.84, 0.0, 0.95], 0.0),
+            pose: Pose::from_xyz_yaw(at, 0.0),
             confidence: 0.2,
             visible_fraction: 0.05,
             status: ObjectStatus::PartiallySeen,
-            points: vec![touching.map(|v| v as f32)],
+            points: points.iter().map(|p| p.map(|v| v as f32)).collect(),
             last_seen_seq: 1,
-        };
-        let (with, _) = scene_with_objects(cfg, vec![neighbour]);
-        assert!(field(&with, at(touching)));
+        }
     }
 
     /// A recognised 4 × 4 × 8 cm box whose bottom face is at `bottom`,

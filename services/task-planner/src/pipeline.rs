@@ -621,7 +621,9 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
         };
         let order = r.after_recent_place_failures(sample_order(&ranks, mode_now, &mut rng));
         let juggled = progress.juggled(r.cfg.juggle_moves);
-        if order.first().is_some_and(|o| juggled.contains(o)) && order.len() > juggled.len() {
+        if order.first().is_some_and(|o| juggled.contains(o))
+            && order.iter().any(|o| !juggled.contains(o))
+        {
             let names: Vec<String> = juggled.iter().map(|o| o.to_string()).collect();
             r.tracker.event(&format!(
                 "{} moved {}+ times while the dependency graph stayed the same: \
