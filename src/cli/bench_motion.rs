@@ -50,7 +50,7 @@ pub struct ParallelBenchArgs {
     /// alternating; the figures are the rounds' medians (this machine's
     /// timings vary from round to round, and bursts of load from
     /// elsewhere last seconds: 15 rounds gave medians of 1.62-1.85x over
-    /// 13 runs, 40 rounds 1.78-1.81x over 3). A round takes about 2 s.
+    /// 13 runs, 40 rounds 1.70-1.81x over 7). A round takes about 2 s.
     #[arg(long, default_value_t = 40)]
     pub rounds: usize,
     /// The most requests the pool sends in one query (1: one query per
