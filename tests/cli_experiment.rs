@@ -5,7 +5,7 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-const COLUMNS: &str = "scene,objects,seed,algorithm,success,failure,timed_out,actions,planning_s,execution_s,wall_s,collisions,refusals";
+const COLUMNS: &str = "scene,objects,seed,algorithm,success,failure,timed_out,actions,planning_s,execution_s,wall_s,collisions,refusals,moves,objects_moved,max_moves_one_object";
 
 fn experiment(dir: &Path, extra: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_rummage"))
@@ -16,7 +16,7 @@ fn experiment(dir: &Path, extra: &[&str]) -> Output {
             "--scenes",
             "1",
             "--algorithms",
-            "rc-heuristic,random",
+            "rc-heuristic,random,clairvoyant",
             "--time-limit",
             "20",
             "--jobs",
@@ -50,13 +50,17 @@ fn experiment_writes_results_summary_and_plots_and_resumes() {
     let mut lines = csv.lines();
     assert_eq!(lines.next(), Some(COLUMNS));
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    assert_eq!(rows.len(), 2, "{csv}");
+    assert_eq!(rows.len(), 3, "{csv}");
     let mut algorithms: Vec<&str> = rows.iter().map(|r| r[3]).collect();
     algorithms.sort();
-    assert_eq!(algorithms, ["random", "rc-heuristic"], "{csv}");
+    assert_eq!(
+        algorithms,
+        ["clairvoyant", "random", "rc-heuristic"],
+        "{csv}"
+    );
     for r in &rows {
         // No commas in these failure reasons, so a plain split is exact.
-        assert_eq!(r.len(), 13, "{csv}");
+        assert_eq!(r.len(), 16, "{csv}");
         assert_eq!(&r[..3], ["n3_s0", "3", "0"], "{csv}");
         assert!(["true", "false"].contains(&r[4]), "{csv}");
         // Every trial ran to a report (no crash, no kill): numbers present.
@@ -67,13 +71,31 @@ fn experiment_writes_results_summary_and_plots_and_resumes() {
         assert!(r[7].parse::<u64>().is_ok(), "actions: {csv}");
         assert!(r[10].parse::<f64>().is_ok(), "wall_s: {csv}");
         assert_eq!(r[11], "0", "collisions: {csv}");
+        let moves: u64 = r[13].parse().expect("moves");
+        let objects_moved: u64 = r[14].parse().expect("objects_moved");
+        let max_one: u64 = r[15].parse().expect("max_moves_one_object");
+        assert!(objects_moved <= moves && max_one <= moves, "{csv}");
+        assert!(
+            moves <= r[7].parse::<u64>().unwrap(),
+            "moves ≤ actions: {csv}"
+        );
     }
     // One progress line per trial.
-    assert_eq!(stderr.matches("] n3_s0 ").count(), 2, "{stderr}");
+    assert_eq!(stderr.matches("] n3_s0 ").count(), 3, "{stderr}");
 
     let summary = std::fs::read_to_string(dir.join("summary.md")).unwrap();
     assert!(
-        summary.contains("| objects | rc-heuristic | random |"),
+        summary.contains("| objects | rc-heuristic | random | clairvoyant |"),
+        "{summary}"
+    );
+    assert!(summary.contains("## Moves per success"), "{summary}");
+    // The ratio needs rc-heuristic and clairvoyant both to succeed.
+    let both = ["rc-heuristic", "clairvoyant"]
+        .iter()
+        .all(|a| rows.iter().any(|r| r[3] == *a && r[4] == "true"));
+    assert_eq!(
+        summary.contains("rc-heuristic moves ÷ clairvoyant moves"),
+        both,
         "{summary}"
     );
     assert!(summary.contains("## Time-outs"), "{summary}");
@@ -86,6 +108,7 @@ fn experiment_writes_results_summary_and_plots_and_resumes() {
         "timeouts.png",
         "actions.png",
         "planning_time.png",
+        "moves.png",
     ] {
         assert!(is_png(&dir.join(png)), "{png} is not a PNG");
     }
@@ -95,7 +118,7 @@ fn experiment_writes_results_summary_and_plots_and_resumes() {
     let again = experiment(&dir, &[]);
     let stderr2 = String::from_utf8_lossy(&again.stderr).into_owned();
     assert!(again.status.success(), "{stderr2}");
-    assert!(stderr2.contains("2 already in"), "{stderr2}");
+    assert!(stderr2.contains("3 already in"), "{stderr2}");
     assert!(
         !stderr2.contains("] n3_s0 "),
         "a trial ran again: {stderr2}"

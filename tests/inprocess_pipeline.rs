@@ -46,6 +46,7 @@ fn run_in_cell(
         algorithm: Some(algorithm),
         seed: Some(seed),
         time_limit_s: Some(time_limit_s),
+        prior: None,
     };
     let cfg = PlannerConfig::default();
     let out = rummage_task_planner::run(&mut cell, &req, &cfg, &mut |_, msg| eprintln!("  {msg}"));

@@ -3,11 +3,13 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+pub mod algorithm;
 pub mod bench;
 pub mod bench_motion;
 pub mod bench_transport;
 pub mod cpu_time;
 pub mod experiment;
+pub mod prior;
 pub mod retrieve;
 pub mod robot;
 pub mod scene;

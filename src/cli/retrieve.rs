@@ -1,5 +1,6 @@
 //! `rummage retrieve TARGET`: ask a running system to retrieve a target and follow it.
 
+use super::prior::PriorArgs;
 use crate::serve;
 use anyhow::{Context, Result};
 use clap::Args;
@@ -33,6 +34,9 @@ pub struct RetrieveArgs {
     /// Print the final planner state as one JSON object on the last line.
     #[arg(long)]
     pub json: bool,
+    /// Where the target probably is (`--near`, `--region`, `--behind`).
+    #[command(flatten)]
+    pub prior: PriorArgs,
 }
 
 /// Runs `rummage retrieve`.
@@ -58,6 +62,7 @@ pub fn retrieve(a: RetrieveArgs) -> Result<ExitCode> {
             algorithm: a.algorithm,
             seed: a.seed,
             time_limit_s: a.time_limit,
+            prior: a.prior.prior(),
         };
         let reply: TaskReply = bus
             .query(&keys.task_retrieve(), &req, Duration::from_secs(10))

@@ -1,5 +1,7 @@
 //! `rummage up`: the whole system on one machine, one retrieval, a report.
 
+use super::algorithm::EvalAlgorithm;
+use super::prior::PriorArgs;
 use crate::images::write_rgb_png;
 use crate::serve::{self, config::Config, run_service, Service};
 use anyhow::{Context, Result};
@@ -8,7 +10,8 @@ use rummage_bus::{Bus, BusConfig, Router, WorkerPool};
 use rummage_msgs::robot::DriverStats;
 use rummage_msgs::sensor::RgbdFrame;
 use rummage_msgs::task::{
-    ActionOutcome, Algorithm, Phase, PlannerState, TargetSpec, TaskEvent, TaskReply, TaskRequest,
+    ActionOutcome, MoveCounts, Phase, PlannerState, TargetPrior, TargetSpec, TaskEvent, TaskReply,
+    TaskRequest,
 };
 use serde::Serialize;
 use std::path::PathBuf;
@@ -32,9 +35,11 @@ pub struct UpArgs {
     /// `--seed` (or with `--scene`, where `--seed` is not allowed).
     #[arg(long)]
     pub planner_seed: Option<u64>,
-    /// Retrieval algorithm: rc-heuristic, rc-uniform or random.
+    /// Retrieval algorithm: rc-heuristic, rc-uniform, random, or the
+    /// evaluation-only clairvoyant (rc-heuristic given the target's true
+    /// position, read from the simulated world, as a point prior).
     #[arg(long, default_value = "rc-heuristic")]
-    pub algorithm: Algorithm,
+    pub algorithm: EvalAlgorithm,
     /// Motion-planner workers.
     #[arg(long, default_value_t = 2)]
     pub workers: usize,
@@ -56,6 +61,9 @@ pub struct UpArgs {
     /// Execution time scale: 0 = instant, 1 = real time.
     #[arg(long, default_value_t = 0.0)]
     pub time_scale: f64,
+    /// Where the target probably is (`--near`, `--region`, `--behind`).
+    #[command(flatten)]
+    pub prior: PriorArgs,
 }
 
 /// The report of one retrieval.
@@ -69,6 +77,13 @@ pub struct Report {
     pub objects: usize,
     /// Actions executed.
     pub actions: usize,
+    /// Executed relocations of objects that are not the target (places and
+    /// put-backs; see [`MoveCounts`]).
+    pub moves: u64,
+    /// Distinct objects relocated.
+    pub objects_moved: u64,
+    /// The most relocations of any one object.
+    pub max_moves_one_object: u64,
     /// Planning time (s).
     pub planning_s: f64,
     /// (Simulated) execution time (s).
@@ -115,17 +130,18 @@ pub async fn run_up(a: UpArgs, verbose: bool) -> Result<Report> {
         Some(p) => Config::load(p)?,
         None => Config::default(),
     };
-    let router = Router::start_local().await?;
-    cfg.bus = BusConfig {
-        cell: format!("up{}", std::process::id()),
-        ..BusConfig::client_of(router.endpoint(), "x")
-    };
     cfg.robot_driver.scene = a.scene.clone();
     cfg.robot_driver.objects = a.objects;
     cfg.robot_driver.seed = a.seed;
     cfg.robot_driver.time_scale = a.time_scale;
     let scene = cfg.robot_driver.load_scene()?;
     let n_objects = scene.objects.len();
+    let prior = task_prior(&a, &scene)?;
+    let router = Router::start_local().await?;
+    cfg.bus = BusConfig {
+        cell: format!("up{}", std::process::id()),
+        ..BusConfig::client_of(router.endpoint(), "x")
+    };
     let (stop_tx, stop) = watch::channel(false);
 
     let mut tasks = Vec::new();
@@ -182,7 +198,7 @@ pub async fn run_up(a: UpArgs, verbose: bool) -> Result<Report> {
     }
 
     let client = Bus::open(&cfg.bus).await?;
-    let result = drive(&a, &client, n_objects, verbose).await;
+    let result = drive(&a, &client, n_objects, prior, verbose).await;
 
     // Stop everything cleanly.
     let _ = stop_tx.send(true);
@@ -213,7 +229,37 @@ pub async fn run_up(a: UpArgs, verbose: bool) -> Result<Report> {
     result
 }
 
-async fn drive(a: &UpArgs, client: &Bus, n_objects: usize, verbose: bool) -> Result<Report> {
+/// The prior of the task request: the flags' (`--near`, `--region`,
+/// `--behind`), or for `clairvoyant` a point prior at the target's true
+/// position in the simulated scene (the two do not combine).
+fn task_prior(a: &UpArgs, scene: &rummage_sim::Scene) -> Result<Option<TargetPrior>> {
+    if a.algorithm != EvalAlgorithm::Clairvoyant {
+        return Ok(a.prior.prior());
+    }
+    anyhow::ensure!(
+        a.prior.is_empty(),
+        "--algorithm clairvoyant sets its own prior (the target's true position): \
+         drop --near, --region and --behind"
+    );
+    let target = scene
+        .object(scene.target)
+        .with_context(|| format!("the scene has no target object {:?}", scene.target))?;
+    let [x, y, _] = target.pose.position;
+    tracing::info!(
+        x,
+        y,
+        "clairvoyant: point prior at the target's true position"
+    );
+    Ok(a.algorithm.prior([x, y]))
+}
+
+async fn drive(
+    a: &UpArgs,
+    client: &Bus,
+    n_objects: usize,
+    prior: Option<TargetPrior>,
+    verbose: bool,
+) -> Result<Report> {
     let keys = client.keys().clone();
     let events = client
         .session()
@@ -250,9 +296,10 @@ async fn drive(a: &UpArgs, client: &Bus, n_objects: usize, verbose: bool) -> Res
 
     let req = TaskRequest {
         target: TargetSpec::Name(rummage_msgs::objects::TARGET_MODEL_NAME.into()),
-        algorithm: Some(a.algorithm),
+        algorithm: Some(a.algorithm.planner()),
         seed: Some(a.planner_seed.unwrap_or(a.seed)),
         time_limit_s: Some(a.time_limit),
+        prior,
     };
     let start = Instant::now();
     let task_id = loop {
@@ -350,6 +397,9 @@ async fn drive(a: &UpArgs, client: &Bus, n_objects: usize, verbose: bool) -> Res
     } else {
         state.as_ref().and_then(|s| s.failure.clone())
     };
+    let moves = state
+        .as_ref()
+        .map_or_else(MoveCounts::default, |s| MoveCounts::of(&s.actions));
     let success = !timed_out
         && stats.target_retrieved
         && state.as_ref().is_some_and(|s| s.phase == Phase::Succeeded);
@@ -358,6 +408,9 @@ async fn drive(a: &UpArgs, client: &Bus, n_objects: usize, verbose: bool) -> Res
         algorithm: a.algorithm.name().into(),
         objects: n_objects,
         actions,
+        moves: moves.moves,
+        objects_moved: moves.objects_moved,
+        max_moves_one_object: moves.max_moves_one_object,
         planning_s: state.as_ref().map_or(0.0, |s| s.timings.planning_s),
         execution_s: stats.execution_s,
         wall_s,
@@ -401,9 +454,11 @@ async fn drive(a: &UpArgs, client: &Bus, n_objects: usize, verbose: bool) -> Res
     }
     if verbose {
         eprintln!(
-            "rummage up: {} after {} actions, {:.2} s wall ({:.2} s planning, {:.2} s execution), {} trajectories refused before moving ({} of them as colliding with the true world){}",
+            "rummage up: {} after {} actions ({} relocations of {} objects), {:.2} s wall ({:.2} s planning, {:.2} s execution), {} trajectories refused before moving ({} of them as colliding with the true world){}",
             if report.success { "target retrieved" } else { "target NOT retrieved" },
             report.actions,
+            report.moves,
+            report.objects_moved,
             report.wall_s,
             report.planning_s,
             report.execution_s,

@@ -287,6 +287,8 @@ fn idle_state(cfg: &PlannerConfig) -> PlannerState {
         graph: None,
         timings: Timings::default(),
         failure: None,
+        prior: None,
+        moves: Default::default(),
     }
 }
 
@@ -357,6 +359,18 @@ pub async fn run(bus: Bus, cfg: TaskService, mut shutdown: Shutdown) -> Result<(
             },
             Ok(_) if running.load(Ordering::SeqCst) => TaskReply::Refused {
                 reason: "a retrieval is already running".into(),
+            },
+            Ok(TaskRequest {
+                prior: Some(prior), ..
+            }) if prior.validate().is_err() => TaskReply::Refused {
+                reason: format!(
+                    "bad target prior: {}",
+                    prior
+                        .validate()
+                        .err()
+                        .map(|e| e.to_string())
+                        .unwrap_or_default()
+                ),
             },
             Ok(req) => {
                 task_no += 1;

@@ -73,7 +73,7 @@ def test_rgbd_frame_layout_by_hand():
     f = small_frame(color=False, seg=False)
     b = encode_rgbd_frame(f)
     assert b[:4] == b"RMG1"
-    assert struct.unpack("<HHI", b[4:12]) == (2, 1, len(b) - 12)
+    assert struct.unpack("<HHI", b[4:12]) == (codec.SCHEMA_VERSION, 1, len(b) - 12)
     p = b[12:]
     expected = (
         b"\x03cam"  # camera

@@ -39,6 +39,33 @@ def test_bad_requests_are_rejected_client_side(system):
         system.client.graph("svg")
     with pytest.raises(ValueError):
         rc.Keys("bad/cell")
+    with pytest.raises(ValueError):
+        system.client.start_retrieval(near=(0.8,))
+    with pytest.raises(TypeError):
+        system.client.start_retrieval(region="0,0,1,1")
+    with pytest.raises(ValueError):
+        system.client.start_retrieval(behind=-1)
+
+
+def test_prior_json_forms():
+    assert rc.prior_json() is None
+    assert rc.task_request_json()["prior"] is None
+    assert rc.prior_json(near=(0.9, 0.1)) == {
+        "regions": [{"disc": {"centre": [0.9, 0.1], "radius": rc.DEFAULT_NEAR_RADIUS, "weight": 1.0}}]
+    }
+    p = rc.prior_json(
+        near=(0.9, 0.1, 0.02),
+        region=(0.5, -0.2, 0.6, 0.1),
+        behind=[3, 4],
+        prior={"regions": [{"behind": {"object": 1, "weight": 2.0}}]},
+    )
+    assert p["regions"] == [
+        {"behind": {"object": 1, "weight": 2.0}},
+        {"disc": {"centre": [0.9, 0.1], "radius": 0.02, "weight": 1.0}},
+        {"box": {"min": [0.5, -0.2], "max": [0.6, 0.1], "weight": 1.0}},
+        {"behind": {"object": 3, "weight": 1.0}},
+        {"behind": {"object": 4, "weight": 1.0}},
+    ]
 
 
 def test_retrieval_protocol(system):
@@ -161,3 +188,37 @@ def test_query_of_an_absent_service_times_out(system):
         with pytest.raises(rc.NoReply):
             other.planner_state(timeout=1.0)
         assert time.monotonic() - t0 < 10.0
+
+
+def _relocations(st):
+    return [a for a in st.actions if a.outcome == "executed" and a.kind in ("place", "place_back")]
+
+
+def test_retrieve_with_a_near_prior_shows_the_prior_in_the_planner_state(system):
+    """``client.retrieve(near=…)`` against the real services: the state carries the prior and the move counts."""
+    c = system.client
+    c.wait_done(timeout=RETRIEVAL_TIMEOUT)
+    st = c.retrieve("target", algorithm="rc-heuristic", seed=1, time_limit_s=30.0,
+                    near=(0.8, 0.05), timeout=RETRIEVAL_TIMEOUT)
+    assert st.terminal and st.task_id
+    assert st.prior == {
+        "regions": [{"disc": {"centre": [0.8, 0.05], "radius": rc.DEFAULT_NEAR_RADIUS, "weight": 1.0}}]
+    }, st.raw.get("prior")
+    moved = _relocations(st)
+    assert st.moves.moves == len(moved)
+    assert st.moves.objects_moved == len({a.object for a in moved})
+    assert st.moves.max_moves_one_object <= st.moves.moves
+
+
+def test_a_bad_prior_is_refused_naming_the_prior(system):
+    c = system.client
+    c.wait_done(timeout=RETRIEVAL_TIMEOUT)
+    with pytest.raises(rc.RetrievalRefused) as refused:
+        c.start_retrieval(near=(0.8, 0.05, -0.05), time_limit_s=10.0)
+    assert "prior" in refused.value.reason
+    assert "radius" in refused.value.reason
+    with pytest.raises(rc.RetrievalRefused) as refused:
+        c.retrieve(prior={"regions": []}, timeout=30.0)
+    assert "prior" in refused.value.reason
+    # Nothing started: the planner is still on the last task.
+    assert c.planner_state().terminal or c.planner_state().phase == "idle"

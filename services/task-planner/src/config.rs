@@ -86,9 +86,21 @@ pub struct PlannerConfig {
     /// of the free placements); default `2048`.
     pub shadow_pool: usize,
     /// Also place on the top face of another object that fully supports the
-    /// footprint; default `false` (the paper's implementation never
-    /// re-stacks, which makes stacked scenes irreversible).
+    /// footprint (recognised, upright, its top free and seen, never the
+    /// target), after every table spot (RC variants: used when no table
+    /// spot is left); default `true` (the paper's implementation never
+    /// re-stacks; `false` restores that).
     pub allow_restacking: bool,
+    /// Cost, in newly shadowed free columns, of each unseen column a
+    /// put-down's shadow would cover (RC variants; an object parked in
+    /// front of unseen space keeps it hidden after its occluder moves, and
+    /// has to move again); `0` = the paper's cost; default `2`.
+    pub unseen_shadow_weight: f64,
+    /// Credit, in columns, per blocked or out-of-workspace cell just
+    /// outside a put-down's padded footprint (RC variants; packs objects
+    /// against each other and the workspace's edges so the free area stays
+    /// in one piece for long objects); `0` = none; default `0.5`.
+    pub compact_weight: f64,
     /// Drop placements whose (unpadded) footprint overlaps the columns the
     /// object occupies now, so TryMoveOne failing means "no placement except
     /// its current spot" (the paper's detectable failure); default `true`.
@@ -101,6 +113,12 @@ pub struct PlannerConfig {
     /// `keep_clear_m` > 0) keeps their new spots off the opened place (RC
     /// variants; beyond the paper); default `true`.
     pub place_blockers_first: bool,
+    /// RC heuristic: sinks worth moving for the target (a path from it
+    /// reaches them through real weights, [`crate::rank::has_value`]) are
+    /// tried before those whose move reveals and frees nothing (beyond the
+    /// paper, whose `rank³ + 0.001` prefers a sink that hides nothing to
+    /// one of rank 0.05); default `true`.
+    pub value_first: bool,
     /// Resolution escalation levels after the first; default `2`.
     pub max_escalations: u32,
     /// Iterations after a failed place during which TryMoveOne tries that
@@ -117,6 +135,11 @@ pub struct PlannerConfig {
     /// until the graph changes (a juggle, see [`crate::progress`]; it is
     /// still tried); `0` = never; default `2`.
     pub juggle_moves: u32,
+    /// With a target prior in the request, the share of each "hidden by"
+    /// weight that stays the paper's volume fraction (the rest is the
+    /// prior's mass fraction; see [`crate::prior`]); keeps every stack
+    /// reachable; default `0.05`.
+    pub prior_floor: f64,
     /// How each level refines; default [`Refinement::default`].
     pub refinement: Refinement,
     /// Budget of one plan request (ms); default `14000` (the paper's 14 s).
@@ -165,13 +188,17 @@ impl Default for PlannerConfig {
             reach_origin_xy: [0.5, 0.0],
             max_place_candidates: 64,
             shadow_pool: 2048,
-            allow_restacking: false,
+            allow_restacking: true,
+            unseen_shadow_weight: 2.0,
+            compact_weight: 0.5,
             avoid_current_spot: true,
             place_blockers_first: true,
+            value_first: true,
             max_escalations: 2,
             stall_iterations: 6,
             juggle_moves: 2,
             place_failure_backoff: 2,
+            prior_floor: 0.05,
             refinement: Refinement::default(),
             plan_budget_ms: 14_000,
             max_iterations: 500,

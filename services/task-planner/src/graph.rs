@@ -66,6 +66,12 @@ pub struct GraphInput<'a> {
     pub contact: ContactParams,
     /// Cap on ranking DFS expansions.
     pub max_rank_expansions: usize,
+    /// Per stack base, the target prior's mass in the space the stack
+    /// hides ([`crate::prior::stack_masses`]); `None` = no prior.
+    pub prior_masses: Option<&'a BTreeMap<ObjectId, f64>>,
+    /// Share of each "hidden by" weight kept from the volumes when a prior
+    /// is given ([`crate::prior::mix`]).
+    pub prior_floor: f64,
 }
 
 /// A built and ranked graph.
@@ -250,13 +256,15 @@ pub fn blocked_edges(
 }
 
 /// "Hidden by" edges from the virtual target to every stack base, weighted
-/// by the stack's direct occlusion normalised over the stacks. Without
-/// stacks in the map, every known object nothing is below of gets an equal
-/// weight.
+/// by the stack's direct occlusion normalised over the stacks, or, with a
+/// target prior (`prior`: masses per base and the volume floor), by the
+/// prior's mass in that occlusion ([`crate::prior::mix`]). Without stacks
+/// in the map, every known object nothing is below of gets an equal weight.
 pub fn hidden_edges(
     map: &VoxelMap,
     known: &BTreeSet<ObjectId>,
     below: &[GraphEdge],
+    prior: Option<(&BTreeMap<ObjectId, f64>, f64)>,
 ) -> Vec<GraphEdge> {
     let stacks: Vec<(ObjectId, f64)> = map
         .stacks
@@ -276,6 +284,10 @@ pub fn hidden_edges(
     };
     let mut seen = BTreeSet::new();
     let bases: Vec<_> = bases.into_iter().filter(|b| seen.insert(b.0)).collect();
+    let bases = match prior {
+        Some((masses, floor)) => crate::prior::mix(&bases, masses, floor).unwrap_or(bases),
+        None => bases,
+    };
     let total: f64 = bases.iter().map(|b| b.1).sum();
     let n = bases.len() as f64;
     bases
@@ -305,7 +317,12 @@ pub fn build(input: &GraphInput<'_>) -> BuiltGraph {
     let target_node = match target_object {
         Some(t) => t,
         None => {
-            edges.extend(hidden_edges(input.map, &known, &below));
+            edges.extend(hidden_edges(
+                input.map,
+                &known,
+                &below,
+                input.prior_masses.map(|m| (m, input.prior_floor)),
+            ));
             VIRTUAL_TARGET
         }
     };
@@ -564,6 +581,8 @@ mod tests {
             grasps: &grasps,
             contact: contact(),
             max_rank_expansions: 1000,
+            prior_masses: None,
+            prior_floor: 0.05,
         });
         assert_eq!(g.target_node, VIRTUAL_TARGET);
         assert_eq!(g.target_object, None);
@@ -575,6 +594,25 @@ mod tests {
         assert_eq!(g.graph.map_version, 3);
         assert!(g.graph.nodes[0].virtual_node && !g.graph.nodes[0].sink);
         assert!(g.graph.to_dot().contains("hidden 0.75"));
+        // A prior whose mass lies behind 3 turns the order round; the
+        // volumes keep a floor of 10 %.
+        let masses: BTreeMap<ObjectId, f64> = [(ObjectId(1), 0.0), (ObjectId(3), 1.0)]
+            .into_iter()
+            .collect();
+        let p = build(&GraphInput {
+            iteration: 4,
+            objects: &objects,
+            library: &lib,
+            map: &m,
+            target_model: ModelId(0),
+            grasps: &grasps,
+            contact: contact(),
+            max_rank_expansions: 1000,
+            prior_masses: Some(&masses),
+            prior_floor: 0.1,
+        });
+        assert!((p.ranks.ranks[&ObjectId(2)] - 0.075).abs() < 1e-12);
+        assert!((p.ranks.ranks[&ObjectId(3)] - 0.925).abs() < 1e-12);
     }
 
     #[test]
@@ -596,6 +634,8 @@ mod tests {
             grasps: &grasps,
             contact: contact(),
             max_rank_expansions: 1000,
+            prior_masses: None,
+            prior_floor: 0.05,
         });
         assert_eq!(g.target_object, Some(ObjectId(5)));
         assert!(g.sinks.contains(&ObjectId(5)));

@@ -14,6 +14,7 @@
 //! | [`graph`] | the dependency graph: below / grasp-blocked-by / hidden-by edges, sinks |
 //! | [`rank`] | sink ranks (sums of path products) and biased sampling |
 //! | [`placement`] | placement sampling with the shadow cost |
+//! | [`prior`] | a target-location prior turned into "hidden by" weights |
 //! | [`pipeline`] | Algorithm 1: TryMoveOne, MoveOrPlaceback, failure detection |
 //! | [`progress`] | stall detection (the graph unchanged while every sink was moved) |
 //! | [`random`] | RAND-ACT |
@@ -41,6 +42,7 @@ pub mod oracle;
 pub mod pipeline;
 pub mod place_blockers;
 pub mod placement;
+pub mod prior;
 pub mod progress;
 pub mod random;
 pub mod rank;

@@ -76,6 +76,9 @@ pub struct MockCell {
     /// Tokens of trajectories the robot refuses.
     refused_tokens: BTreeSet<u64>,
     pub exec_time_s: f64,
+    /// Direct occlusion each stack member adds besides its regions
+    /// (default 10 voxels; 0 = an object that hides nothing).
+    pub self_volume: u32,
     pub held: Option<ObjectId>,
     pub out_of_view: bool,
     pub retrieved: Option<ObjectId>,
@@ -121,6 +124,7 @@ impl MockCell {
             place_fail_mod: None,
             workers: 1,
             exec_time_s: 1.0,
+            self_volume: 10,
             held: None,
             out_of_view: false,
             retrieved: None,
@@ -420,7 +424,7 @@ impl MockCell {
                 }
                 i += 1;
             }
-            let mut direct = 10 * members.len() as u32;
+            let mut direct = self.self_volume * members.len() as u32;
             for r in &self.regions {
                 if r.by.is_some_and(|b| members.contains(&b)) && self.region_active(r) {
                     let v: f64 = (0..3).map(|k| r.max[k] - r.min[k]).product();

@@ -38,7 +38,7 @@ use crate::cell::Cell;
 use crate::graph::{self, ContactParams, GraphInput};
 use crate::log::{pose_text, ActionKind};
 use crate::progress::{Progress, Signature};
-use crate::rank::{sample_order, RankMode};
+use crate::rank::{has_value, sample_order, RankMode};
 use crate::runner::{demote, Exec, Halt, Held, PickPlan, RetrieveResult, Runner, Scene};
 use crate::seeds::{self, Purpose};
 use rummage_msgs::motion::{HeldObject, PlanGoal};
@@ -111,7 +111,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
         let attempt = try_attempt(call);
         let mut picked = false;
         let mut unmovable = Vec::new();
-        let order = self.place_blockers_first(scene, order, attempt, uniform_places);
+        let order = self.place_blockers_first(scene, order, uniform_places);
         for chunk in order.chunks(k) {
             self.check_limits()?;
             let start = scene.obs.joints.positions.clone();
@@ -169,6 +169,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                     Ok(p) => p,
                     Err(reason) => {
                         unmovable.push(o);
+                        self.note_why(o, format!("no pick ({reason})"));
                         self.tracker.record(
                             ActionKind::Pick,
                             Some(o),
@@ -189,6 +190,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                 );
                 let Some(pi) = c.place else {
                     unmovable.push(o);
+                    self.note_why(o, "no free spot off its current one");
                     self.tracker.record(
                         ActionKind::Place,
                         Some(o),
@@ -205,6 +207,10 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                     Ok((t, i, _)) => (t, i),
                     Err(reason) => {
                         unmovable.push(o);
+                        self.note_why(
+                            o,
+                            format!("no place ({reason}, {} spots)", c.candidates.len()),
+                        );
                         self.place_failed_at.insert(o, self.iteration);
                         self.tracker.record(
                             ActionKind::Place,
@@ -236,6 +242,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                         });
                     }
                     Exec::Refused => {
+                        self.note_why(o, "pick refused by the robot");
                         self.tracker.update(
                             place_rec,
                             ActionOutcome::Failed {
@@ -264,7 +271,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
     /// The order TryMoveOne tries the sinks in. With `place_blockers_first`
     /// (RC variants), every sink in `order` that a path from the target
     /// reaches ([`Runner::relevant`]) and that has no free table placement
-    /// off its current spot (nor, with `allow_restacking`, any placement)
+    /// off its current spot (re-stacking spots do not count: they come last)
     /// is followed by the later sinks whose leaving would open one for it
     /// ([`crate::place_blockers`], most opened first), and their new spots
     /// keep clear of the opened places ([`Runner::opened_by`]); a sink
@@ -276,7 +283,6 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
         &mut self,
         scene: &Scene,
         order: &[ObjectId],
-        attempt: u64,
         uniform_places: bool,
     ) -> Vec<ObjectId> {
         self.opened_by.clear();
@@ -298,14 +304,8 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
             else {
                 continue;
             };
-            // Re-stacking spots are not in the top-down mask: ask the sampler.
-            if self.cfg.allow_restacking
-                && !self
-                    .placements(scene, s, attempt, uniform_places)
-                    .is_empty()
-            {
-                continue;
-            }
+            // Re-stacking comes after every table spot (a last resort),
+            // so only table spots count here.
             let own = self
                 .cfg
                 .avoid_current_spot
@@ -398,6 +398,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
         let pick = match Self::pick_plan(&reply) {
             Ok(p) => p,
             Err(reason) => {
+                self.note_why(sink, format!("no pick to look behind it ({reason})"));
                 self.tracker.record(
                     ActionKind::Pick,
                     Some(sink),
@@ -435,6 +436,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
         let (out_traj, _, out_s) = match Self::motion_plan(&reply) {
             Ok(v) => v,
             Err(reason) => {
+                self.note_why(sink, format!("cannot be lifted out of view ({reason})"));
                 self.tracker.record(
                     ActionKind::MoveOutOfView,
                     Some(sink),
@@ -496,6 +498,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
             (Err(e), _) => tracing::warn!("no way back for {sink}: {e}"),
             _ => {}
         }
+        let behind = crate::runner::behind_signature(&scene.states, sink);
         let lifted = self.sense()?;
         let discovered = !lifted.obs.objects.discovered.is_empty()
             || (lifted.target.is_some() && scene.target.is_none());
@@ -517,7 +520,17 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
         if discovered {
             return Ok(MopResult::Discovered);
         }
+        self.looked.insert(sink, behind);
         let fresh = self.sense()?;
+        self.note_why(
+            sink,
+            match (fresh.xy_of(sink), scene.xy_of(sink)) {
+                (Some(a), Some(b)) if (a[0] - b[0]).hypot(a[1] - b[1]) < 0.005 => {
+                    "lifted: nothing new behind it; put back".to_string()
+                }
+                _ => "lifted: nothing new behind it; put down elsewhere".to_string(),
+            },
+        );
         Ok(MopResult::PutDown(Box::new(fresh)))
     }
 }
@@ -544,6 +557,16 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             .phase(Phase::Ranking, "building the dependency graph");
         let t0 = Instant::now();
         let grasps = r.grasp_checks(&scene);
+        let prior_masses = match (&r.prior, scene.target) {
+            (Some(p), None) => Some(crate::prior::stack_masses(
+                p,
+                &scene.obs.map.grid,
+                &scene.states,
+                &scene.obs.map.occluder_sets,
+                &scene.obs.map.stacks,
+            )),
+            _ => None,
+        };
         let built = graph::build(&GraphInput {
             iteration: r.iteration,
             objects: &scene.obs.objects,
@@ -557,6 +580,8 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
                 max_tilt_rad: r.cfg.contact_max_tilt_deg.to_radians(),
             },
             max_rank_expansions: r.cfg.max_rank_expansions,
+            prior_masses: prior_masses.as_ref(),
+            prior_floor: r.cfg.prior_floor,
         });
         r.tracker.add_planning(t0.elapsed().as_secs_f64());
         if built.ranks.truncated {
@@ -582,16 +607,27 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             .iter()
             .map(|s| (*s, built.ranks.ranks.get(s).copied().unwrap_or(0.0)))
             .collect();
-        // The sinks a path from the target reaches (all, when none does):
-        // moving the others cannot free it.
-        let mut relevant: Vec<ObjectId> = sinks
+        // The sinks worth moving for the target (all, when none is): a
+        // path from it reaches them through real weights
+        // ([`rank::has_value`]); moving the others reveals and frees
+        // nothing the graph knows of.
+        let worth = |x: f64| {
+            if r.cfg.value_first {
+                has_value(x)
+            } else {
+                x > 0.0
+            }
+        };
+        let valuable: Vec<ObjectId> = sinks
             .iter()
             .copied()
-            .filter(|s| ranks.get(s).is_some_and(|&x| x > 0.0))
+            .filter(|s| ranks.get(s).is_some_and(|&x| worth(x)))
             .collect();
-        if relevant.is_empty() {
-            relevant = sinks.clone();
-        }
+        let relevant = if valuable.is_empty() {
+            sinks.clone()
+        } else {
+            valuable.clone()
+        };
         r.relevant = relevant.iter().copied().collect();
         if progress.stalled(&relevant, r.cfg.stall_iterations) {
             if r.level < r.cfg.max_escalations {
@@ -610,6 +646,27 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
                 );
                 explore = progress.last().cloned();
             }
+            progress.reset();
+            continue;
+        }
+        // Nothing pickable is worth moving: what the target depends on is
+        // stuck at this resolution. Refine first (finer grasps may free it);
+        // objects that reveal and free nothing move only at the finest.
+        if mode == RankMode::Heuristic
+            && explore.is_none()
+            && r.cfg.value_first
+            && valuable.is_empty()
+            && !sinks.is_empty()
+            && r.level < r.cfg.max_escalations
+        {
+            r.tracker.event(
+                "no pickable object is worth moving for the target: refining the \
+                 resolution before moving objects that reveal and free nothing",
+            );
+            r.level += 1;
+            let next = r.level();
+            r.tracker
+                .event(&format!("escalating to resolution {}", next.describe()));
             progress.reset();
             continue;
         }
@@ -633,6 +690,17 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             ));
         }
         let order = demote(order, |o| juggled.contains(o));
+        // An object whose move reveals and frees nothing goes after every
+        // one that does (heuristic ranks only; beyond the paper: its
+        // `rank³ + 0.001` gives such a sink more weight than one of rank
+        // 0.05, which does hide something). Nothing is dropped.
+        let order = if mode_now == RankMode::Heuristic && r.cfg.value_first && !valuable.is_empty()
+        {
+            demote(order, |o| !valuable.contains(o))
+        } else {
+            order
+        };
+        r.why_not.clear();
         let (moved, unmovable) = r.try_move_one(&scene, &order, 0, false)?;
         progress.could_not_move(unmovable);
         let mut any_pick = match moved {
@@ -647,7 +715,14 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
         // The scene after the last put-down: each lift and put-down
         // changes the map, and plans must name the latest one.
         let mut now: Option<Box<Scene>> = None;
-        for (n, &sink) in order.iter().enumerate() {
+        // A sink lifted before with nothing new behind it, while that
+        // space is unchanged, is lifted after every other (nothing dropped).
+        let mop_order = demote(order.clone(), |o| {
+            r.looked
+                .get(o)
+                .is_some_and(|&sig| sig == crate::runner::behind_signature(&scene.states, *o))
+        });
+        for (n, &sink) in mop_order.iter().enumerate() {
             let current = now.as_deref().unwrap_or(&scene);
             match r.move_or_placeback(current, sink, n as u64)? {
                 MopResult::Failed { picked } => {
@@ -693,6 +768,14 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             };
             if built.target_object.is_some() {
                 reason.push_str("; the target is discovered but cannot be picked");
+            }
+            if !r.why_not.is_empty() {
+                let tried: Vec<String> = r
+                    .why_not
+                    .iter()
+                    .map(|(o, why)| format!("{o}: {why}"))
+                    .collect();
+                reason.push_str(&format!(" (tried {})", tried.join("; ")));
             }
             fail_or_escalate(r, reason)?;
             progress.reset();

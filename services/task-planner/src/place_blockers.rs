@@ -164,6 +164,9 @@ mod tests {
             pool: 2048,
             allow_restacking: false,
             table_z: 0.0,
+            unseen_weight: 0.0,
+            compact_weight: 0.0,
+            restack_last: false,
         }
     }
 

@@ -43,6 +43,19 @@ pub struct PlacementParams {
     pub allow_restacking: bool,
     /// Table height (m).
     pub table_z: f64,
+    /// Cost of each unseen column (occluded or unknown, not the moved
+    /// object's own shadow) that the placement's shadow would cover, in
+    /// newly shadowed free columns: an object parked in front of unseen
+    /// space keeps it hidden after its occluder moves; `0` = the paper's
+    /// cost (free columns only).
+    pub unseen_weight: f64,
+    /// Credit per blocked (or out-of-workspace) cell in the ring just
+    /// outside the padded footprint, in columns: spots that pack against
+    /// what is already there keep the free area in one piece; `0` = none.
+    pub compact_weight: f64,
+    /// Re-stacking spots only after every table spot (used when no table
+    /// spot is left); `false` = mixed in with the table spots.
+    pub restack_last: bool,
 }
 
 /// A top-down region a new spot keeps clear of: the points within
@@ -151,17 +164,18 @@ struct Stamp {
     gen: u32,
 }
 
-/// Free columns of `mask` the footprint `fp` (offsets) centred at `cell`
-/// would newly shadow: the footprint swept `len_cells` along `dir`, minus
-/// the footprint itself and minus blocked columns.
+/// Columns the footprint `fp` (offsets) centred at `cell` would shadow:
+/// the footprint swept `len_cells` along `dir`, minus the footprint
+/// itself, as (free columns of `mask`, columns set in `unseen`).
 fn shadow_cost(
     mask: &Mask2,
+    unseen: &Mask2,
     fp: &[(i64, i64)],
     cell: [i64; 2],
     dir: [f64; 2],
     len_cells: f64,
     stamp: &mut Stamp,
-) -> u32 {
+) -> (u32, u32) {
     stamp.gen = stamp.gen.wrapping_add(1);
     if stamp.gen == 0 {
         stamp.marks.iter_mut().for_each(|m| *m = 0);
@@ -178,6 +192,7 @@ fn shadow_cost(
     }
     let steps = (len_cells * 2.0).ceil() as i64;
     let mut cost = 0u32;
+    let mut hidden = 0u32;
     for &(di, dj) in fp {
         for s in 1..=steps {
             let t = (s as f64 * 0.5).min(len_cells);
@@ -191,11 +206,53 @@ fn shadow_cost(
                 stamp.marks[k] = stamp.gen;
                 if !mask.cells[k] {
                     cost += 1;
+                } else if unseen.cells[k] {
+                    hidden += 1;
                 }
             }
         }
     }
-    cost
+    (cost, hidden)
+}
+
+/// Columns holding an occluded or unknown voxel that is not `object`'s
+/// own shadow (its direct occluder is another object, or nobody saw it).
+pub fn unseen_columns(grid: &GridSpec, states: &[VoxelState], object: ObjectId) -> Mask2 {
+    let [nx, ny, _] = grid.dims;
+    let mut m = Mask2::filled(nx, ny, false);
+    let cols = grid.columns();
+    for (idx, s) in states.iter().enumerate() {
+        let unseen = match s {
+            VoxelState::Unknown => true,
+            VoxelState::Occluded { direct, .. } => *direct != object,
+            _ => false,
+        };
+        if unseen {
+            let c = idx % cols;
+            m.set((c % nx as usize) as u32, (c / nx as usize) as u32, true);
+        }
+    }
+    m
+}
+
+/// Blocked or out-of-grid cells of `mask` in `ring` (offsets) around `cell`.
+fn ring_blocked(mask: &Mask2, ring: &[(i64, i64)], cell: [u32; 2]) -> u32 {
+    ring.iter()
+        .filter(|&&(di, dj)| mask.get_or(cell[0] as i64 + di, cell[1] as i64 + dj, true))
+        .count() as u32
+}
+
+/// The cells of the footprint padded by `padding + 1` that the footprint
+/// padded by `padding` does not cover, as offsets.
+fn ring_offsets(shape: &Shape, yaw: f64, resolution: f64, padding: u32) -> Vec<(i64, i64)> {
+    let inner: std::collections::HashSet<(i64, i64)> =
+        offsets(&Mask2::footprint(shape, yaw, resolution, padding))
+            .into_iter()
+            .collect();
+    offsets(&Mask2::footprint(shape, yaw, resolution, padding + 1))
+        .into_iter()
+        .filter(|o| !inner.contains(o))
+        .collect()
 }
 
 /// A raw candidate before scoring.
@@ -336,6 +393,11 @@ pub fn sample<R: Rng + ?Sized>(
         return vec![];
     }
     let mask = VoxelMap::top_down_mask(grid, scene.states, &[object]);
+    let unseen = if p.unseen_weight > 0.0 {
+        unseen_columns(grid, scene.states, object)
+    } else {
+        Mask2::filled(mask.width, mask.height, false)
+    };
     let mut raws: Vec<Raw> = table_placements(&mask, grid, shape, p)
         .into_iter()
         .map(|(cell, yaw_step)| Raw {
@@ -360,6 +422,13 @@ pub fn sample<R: Rng + ?Sized>(
             ))
         })
         .collect();
+    let rings: Vec<Vec<(i64, i64)>> = if p.compact_weight > 0.0 {
+        (0..p.yaw_steps.max(1))
+            .map(|s| ring_offsets(shape, yaw_of(s, p.yaw_steps), grid.resolution, p.padding))
+            .collect()
+    } else {
+        vec![Vec::new(); p.yaw_steps.max(1) as usize]
+    };
     let mut stamp = Stamp {
         marks: vec![0; mask.cells.len()],
         gen: 0,
@@ -380,30 +449,44 @@ pub fn sample<R: Rng + ?Sized>(
             let top = r.base_z + shape.height();
             let len =
                 shadow_length(top - p.table_z, top, dist, scene.camera[2], cap_m) / grid.resolution;
-            let cost = shadow_cost(
+            let (newly, hidden) = shadow_cost(
                 &mask,
+                &unseen,
                 &fps[r.yaw_step as usize],
                 [r.cell[0] as i64, r.cell[1] as i64],
                 dir,
                 len,
                 &mut stamp,
             );
+            let packed = if r.support.is_none() {
+                ring_blocked(&mask, &rings[r.yaw_step as usize], r.cell)
+            } else {
+                0
+            };
+            let score =
+                newly as f64 + p.unseen_weight * hidden as f64 - p.compact_weight * packed as f64;
             let yaw = yaw_of(r.yaw_step, p.yaw_steps);
             let u: f64 = rng.random::<f64>().clamp(1e-300, 1.0 - 1e-16);
             let gumbel = -(-u.ln()).ln();
             let key = if p.temperature > 0.0 {
-                -(cost as f64) / p.temperature + gumbel
+                -score / p.temperature + gumbel
             } else {
-                -(cost as f64) + gumbel.tanh() * 0.49
+                -score + gumbel.tanh() * 0.49
             };
             let near = scene.keep_clear.iter().any(|k| k.contains(x, y));
             // Behind every other candidate, in the same relative order.
             let key = if near { key - 1e12 } else { key };
+            // Re-stacking last: after every table spot, kept clear or not.
+            let key = if p.restack_last && r.support.is_some() {
+                key - 1e15
+            } else {
+                key
+            };
             let placement = Placement {
                 pose: Pose::from_xyz_yaw([x, y, r.base_z + 0.5 * shape.height()], yaw),
                 cell: r.cell,
                 yaw,
-                shadow_cost: cost,
+                shadow_cost: newly,
                 support: r.support,
             };
             (key, placement)
@@ -472,6 +555,9 @@ mod tests {
             pool: 100_000,
             allow_restacking: false,
             table_z: 0.9,
+            unseen_weight: 0.0,
+            compact_weight: 0.0,
+            restack_last: false,
         }
     }
 
@@ -787,5 +873,125 @@ mod tests {
         }
         // Never on a forbidden support.
         assert!(sample(&scene, ObjectId(1), &[ObjectId(2)], &small, &p, &mut rng).is_empty());
+        // With table spots too, re-stacking comes after every one of them
+        // when it is last (mixed in otherwise).
+        let mut wider = states.clone();
+        fill(&mut wider, &g, [30, 0, 0], [40, 40, 20], VoxelState::Free);
+        let scene = PlacementScene {
+            states: &wider,
+            ..scene
+        };
+        let order = |restack_last: bool| -> Vec<bool> {
+            let q = PlacementParams {
+                restack_last,
+                temperature: 8.0,
+                ..p
+            };
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+            sample(&scene, ObjectId(1), &[], &small, &q, &mut rng)
+                .iter()
+                .map(|c| c.support.is_some())
+                .collect()
+        };
+        let last = order(true);
+        let first_restack = last.iter().position(|&r| r).unwrap();
+        assert!(
+            first_restack > 0 && last[first_restack..].iter().all(|&r| r),
+            "{last:?}"
+        );
+        let mixed = order(false);
+        let first_table = mixed.iter().position(|&r| !r).unwrap();
+        assert!(mixed[first_table..].iter().any(|&r| r), "{mixed:?}");
+    }
+
+    #[test]
+    fn a_spot_whose_shadow_would_keep_unseen_space_hidden_costs_more() {
+        // Camera at low x: shadows fall towards +x. Unseen space from
+        // column 20 on (hidden by object 5): a box just in front of it
+        // shadows it, which the paper's cost counts as free of charge.
+        let g = grid();
+        let mut states = vec![VoxelState::Free; g.len()];
+        fill(
+            &mut states,
+            &g,
+            [20, 0, 0],
+            [40, 40, 20],
+            VoxelState::Occluded {
+                direct: ObjectId(5),
+                set: 0,
+            },
+        );
+        let scene = PlacementScene {
+            grid: &g,
+            states: &states,
+            objects: &empty_objects(),
+            library: &ModelLibrary::default(),
+            camera: [0.3, 0.0, 1.25],
+            keep_clear: &[],
+        };
+        // Spots right in front of the band (the padded box reaches x ± 4).
+        let in_front = |unseen_weight: f64| {
+            let p = PlacementParams {
+                yaw_steps: 1,
+                unseen_weight,
+                ..params()
+            };
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+            let out = sample(&scene, ObjectId(1), &[], &BOX, &p, &mut rng);
+            out[..10]
+                .iter()
+                .filter(|c| (12..=15).contains(&c.cell[0]))
+                .count()
+        };
+        assert!(
+            in_front(0.0) > 0,
+            "the paper's cost parks it in front of the band"
+        );
+        assert_eq!(in_front(2.0), 0, "counting the band, it goes elsewhere");
+        // Its own shadow does not count as unseen: moving it reveals that.
+        let own = unseen_columns(&g, &states, ObjectId(5));
+        assert!(own.cells.iter().all(|&c| !c));
+        assert!(unseen_columns(&g, &states, ObjectId(1)).get_or(21, 3, false));
+    }
+
+    #[test]
+    fn packing_credits_blocked_cells_just_outside_the_padding() {
+        let g = grid();
+        let mut mask = Mask2::filled(g.dims[0], g.dims[1], false);
+        for j in 0..g.dims[1] {
+            mask.set(0, j, true);
+        }
+        let ring = ring_offsets(&BOX, 0.0, g.resolution, 2);
+        assert!(!ring.is_empty());
+        // The box (4 × 2 cells) padded by 2 spans x ± 4 cells: the ring is at ± 5.
+        assert!(ring_blocked(&mask, &ring, [5, 20]) > 0);
+        assert_eq!(ring_blocked(&mask, &ring, [6, 20]), 0);
+        // Outside the grid counts as blocked (the workspace's edge).
+        assert!(ring_blocked(&mask, &ring, [20, 3]) > 0);
+        // With the credit, the best spot of an empty grid touches an edge.
+        let states = vec![VoxelState::Free; g.len()];
+        let scene = PlacementScene {
+            grid: &g,
+            states: &states,
+            objects: &empty_objects(),
+            library: &ModelLibrary::default(),
+            camera: [0.8, 0.0, 3.0],
+            keep_clear: &[],
+        };
+        let p = PlacementParams {
+            yaw_steps: 1,
+            compact_weight: 10.0,
+            ..params()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let out = sample(&scene, ObjectId(1), &[], &BOX, &p, &mut rng);
+        let fp = offsets(&Mask2::footprint(&BOX, 0.0, g.resolution, 2));
+        let touches = |c: [u32; 2]| {
+            fp.iter().any(|&(di, dj)| {
+                let (i, j) = (c[0] as i64 + di, c[1] as i64 + dj);
+                i == 0 || j == 0 || i == g.dims[0] as i64 - 1 || j == g.dims[1] as i64 - 1
+            })
+        };
+        assert!(touches(out[0].cell), "{:?}", out[0].cell);
     }
 }

@@ -28,6 +28,20 @@ pub struct Ranks {
     pub truncated: bool,
 }
 
+/// Largest rank that carries no information: a sink whose every path from
+/// the target starts with a "hidden by" edge at the floor weight
+/// ([`crate::graph::MIN_HIDDEN_WEIGHT`], a stack that hides nothing; ten
+/// such paths at most) — moving it reveals nothing and frees nothing the
+/// graph knows of. A real stack's weight is its share of all occluded
+/// voxels, at least one voxel in tens of thousands (above 1e-5).
+pub const NO_VALUE_RANK: f64 = 10.0 * crate::graph::MIN_HIDDEN_WEIGHT;
+
+/// True when a sink of this rank is worth moving for the target: it hides
+/// some unseen volume, or a path through a real dependency reaches it.
+pub fn has_value(rank: f64) -> bool {
+    rank > NO_VALUE_RANK
+}
+
 /// The heuristic's reshaping of a rank: `x³ + 0.001` (every sink keeps a
 /// positive probability, which completeness needs).
 pub fn reshape(rank: f64) -> f64 {

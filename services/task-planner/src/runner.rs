@@ -18,7 +18,8 @@ use rummage_msgs::motion::{
 };
 use rummage_msgs::robot::{ExecuteOutcome, ExecuteRequest, JointTrajectory};
 use rummage_msgs::task::{
-    ActionOutcome, Algorithm, Phase, PlannerState, TargetSpec, TargetStatus, TaskRequest,
+    ActionOutcome, Algorithm, Phase, PlannerState, TargetPrior, TargetSpec, TargetStatus,
+    TaskRequest,
 };
 use rummage_msgs::{ModelId, ObjectId, Pose};
 use std::collections::{BTreeMap, BTreeSet};
@@ -51,13 +52,22 @@ pub fn run<C: Cell + ?Sized>(
 ) -> TaskOutcome {
     let algorithm = request.algorithm.unwrap_or(config.algorithm);
     let mut runner = Runner::new(cell, request, config, algorithm, observer);
+    runner.tracker.set_prior(request.prior.clone());
     runner.tracker.event(&format!(
-        "task started: {algorithm}, seed {}, time limit {:.0} s",
-        runner.seed, runner.time_limit_s
+        "task started: {algorithm}, seed {}, time limit {:.0} s{}",
+        runner.seed,
+        runner.time_limit_s,
+        match &request.prior {
+            Some(p) => format!(", target prior of {} regions", p.regions.len()),
+            None => String::new(),
+        }
     ));
-    let result = match algorithm {
-        Algorithm::RcHeuristic | Algorithm::RcUniform => crate::pipeline::run_rc(&mut runner),
-        Algorithm::Random => crate::random::run_random(&mut runner),
+    let result = match request.prior.as_ref().map(|p| p.validate()) {
+        Some(Err(e)) => Err(Halt(format!("bad target prior: {e}"))),
+        _ => match algorithm {
+            Algorithm::RcHeuristic | Algorithm::RcUniform => crate::pipeline::run_rc(&mut runner),
+            Algorithm::Random => crate::random::run_random(&mut runner),
+        },
     };
     let failure = result.err().map(|h| h.0);
     runner.tracker.finish(failure.clone());
@@ -184,6 +194,23 @@ fn goal_object(goal: &PlanGoal) -> Option<ObjectId> {
 /// Most spots remembered per object in [`Runner::blocking_spots`].
 const MAX_BLOCKING_SPOTS: usize = 16;
 
+/// A hash of the unseen voxels `object` directly hides in `states` (their
+/// indices and occluder sets): equal signatures mean the space behind it
+/// has not changed.
+pub fn behind_signature(states: &[VoxelState], object: ObjectId) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    object.0.hash(&mut h);
+    for (i, s) in states.iter().enumerate() {
+        if let VoxelState::Occluded { direct, set } = s {
+            if *direct == object {
+                (i, *set).hash(&mut h);
+            }
+        }
+    }
+    h.finish()
+}
+
 /// `order` with the objects whose last failure (`failed_at`) lies within
 /// `back` iterations of `iteration` moved to the end, both parts keeping
 /// their order; `back` 0 changes nothing.
@@ -251,6 +278,15 @@ pub(crate) struct Runner<'a, C: Cell + ?Sized> {
     pub opening_tried: BTreeSet<(ObjectId, ObjectId)>,
     /// The `(s, x)` pairs of the current TryMoveOne call's order.
     pub opening_now: Vec<(ObjectId, ObjectId)>,
+    /// The request's target prior (validated).
+    pub prior: Option<TargetPrior>,
+    /// In the current iteration, why each sink tried could not be moved
+    /// (named by a detected failure).
+    pub why_not: BTreeMap<ObjectId, String>,
+    /// Per sink lifted out of view with nothing discovered: the signature
+    /// of the space it hid then ([`behind_signature`]); while it is the
+    /// same, MoveOrPlaceback lifts it after every other sink.
+    pub looked: BTreeMap<ObjectId, u64>,
     request_seq: u64,
 }
 
@@ -289,6 +325,9 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             relevant: BTreeSet::new(),
             opening_tried: BTreeSet::new(),
             opening_now: Vec::new(),
+            prior: request.prior.clone(),
+            why_not: BTreeMap::new(),
+            looked: BTreeMap::new(),
             request_seq: 0,
         }
     }
@@ -376,6 +415,19 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             self.iteration,
             self.cfg.place_failure_backoff as u64,
         )
+    }
+
+    /// Adds why `object` could not be moved to this iteration's reasons
+    /// (each distinct reason once, in order).
+    pub fn note_why(&mut self, object: ObjectId, reason: impl Into<String>) {
+        let reason = reason.into();
+        let e = self.why_not.entry(object).or_default();
+        if !e.split(", then ").any(|r| r == reason) {
+            if !e.is_empty() {
+                e.push_str(", then ");
+            }
+            e.push_str(&reason);
+        }
     }
 
     /// The current resolution level.
@@ -623,8 +675,20 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             },
             max_candidates: self.cfg.max_place_candidates.max(1),
             pool: self.cfg.shadow_pool,
-            allow_restacking: self.cfg.allow_restacking,
+            // RAND-ACT stays the paper's: it never re-stacks.
+            allow_restacking: self.cfg.allow_restacking && self.algorithm != Algorithm::Random,
             table_z: self.cfg.table_z.unwrap_or(grid.origin[2]),
+            unseen_weight: if uniform || self.algorithm == Algorithm::Random {
+                0.0
+            } else {
+                self.cfg.unseen_shadow_weight
+            },
+            compact_weight: if uniform || self.algorithm == Algorithm::Random {
+                0.0
+            } else {
+                self.cfg.compact_weight
+            },
+            restack_last: self.algorithm != Algorithm::Random,
         };
         // Centre to centre: the clearance plus the moved object's reach.
         let reach = match shape {
@@ -657,7 +721,11 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             camera: scene.obs.camera.pose.position,
             keep_clear: &keep_clear,
         };
-        let no_support: Vec<ObjectId> = scene.target.into_iter().collect();
+        // Never on the target, what stands on it, or a sink the target
+        // depends on (stacking on it would make it wait for this object).
+        let mut no_support: Vec<ObjectId> = scene.target.into_iter().collect();
+        no_support.extend(self.on_target.iter().copied());
+        no_support.extend(self.relevant.iter().copied());
         let mut rng = seeds::rng(
             self.seed,
             Purpose::Placement,
@@ -1011,6 +1079,7 @@ mod keep_clear_tests {
             algorithm: Some(Algorithm::RcHeuristic),
             seed: Some(1),
             time_limit_s: None,
+            prior: None,
         };
         let cfg = PlannerConfig::default();
         let mut noop = |_: &rummage_msgs::task::PlannerState, _: &str| {};

@@ -3,7 +3,8 @@
 use crate::log::ActionKind;
 use rummage_msgs::graph::DependencyGraph;
 use rummage_msgs::task::{
-    ActionOutcome, ActionRecord, Algorithm, Phase, PlannerState, TargetStatus, Timings,
+    ActionOutcome, ActionRecord, Algorithm, MoveCounts, Phase, PlannerState, TargetPrior,
+    TargetStatus, Timings,
 };
 use rummage_msgs::ObjectId;
 use std::time::{Duration, Instant};
@@ -35,6 +36,8 @@ impl<'a> Tracker<'a> {
                 graph: None,
                 timings: Timings::default(),
                 failure: None,
+                prior: None,
+                moves: MoveCounts::default(),
             },
             observer,
             start: Instant::now(),
@@ -80,6 +83,11 @@ impl<'a> Tracker<'a> {
     /// Reports an event without a phase change.
     pub fn event(&mut self, message: &str) {
         self.notify(message);
+    }
+
+    /// Sets the task's target prior (shown in the state).
+    pub fn set_prior(&mut self, prior: Option<TargetPrior>) {
+        self.state.prior = prior;
     }
 
     /// Sets the iteration.
@@ -167,6 +175,7 @@ impl<'a> Tracker<'a> {
         r.outcome = outcome;
         r.execution_s = execution_s;
         let msg = format!("{} {}: {}", r.kind, outcome_word(&r.outcome), r.description);
+        self.state.moves = MoveCounts::of(&self.state.actions);
         self.notify(&msg);
     }
 

@@ -18,6 +18,7 @@ fn request(algorithm: Algorithm, seed: u64) -> TaskRequest {
         algorithm: Some(algorithm),
         seed: Some(seed),
         time_limit_s: None,
+        prior: None,
     }
 }
 
@@ -351,7 +352,14 @@ fn no_free_placement_fails_with_no_object_can_be_placed() {
     assert!(!out.success);
     let f = out.failure.unwrap();
     assert!(f.starts_with("infeasible up to resolution level 2"), "{f}");
-    assert!(f.ends_with("no object can be placed"), "{f}");
+    // The verdict names every object tried and why it failed.
+    assert!(
+        f.ends_with(
+            "no object can be placed (tried o1: no free spot off its current one, \
+             then lifted: nothing new behind it; put back)"
+        ),
+        "{f}"
+    );
     // Each level tried MoveOrPlaceback: pick, lift out of view, put back.
     let kinds: Vec<&str> = out
         .state
@@ -381,7 +389,8 @@ fn move_or_placeback_plans_each_sink_in_the_map_left_by_the_one_before() {
         &PlannerConfig::default(),
     );
     let f = out.failure.unwrap();
-    assert!(f.ends_with("no object can be placed"), "{f}");
+    assert!(f.contains("no object can be placed (tried o1: "), "{f}");
+    assert!(f.contains("; o2: "), "{f}");
     let stale: Vec<&str> = out
         .state
         .actions
@@ -821,4 +830,109 @@ fn the_object_whose_shadow_holds_the_only_place_of_an_unplaceable_wall_moves_nex
         first_moves(&out).first().is_some_and(|&o| o != cube2)
     });
     assert!(distractor_first);
+}
+
+/// Events and outcome of a heuristic run of `cell` under `cfg`.
+fn run_events(cell: &mut MockCell, seed: u64, cfg: &PlannerConfig) -> (TaskOutcome, Vec<String>) {
+    let mut events = Vec::new();
+    let mut observe = |_: &PlannerState, msg: &str| events.push(msg.to_string());
+    let out = run(
+        cell,
+        &request(Algorithm::RcHeuristic, seed),
+        cfg,
+        &mut observe,
+    );
+    assert!(cell.violations.is_empty(), "{:?}", cell.violations);
+    (out, events)
+}
+
+/// The wall (1) hides the target; it and the cube behind it (2) block
+/// each other's grasps; cube 3 hides nothing; cube 4, when present,
+/// hides a little.
+fn stuck_wall_scene(with_4: bool) -> MockCell {
+    let mut m = MockCell::new();
+    m.self_volume = 0;
+    m.add(1, 2, 0.82, 0.0, TABLE_Z)
+        .add(9, 0, 0.92, 0.0, TABLE_Z)
+        .add(2, 1, 0.92, 0.12, TABLE_Z)
+        .add(3, 1, 0.75, -0.25, TABLE_Z);
+    m.blocks = vec![(ObjectId(1), ObjectId(2)), (ObjectId(2), ObjectId(1))];
+    m.regions.push(Region {
+        by: Some(ObjectId(1)),
+        min: [0.84, -0.09, 0.90],
+        max: [1.07, 0.09, 1.06],
+    });
+    if with_4 {
+        m.add(4, 1, 0.75, 0.25, TABLE_Z);
+        m.regions.push(Region {
+            by: Some(ObjectId(4)),
+            min: [0.78, 0.23, 0.90],
+            max: [0.81, 0.27, 0.93],
+        });
+    }
+    m
+}
+
+#[test]
+fn with_nothing_worth_moving_the_resolution_is_refined_before_anything_moves() {
+    let cfg = PlannerConfig {
+        max_iterations: 12,
+        ..PlannerConfig::default()
+    };
+    let first_move = |events: &[String]| {
+        events
+            .iter()
+            .position(|e| e.starts_with("pick executed"))
+            .unwrap_or(usize::MAX)
+    };
+    let (_, events) = run_events(&mut stuck_wall_scene(false), 5, &cfg);
+    let refined: Vec<usize> = events
+        .iter()
+        .enumerate()
+        .filter(|(_, e)| e.starts_with("no pickable object is worth moving"))
+        .map(|(i, _)| i)
+        .collect();
+    assert_eq!(refined.len(), 2, "{events:?}");
+    assert!(refined[1] < first_move(&events), "{events:?}");
+    // Without the rule, cube 3 is moved at the first resolution.
+    let off = PlannerConfig {
+        value_first: false,
+        ..cfg
+    };
+    let (_, events) = run_events(&mut stuck_wall_scene(false), 5, &off);
+    assert!(events
+        .iter()
+        .all(|e| !e.starts_with("no pickable object is worth")));
+    let first_escalation = events
+        .iter()
+        .position(|e| e.starts_with("escalating"))
+        .unwrap_or(usize::MAX);
+    assert!(first_move(&events) < first_escalation, "{events:?}");
+}
+
+#[test]
+fn a_sink_that_hides_something_is_moved_before_one_that_hides_nothing() {
+    // Sinks: 4 (hides a little: rank ≈ 0.004, reshaped 0.001 + 6e-8) and
+    // 3 (hides nothing: the floor weight, reshaped 0.001). The paper's
+    // sampling takes either first about as often.
+    let cfg = PlannerConfig {
+        max_iterations: 2,
+        ..PlannerConfig::default()
+    };
+    let first = |cfg: &PlannerConfig, seed: u64| {
+        let mut c = stuck_wall_scene(true);
+        run_events(&mut c, seed, cfg);
+        moved_objects(&c).first().cloned()
+    };
+    let seeds = 0..8;
+    assert!(seeds
+        .clone()
+        .all(|s| first(&cfg, s).as_deref() == Some("o4")));
+    let off = PlannerConfig {
+        value_first: false,
+        ..cfg
+    };
+    assert!(seeds
+        .clone()
+        .any(|s| first(&off, s).as_deref() == Some("o3")));
 }

@@ -85,6 +85,7 @@ fn run_one(inst: &Instance, algorithm: Algorithm, seed: u64) -> Run {
         algorithm: Some(algorithm),
         seed: Some(seed),
         time_limit_s: None,
+        prior: None,
     };
     let out = run(&mut world, &req, &config(), &mut |_, _| {});
     let executed: Vec<_> = out

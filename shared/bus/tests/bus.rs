@@ -74,6 +74,7 @@ async fn typed_query_and_errors() {
         algorithm: None,
         seed: None,
         time_limit_s: None,
+        prior: None,
     };
     let rep: TaskReply = b.query(&key, &req, Duration::from_secs(5)).await.unwrap();
     assert_eq!(

@@ -21,7 +21,7 @@ use serde::Serialize;
 /// Envelope magic.
 pub const MAGIC: [u8; 4] = *b"RMG1";
 /// Version of the message schemas; bumped on any incompatible change.
-pub const SCHEMA_VERSION: u16 = 2;
+pub const SCHEMA_VERSION: u16 = 3;
 /// Envelope header length in bytes.
 pub const HEADER_LEN: usize = 12;
 /// Largest payload accepted or produced (64 MiB).
@@ -126,23 +126,23 @@ macro_rules! messages {
 }
 
 messages! {
-    crate::sensor::RgbdFrame => RgbdFrame, "rummage/RgbdFrame/v2";
-    crate::sensor::CaptureRequest => CaptureRequest, "rummage/CaptureRequest/v2";
-    crate::objects::ModelLibrary => ModelLibrary, "rummage/ModelLibrary/v2";
-    crate::objects::PerceivedObjects => PerceivedObjects, "rummage/PerceivedObjects/v2";
-    crate::objects::LabelledFrame => LabelledFrame, "rummage/LabelledFrame/v2";
-    crate::map::VoxelMap => VoxelMap, "rummage/VoxelMap/v2";
-    crate::motion::PlanRequest => PlanRequest, "rummage/PlanRequest/v2";
-    crate::motion::PlanReply => PlanReply, "rummage/PlanReply/v2";
-    crate::robot::JointState => JointState, "rummage/JointState/v2";
-    crate::robot::ExecuteRequest => ExecuteRequest, "rummage/ExecuteRequest/v2";
-    crate::robot::ExecuteReply => ExecuteReply, "rummage/ExecuteReply/v2";
-    crate::robot::DriverStats => DriverStats, "rummage/DriverStats/v2";
-    crate::task::TaskRequest => TaskRequest, "rummage/TaskRequest/v2";
-    crate::task::TaskReply => TaskReply, "rummage/TaskReply/v2";
-    crate::task::TaskEvent => TaskEvent, "rummage/TaskEvent/v2";
-    crate::task::PlannerState => PlannerState, "rummage/PlannerState/v2";
-    crate::graph::DependencyGraph => DependencyGraph, "rummage/DependencyGraph/v2";
+    crate::sensor::RgbdFrame => RgbdFrame, "rummage/RgbdFrame/v3";
+    crate::sensor::CaptureRequest => CaptureRequest, "rummage/CaptureRequest/v3";
+    crate::objects::ModelLibrary => ModelLibrary, "rummage/ModelLibrary/v3";
+    crate::objects::PerceivedObjects => PerceivedObjects, "rummage/PerceivedObjects/v3";
+    crate::objects::LabelledFrame => LabelledFrame, "rummage/LabelledFrame/v3";
+    crate::map::VoxelMap => VoxelMap, "rummage/VoxelMap/v3";
+    crate::motion::PlanRequest => PlanRequest, "rummage/PlanRequest/v3";
+    crate::motion::PlanReply => PlanReply, "rummage/PlanReply/v3";
+    crate::robot::JointState => JointState, "rummage/JointState/v3";
+    crate::robot::ExecuteRequest => ExecuteRequest, "rummage/ExecuteRequest/v3";
+    crate::robot::ExecuteReply => ExecuteReply, "rummage/ExecuteReply/v3";
+    crate::robot::DriverStats => DriverStats, "rummage/DriverStats/v3";
+    crate::task::TaskRequest => TaskRequest, "rummage/TaskRequest/v3";
+    crate::task::TaskReply => TaskReply, "rummage/TaskReply/v3";
+    crate::task::TaskEvent => TaskEvent, "rummage/TaskEvent/v3";
+    crate::task::PlannerState => PlannerState, "rummage/PlannerState/v3";
+    crate::graph::DependencyGraph => DependencyGraph, "rummage/DependencyGraph/v3";
 }
 
 /// Why bytes could not be decoded (or a value encoded).

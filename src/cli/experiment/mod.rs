@@ -18,10 +18,10 @@ pub mod results;
 pub mod run;
 pub mod summary;
 
+use crate::cli::algorithm::EvalAlgorithm;
 use anyhow::{Context, Result};
 use clap::Args;
 use results::TrialRow;
-use rummage_msgs::task::Algorithm;
 use run::{Trial, TrialSettings};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -52,13 +52,15 @@ pub struct ExperimentArgs {
     /// Scenes per object count.
     #[arg(long, default_value_t = 20)]
     pub scenes: usize,
-    /// Algorithms, comma-separated: rc-heuristic, rc-uniform, random.
+    /// Algorithms, comma-separated: rc-heuristic, rc-uniform, random, and
+    /// the evaluation-only clairvoyant (rc-heuristic given the target's true
+    /// position as a point prior; the yardstick of summary.md's move ratio).
     #[arg(
         long,
         value_delimiter = ',',
         default_value = "rc-heuristic,rc-uniform,random"
     )]
-    pub algorithms: Vec<Algorithm>,
+    pub algorithms: Vec<EvalAlgorithm>,
     /// Time limit of each retrieval (s): planning wall time plus simulated
     /// execution time, as in `rummage up`.
     #[arg(long, default_value_t = 300.0, value_name = "SECS")]
@@ -361,9 +363,9 @@ fn trial_order(
     specs: &[run::SceneSpec],
     objects: &[usize],
     scenes: usize,
-    algorithms: &[Algorithm],
+    algorithms: &[EvalAlgorithm],
 ) -> Vec<Trial> {
-    let mut algs: Vec<Algorithm> = Vec::new();
+    let mut algs: Vec<EvalAlgorithm> = Vec::new();
     for &a in algorithms {
         if !algs.contains(&a) {
             algs.push(a);
@@ -384,7 +386,7 @@ fn trial_order(
     out
 }
 
-/// `[12/300] n10_s3 rc-heuristic: success, 7 actions, 3.1 s`.
+/// `[12/300] n10_s3 rc-heuristic: success, 7 actions, 3 moves, 3.1 s`.
 fn progress_line(done: usize, total: usize, row: &TrialRow, eta: Option<Duration>) -> String {
     let what = if row.success {
         "success".to_string()
@@ -399,6 +401,9 @@ fn progress_line(done: usize, total: usize, row: &TrialRow, eta: Option<Duration
     let mut s = format!("[{done}/{total}] {} {}: {what}", row.scene, row.algorithm);
     if let Some(k) = row.actions {
         s += &format!(", {k} actions");
+    }
+    if let Some(m) = row.moves {
+        s += &format!(", {m} moves");
     }
     if let Some(w) = row.wall_s {
         s += &format!(", {w:.1} s");
@@ -503,6 +508,8 @@ fn write_outputs(dir: &Path, rows: &[TrialRow], print: bool) -> Result<()> {
 mod tests {
     use super::*;
 
+    use rummage_msgs::task::Algorithm;
+
     #[test]
     fn trials_go_round_by_round_and_algorithms_are_deduplicated() {
         let specs = run::scene_specs(Path::new("/d"), &[6, 8], 2, 5);
@@ -511,9 +518,9 @@ mod tests {
             &[6, 8],
             2,
             &[
-                Algorithm::RcHeuristic,
-                Algorithm::Random,
-                Algorithm::RcHeuristic,
+                Algorithm::RcHeuristic.into(),
+                EvalAlgorithm::Clairvoyant,
+                Algorithm::RcHeuristic.into(),
             ],
         );
         let got: Vec<String> = t.iter().map(Trial::file_stem).collect();
@@ -521,13 +528,13 @@ mod tests {
             got,
             [
                 "n6_s5_rc-heuristic",
-                "n6_s5_random",
+                "n6_s5_clairvoyant",
                 "n8_s5_rc-heuristic",
-                "n8_s5_random",
+                "n8_s5_clairvoyant",
                 "n6_s6_rc-heuristic",
-                "n6_s6_random",
+                "n6_s6_clairvoyant",
                 "n8_s6_rc-heuristic",
-                "n8_s6_random"
+                "n8_s6_clairvoyant"
             ]
         );
     }
@@ -583,16 +590,19 @@ mod tests {
             wall_s: Some(3.12),
             collisions: Some(0),
             refusals: Some(0),
+            moves: Some(3),
+            objects_moved: Some(2),
+            max_moves_one_object: Some(2),
         };
         assert_eq!(
             progress_line(12, 300, &r, None),
-            "[12/300] n10_s3 rc-heuristic: success, 7 actions, 3.1 s"
+            "[12/300] n10_s3 rc-heuristic: success, 7 actions, 3 moves, 3.1 s"
         );
         r.success = false;
         r.failure = Some("time limit".into());
         assert_eq!(
             progress_line(12, 300, &r, Some(Duration::from_secs(3700))),
-            "[12/300] n10_s3 rc-heuristic: failed (time limit), 7 actions, 3.1 s  (ETA 1h02m)"
+            "[12/300] n10_s3 rc-heuristic: failed (time limit), 7 actions, 3 moves, 3.1 s  (ETA 1h02m)"
         );
     }
 }

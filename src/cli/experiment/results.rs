@@ -8,7 +8,7 @@ use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 /// The columns of `results.csv`, in order.
-pub const COLUMNS: [&str; 13] = [
+pub const COLUMNS: [&str; 16] = [
     "scene",
     "objects",
     "seed",
@@ -22,7 +22,15 @@ pub const COLUMNS: [&str; 13] = [
     "wall_s",
     "collisions",
     "refusals",
+    "moves",
+    "objects_moved",
+    "max_moves_one_object",
 ];
+
+/// The columns of a `results.csv` written before the move counts: the
+/// first 13 of [`COLUMNS`]. Such a file is still read (its rows have no
+/// move counts) and is rewritten with every column when a run appends to it.
+pub const OLD_COLUMNS: usize = 13;
 
 /// Prefix of the failure reason of a trial whose `rummage up` ended without
 /// a report (it crashed, or failed to start the system).
@@ -63,6 +71,15 @@ pub struct TrialRow {
     pub collisions: Option<u64>,
     /// Trajectories the driver refused.
     pub refusals: Option<u64>,
+    /// Executed relocations (places and put-backs; the retrieve not counted).
+    #[serde(default)]
+    pub moves: Option<u64>,
+    /// Distinct objects relocated.
+    #[serde(default)]
+    pub objects_moved: Option<u64>,
+    /// The most relocations of any one object.
+    #[serde(default)]
+    pub max_moves_one_object: Option<u64>,
 }
 
 impl TrialRow {
@@ -85,8 +102,20 @@ impl TrialRow {
 /// Rows that do not parse (e.g. a line cut short when the process was killed
 /// mid-write) are skipped with a warning, so their trials run again. When a
 /// trial appears more than once (it was rerun with `--retry-errors`), the
-/// last row wins.
+/// last row wins. A file with the older 13 columns ([`OLD_COLUMNS`]) reads
+/// with empty move counts.
 pub fn read(path: &Path) -> Result<Vec<TrialRow>> {
+    Ok(dedup_last(read_all(path)?))
+}
+
+/// Whether a header is the current one or the one before the move counts.
+fn known_header(headers: &csv::StringRecord) -> bool {
+    headers.iter().eq(COLUMNS.iter().copied())
+        || headers.iter().eq(COLUMNS[..OLD_COLUMNS].iter().copied())
+}
+
+/// Every readable row of `results.csv`, in file order, repeats kept.
+fn read_all(path: &Path) -> Result<Vec<TrialRow>> {
     let file = match std::fs::File::open(path) {
         Ok(f) => f,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
@@ -101,7 +130,7 @@ pub fn read(path: &Path) -> Result<Vec<TrialRow>> {
         return Ok(Vec::new());
     }
     anyhow::ensure!(
-        headers.iter().eq(COLUMNS.iter().copied()),
+        known_header(&headers),
         "{} has the columns {:?}, expected {:?}",
         path.display(),
         headers.iter().collect::<Vec<_>>(),
@@ -111,10 +140,10 @@ pub fn read(path: &Path) -> Result<Vec<TrialRow>> {
     for (i, rec) in reader.records().enumerate() {
         let parsed = rec.map_err(anyhow::Error::from).and_then(|r| {
             anyhow::ensure!(
-                r.len() == COLUMNS.len(),
+                r.len() == headers.len(),
                 "{} fields, expected {}",
                 r.len(),
-                COLUMNS.len()
+                headers.len()
             );
             r.deserialize::<TrialRow>(Some(&headers))
                 .map_err(Into::into)
@@ -129,7 +158,41 @@ pub fn read(path: &Path) -> Result<Vec<TrialRow>> {
             ),
         }
     }
-    Ok(dedup_last(rows))
+    Ok(rows)
+}
+
+/// Rewrites a `results.csv` with the older columns with every column
+/// (the move counts empty), through a temporary file and a rename.
+/// Returns whether it did.
+fn upgrade_old_file(path: &Path) -> Result<bool> {
+    let first = {
+        let file =
+            std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+        let mut line = String::new();
+        std::io::BufRead::read_line(&mut std::io::BufReader::new(file), &mut line)?;
+        line
+    };
+    if first.trim_end() != COLUMNS[..OLD_COLUMNS].join(",") {
+        return Ok(false);
+    }
+    let rows = read_all(path)?;
+    let tmp = path.with_extension("csv.tmp");
+    {
+        let mut w =
+            csv::Writer::from_path(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        w.write_record(COLUMNS)?;
+        for r in &rows {
+            w.serialize(r)?;
+        }
+        w.flush()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    tracing::info!(
+        file = %path.display(),
+        rows = rows.len(),
+        "added the move-count columns to an older results.csv"
+    );
+    Ok(true)
 }
 
 /// Keeps the last row of each (scene, algorithm), in first-appearance order.
@@ -164,9 +227,12 @@ pub struct Appender {
 
 impl Appender {
     /// Opens `path` for appending, writing the header if the file is new or
-    /// empty, and ending a line cut short by an earlier kill so the next row
-    /// starts on its own line.
+    /// empty, upgrading a file with the older columns, and ending a line cut
+    /// short by an earlier kill so the next row starts on its own line.
     pub fn open(path: &Path) -> Result<Appender> {
+        if path.exists() {
+            upgrade_old_file(path)?;
+        }
         let mut file = std::fs::OpenOptions::new()
             .read(true)
             .append(true)
@@ -219,6 +285,9 @@ mod tests {
             wall_s: Some(3.125),
             collisions: Some(0),
             refusals: Some(1),
+            moves: Some(4),
+            objects_moved: Some(3),
+            max_moves_one_object: Some(2),
         }
     }
 
@@ -237,6 +306,9 @@ mod tests {
         crashed.actions = None;
         crashed.planning_s = None;
         crashed.wall_s = Some(0.5);
+        crashed.moves = None;
+        crashed.objects_moved = None;
+        crashed.max_moves_one_object = None;
         let rows = vec![
             row("n6_s3", "rc-heuristic", true),
             row("n6_s3", "random", false),
@@ -250,9 +322,11 @@ mod tests {
         }
         let text = std::fs::read_to_string(&path).unwrap();
         assert!(text.starts_with(
-            "scene,objects,seed,algorithm,success,failure,timed_out,actions,planning_s,execution_s,wall_s,collisions,refusals\n"
+            "scene,objects,seed,algorithm,success,failure,timed_out,actions,planning_s,execution_s,wall_s,collisions,refusals,moves,objects_moved,max_moves_one_object\n"
         ));
         assert!(text.contains(",true,,false,7,"), "{text}");
+        assert!(text.contains(",0,1,4,3,2\n"), "{text}");
+        assert!(text.contains(",0.5,0,1,,,\n"), "{text}");
         assert_eq!(read(&path).unwrap(), rows);
         // Appending again adds no second header.
         Appender::open(&path).unwrap().append(&rows[0]).unwrap();
@@ -290,6 +364,41 @@ mod tests {
                 ("n6_s4".to_string(), "random".to_string())
             ]
         );
+    }
+
+    #[test]
+    fn an_old_file_without_move_counts_is_read_and_upgraded_on_append() {
+        let path = tmp("old");
+        let old_header = COLUMNS[..OLD_COLUMNS].join(",");
+        std::fs::write(
+            &path,
+            format!(
+                "{old_header}\n\
+                 n6_s3,6,3,rc-heuristic,true,,false,7,1.25,30.5,3.125,0,1\n\
+                 n6_s3,6,3,random,false,time limit,true,9,1,2,3,0,0\n"
+            ),
+        )
+        .unwrap();
+        let old = read(&path).unwrap();
+        assert_eq!(old.len(), 2);
+        let mut first = row("n6_s3", "rc-heuristic", true);
+        first.moves = None;
+        first.objects_moved = None;
+        first.max_moves_one_object = None;
+        assert_eq!(old[0], first);
+        assert!(old[1].timed_out && old[1].moves.is_none());
+
+        // Resuming appends a row with move counts: the file gains the columns.
+        Appender::open(&path)
+            .unwrap()
+            .append(&row("n6_s4", "random", true))
+            .unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.starts_with(&(COLUMNS.join(",") + "\n")), "{text}");
+        let got = read(&path).unwrap();
+        assert_eq!(got.len(), 3);
+        assert_eq!(&got[..2], &old[..]);
+        assert_eq!(got[2], row("n6_s4", "random", true));
     }
 
     #[test]

@@ -2,9 +2,9 @@
 //! JSON report (or whose crash) becomes one [`TrialRow`].
 
 use super::results::{TrialRow, CRASHED, KILLED};
+use crate::cli::algorithm::EvalAlgorithm;
 use anyhow::{Context, Result};
 use rayon::prelude::*;
-use rummage_msgs::task::Algorithm;
 use rummage_sim::{generate, GenerateOptions, Scene};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -93,8 +93,8 @@ pub fn ensure_scenes(specs: &[SceneSpec]) -> Result<usize> {
 pub struct Trial {
     /// The scene.
     pub scene: SceneSpec,
-    /// The algorithm.
-    pub algorithm: Algorithm,
+    /// The algorithm (`clairvoyant` included).
+    pub algorithm: EvalAlgorithm,
 }
 
 impl Trial {
@@ -140,6 +140,13 @@ struct UpReport {
     refusals: u64,
     failure: Option<String>,
     timed_out: bool,
+    /// Absent from the reports of a `rummage up` older than the move counts.
+    #[serde(default)]
+    moves: Option<u64>,
+    #[serde(default)]
+    objects_moved: Option<u64>,
+    #[serde(default)]
+    max_moves_one_object: Option<u64>,
 }
 
 /// How a trial's process ended.
@@ -190,6 +197,9 @@ pub fn row_from_outcome(
         wall_s: Some(round3(wall_s)),
         collisions: None,
         refusals: None,
+        moves: None,
+        objects_moved: None,
+        max_moves_one_object: None,
     };
     let report = stdout
         .lines()
@@ -224,6 +234,9 @@ pub fn row_from_outcome(
             row.wall_s = Some(round3(r.wall_s));
             row.collisions = Some(r.collisions);
             row.refusals = Some(r.refusals);
+            row.moves = r.moves;
+            row.objects_moved = r.objects_moved;
+            row.max_moves_one_object = r.max_moves_one_object;
         }
         (Ended::Exited { status, .. }, None) => {
             row.failure = Some(format!("{CRASHED} {status}, no report{tail}"));
@@ -386,11 +399,11 @@ mod tests {
     fn trial() -> Trial {
         Trial {
             scene: SceneSpec::new(Path::new("/x"), 10, 3),
-            algorithm: Algorithm::RcUniform,
+            algorithm: rummage_msgs::task::Algorithm::RcUniform.into(),
         }
     }
 
-    const REPORT_OK: &str = r#"{"success":true,"algorithm":"rc-uniform","objects":10,"actions":7,"planning_s":1.23456,"execution_s":40.0,"wall_s":3.1,"collisions":0,"refusals":0,"failure":null,"timed_out":false,"seed":0,"workers":2,"malformed":0,"state":null}"#;
+    const REPORT_OK: &str = r#"{"success":true,"algorithm":"rc-uniform","objects":10,"actions":7,"moves":5,"objects_moved":3,"max_moves_one_object":2,"planning_s":1.23456,"execution_s":40.0,"wall_s":3.1,"collisions":0,"refusals":0,"failure":null,"timed_out":false,"seed":0,"workers":2,"malformed":0,"state":null}"#;
 
     #[test]
     fn scene_names_paths_and_seeds() {
@@ -416,6 +429,10 @@ mod tests {
         let r = row_from_outcome(&trial(), &ended, &stdout, "", 9.0);
         assert!(r.success && !r.timed_out && r.failure.is_none());
         assert_eq!(r.actions, Some(7));
+        assert_eq!(
+            (r.moves, r.objects_moved, r.max_moves_one_object),
+            (Some(5), Some(3), Some(2))
+        );
         assert_eq!(r.planning_s, Some(1.235));
         assert_eq!(r.wall_s, Some(3.1));
         assert_eq!(

@@ -1,6 +1,8 @@
 //! The paper's table from `results.csv`: success rate and time-outs per
 //! object count and algorithm, then means on the commonly solved trials
-//! (the scenes every algorithm solved), and the safety totals.
+//! (the scenes every algorithm solved), the moves per success (median, p90,
+//! how often no object moved more than twice), rc-heuristic's moves against
+//! clairvoyant's, and the safety totals.
 
 use super::results::TrialRow;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
@@ -52,6 +54,84 @@ pub struct Safety {
     pub errors: usize,
 }
 
+/// Moves over the successes of one (object count, algorithm) that have a
+/// move count (rows of an older `results.csv` have none).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MoveStats {
+    /// Successes with a move count.
+    pub successes: usize,
+    /// Median moves ([`median`]).
+    pub median: f64,
+    /// 90th percentile of moves ([`p90`]).
+    pub p90: f64,
+    /// Of those successes, how many moved no object more than twice.
+    pub at_most_twice: usize,
+}
+
+impl MoveStats {
+    /// The statistics of successes' (moves, most moves of one object);
+    /// `None` without any.
+    pub fn of(successes: &[(u64, u64)]) -> Option<MoveStats> {
+        let moves: Vec<f64> = successes.iter().map(|&(m, _)| m as f64).collect();
+        Some(MoveStats {
+            successes: successes.len(),
+            median: median(&moves)?,
+            p90: p90(&moves)?,
+            at_most_twice: successes.iter().filter(|&&(_, one)| one <= 2).count(),
+        })
+    }
+
+    /// Percentage of successes that moved no object more than twice.
+    pub fn at_most_twice_pct(&self) -> f64 {
+        100.0 * self.at_most_twice as f64 / self.successes.max(1) as f64
+    }
+}
+
+/// The median (the mean of the two middle values of an even count);
+/// `None` for no values.
+pub fn median(xs: &[f64]) -> Option<f64> {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(v[n / 2]),
+        _ => Some((v[n / 2 - 1] + v[n / 2]) / 2.0),
+    }
+}
+
+/// The 90th percentile by nearest rank: the smallest value that at least
+/// 90 % of the values do not exceed (`sorted[⌈0.9 n⌉ − 1]`); `None` for no
+/// values.
+pub fn p90(xs: &[f64]) -> Option<f64> {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let rank = (v.len() * 9).div_ceil(10);
+    v.get(rank.checked_sub(1)?).copied()
+}
+
+/// rc-heuristic's moves over clairvoyant's on one scene both solved:
+/// `max(h, 1) / max(c, 1)`, so a scene either solves without a move counts
+/// as if it took one (no division by zero; 0 against 0 is 1).
+pub fn move_ratio(heuristic: u64, clairvoyant: u64) -> f64 {
+    heuristic.max(1) as f64 / clairvoyant.max(1) as f64
+}
+
+/// The median [`move_ratio`] of one object count's scenes that both
+/// rc-heuristic and clairvoyant solved (with move counts).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ratio {
+    /// Scenes solved by both.
+    pub scenes: usize,
+    /// Median of the ratios.
+    pub median: f64,
+}
+
+/// The algorithm whose moves are compared with the yardstick's.
+pub const RATIO_OF: &str = "rc-heuristic";
+/// The yardstick.
+pub const RATIO_TO: &str = "clairvoyant";
+
 /// Everything `summary.md` and the plots show.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Summary {
@@ -73,6 +153,12 @@ pub struct Summary {
     pub safety: BTreeMap<String, Safety>,
     /// Trials without a report, for the list at the end.
     pub errors: Vec<TrialRow>,
+    /// (moves, most moves of one object) of every success with move
+    /// counts, per (object count, algorithm), in row order.
+    pub success_moves: HashMap<(usize, String), Vec<(u64, u64)>>,
+    /// rc-heuristic ÷ clairvoyant moves per object count, where some scene
+    /// was solved by both.
+    pub ratios: BTreeMap<usize, Ratio>,
 }
 
 impl Summary {
@@ -88,6 +174,48 @@ impl Summary {
     pub fn means_of(&self, n: usize, alg: &str) -> Option<Means> {
         self.common_means.get(&(n, alg.to_string())).copied()
     }
+
+    /// The moves of (n, algorithm)'s successes.
+    pub fn moves_of(&self, n: usize, alg: &str) -> &[(u64, u64)] {
+        self.success_moves
+            .get(&(n, alg.to_string()))
+            .map_or(&[], Vec::as_slice)
+    }
+
+    /// The move statistics of (n, algorithm)'s successes.
+    pub fn move_stats(&self, n: usize, alg: &str) -> Option<MoveStats> {
+        MoveStats::of(self.moves_of(n, alg))
+    }
+}
+
+/// Per object count, the median [`move_ratio`] over the scenes whose
+/// [`RATIO_OF`] and [`RATIO_TO`] rows are both successes with move counts.
+fn ratios(rows: &[TrialRow]) -> BTreeMap<usize, Ratio> {
+    let moves_of = |alg: &str| -> HashMap<&str, (usize, u64)> {
+        rows.iter()
+            .filter(|r| r.algorithm == alg && r.success)
+            .filter_map(|r| Some((r.scene.as_str(), (r.objects, r.moves?))))
+            .collect()
+    };
+    let (h, c) = (moves_of(RATIO_OF), moves_of(RATIO_TO));
+    let mut per_n: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+    for (scene, &(n, hm)) in &h {
+        if let Some(&(_, cm)) = c.get(scene) {
+            per_n.entry(n).or_default().push(move_ratio(hm, cm));
+        }
+    }
+    per_n
+        .into_iter()
+        .filter_map(|(n, v)| {
+            Some((
+                n,
+                Ratio {
+                    scenes: v.len(),
+                    median: median(&v)?,
+                },
+            ))
+        })
+        .collect()
 }
 
 fn mean(xs: impl Iterator<Item = f64>) -> f64 {
@@ -113,7 +241,7 @@ pub fn summarize(rows: &[TrialRow]) -> Summary {
     }
     // The command line's default order whatever order trials finished in;
     // other names after, as they appear.
-    const ORDER: [&str; 3] = ["rc-heuristic", "rc-uniform", "random"];
+    const ORDER: [&str; 4] = ["rc-heuristic", "rc-uniform", "random", "clairvoyant"];
     s.algorithms
         .sort_by_key(|a| ORDER.iter().position(|o| o == a).unwrap_or(ORDER.len()));
     let objects: BTreeSet<usize> = rows.iter().map(|r| r.objects).collect();
@@ -138,6 +266,12 @@ pub fn summarize(rows: &[TrialRow]) -> Summary {
         if r.is_error() {
             s.errors.push(r.clone());
         }
+        if let (true, Some(m)) = (r.success, r.moves) {
+            s.success_moves
+                .entry((r.objects, r.algorithm.clone()))
+                .or_default()
+                .push((m, r.max_moves_one_object.unwrap_or(0)));
+        }
         let e = solved
             .entry(r.scene.as_str())
             .or_insert_with(|| (r.objects, BTreeSet::new()));
@@ -148,6 +282,7 @@ pub fn summarize(rows: &[TrialRow]) -> Summary {
     for (n, _) in solved.values() {
         *s.scenes.entry(*n).or_default() += 1;
     }
+    s.ratios = ratios(rows);
     let common: BTreeSet<&str> = solved
         .iter()
         .filter(|(_, (_, algs))| s.algorithms.iter().all(|a| algs.contains(a.as_str())))
@@ -199,6 +334,83 @@ fn counts_table(out: &mut String, s: &Summary, cell: impl Fn(Counts) -> String) 
             .map(|a| cell(s.counts_of(n, a)))
             .collect();
         let _ = writeln!(out, "| {n} | {} |", cells.join(" | "));
+    }
+}
+
+/// The moves tables: median and p90 per success, the share of successes
+/// that moved no object more than twice, and rc-heuristic ÷ clairvoyant.
+fn moves_section(out: &mut String, s: &Summary) {
+    let _ = writeln!(
+        out,
+        "## Moves per success\n\n\
+         Moves are executed relocations (picks that ended in a place or a \
+         put-back; the retrieve not counted), over every success of the object \
+         count and algorithm: median / p90 (nearest rank: the smallest count \
+         that at least 90 % of the successes do not exceed), then the number of \
+         successes counted.\n"
+    );
+    table_header(out, "objects", &s.algorithms);
+    for &n in &s.objects {
+        let cells: Vec<String> = s
+            .algorithms
+            .iter()
+            .map(|a| match s.move_stats(n, a) {
+                Some(m) => format!(
+                    "{} / {} ({})",
+                    fmt_num(m.median),
+                    fmt_num(m.p90),
+                    m.successes
+                ),
+                None => "–".into(),
+            })
+            .collect();
+        let _ = writeln!(out, "| {n} | {} |", cells.join(" | "));
+    }
+    let _ = writeln!(
+        out,
+        "\n### Successes that moved no object more than twice\n"
+    );
+    table_header(out, "objects", &s.algorithms);
+    for &n in &s.objects {
+        let cells: Vec<String> = s
+            .algorithms
+            .iter()
+            .map(|a| match s.move_stats(n, a) {
+                Some(m) => format!(
+                    "{:.0} % ({}/{})",
+                    m.at_most_twice_pct(),
+                    m.at_most_twice,
+                    m.successes
+                ),
+                None => "–".into(),
+            })
+            .collect();
+        let _ = writeln!(out, "| {n} | {} |", cells.join(" | "));
+    }
+    if s.ratios.is_empty() {
+        let _ = writeln!(out);
+        return;
+    }
+    let _ = writeln!(
+        out,
+        "\n### {RATIO_OF} moves ÷ {RATIO_TO} moves\n\n\
+         Per scene solved by both, max(h, 1) / max(c, 1) with h and c the two \
+         algorithms' moves (a retrieval without a move counts as one, so the \
+         ratio is always defined); the median over those scenes.\n\n\
+         | objects | scenes | median ratio |\n|---:|---:|---:|"
+    );
+    for (n, r) in &s.ratios {
+        let _ = writeln!(out, "| {n} | {} | {:.2} |", r.scenes, r.median);
+    }
+    let _ = writeln!(out);
+}
+
+/// A whole number without decimals, anything else with one.
+fn fmt_num(x: f64) -> String {
+    if x.fract() == 0.0 {
+        format!("{x:.0}")
+    } else {
+        format!("{x:.1}")
     }
 }
 
@@ -268,6 +480,8 @@ pub fn to_markdown(s: &Summary, commands: &[String]) -> String {
         }
         let _ = writeln!(out);
     }
+
+    moves_section(&mut out, s);
 
     let _ = writeln!(out, "## Safety\n");
     let _ = writeln!(
@@ -359,6 +573,9 @@ mod tests {
             wall_s: Some(plan + 1.0),
             collisions: Some(0),
             refusals: Some(u64::from(!success)),
+            moves: Some(actions / 2),
+            objects_moved: Some(1),
+            max_moves_one_object: Some(actions / 4),
         }
     }
 
@@ -457,5 +674,100 @@ mod tests {
             md.contains("```sh\nrummage experiment --out x\n```"),
             "{md}"
         );
+    }
+
+    #[test]
+    fn median_and_nearest_rank_p90() {
+        assert_eq!(median(&[]), None);
+        assert_eq!(median(&[3.0]), Some(3.0));
+        assert_eq!(median(&[4.0, 1.0, 3.0]), Some(3.0));
+        assert_eq!(median(&[10.0, 1.0, 3.0, 2.0]), Some(2.5));
+        assert_eq!(p90(&[]), None);
+        assert_eq!(p90(&[5.0]), Some(5.0));
+        assert_eq!(p90(&[3.0, 1.0, 2.0]), Some(3.0));
+        let ten: Vec<f64> = (1..=10).rev().map(f64::from).collect();
+        assert_eq!(p90(&ten), Some(9.0));
+        let eleven: Vec<f64> = (1..=11).map(f64::from).collect();
+        assert_eq!(p90(&eleven), Some(10.0));
+        let twenty: Vec<f64> = (1..=20).map(f64::from).collect();
+        assert_eq!(p90(&twenty), Some(18.0));
+    }
+
+    #[test]
+    fn the_move_ratio_counts_no_move_as_one() {
+        assert_eq!(move_ratio(6, 3), 2.0);
+        assert_eq!(move_ratio(0, 0), 1.0);
+        assert_eq!(move_ratio(0, 2), 0.5);
+        assert_eq!(move_ratio(3, 0), 3.0);
+    }
+
+    /// A row with the given moves and most moves of one object.
+    fn mv(n: usize, seed: u64, alg: &str, success: bool, moves: u64, one: u64) -> TrialRow {
+        let mut r = row(n, seed, alg, success, 2 * moves + 1, 1.0);
+        r.moves = Some(moves);
+        r.objects_moved = Some(moves.min(1));
+        r.max_moves_one_object = Some(one);
+        r
+    }
+
+    #[test]
+    fn moves_over_successes_and_the_ratio_on_scenes_solved_by_both() {
+        let mut old = mv(6, 4, "rc-heuristic", true, 99, 99);
+        old.moves = None; // a row of an older results.csv
+        old.max_moves_one_object = None;
+        let rows = vec![
+            mv(6, 0, "rc-heuristic", true, 4, 3),
+            mv(6, 0, "clairvoyant", true, 2, 1),
+            mv(6, 1, "rc-heuristic", true, 2, 1),
+            mv(6, 1, "clairvoyant", true, 2, 2),
+            mv(6, 2, "rc-heuristic", false, 50, 9),
+            mv(6, 2, "clairvoyant", true, 1, 1),
+            mv(6, 3, "rc-heuristic", true, 0, 0),
+            old,
+            mv(8, 0, "rc-heuristic", true, 6, 2),
+            mv(8, 0, "clairvoyant", false, 3, 1),
+        ];
+        let s = summarize(&rows);
+        assert_eq!(s.algorithms, ["rc-heuristic", "clairvoyant"]);
+        // Successes with move counts only: 4, 2, 0 (not the failure's 50,
+        // not the old row).
+        let h = s.move_stats(6, "rc-heuristic").unwrap();
+        assert_eq!(h.successes, 3);
+        assert_eq!((h.median, h.p90), (2.0, 4.0));
+        assert_eq!(h.at_most_twice, 2);
+        assert!((h.at_most_twice_pct() - 200.0 / 3.0).abs() < 1e-9);
+        let c = s.move_stats(6, "clairvoyant").unwrap();
+        assert_eq!(
+            (c.successes, c.median, c.p90, c.at_most_twice),
+            (3, 2.0, 2.0, 3)
+        );
+        assert!(s.move_stats(8, "clairvoyant").is_none());
+        // Scenes solved by both: n6_s0 (4 / 2 = 2) and n6_s1 (2 / 2 = 1).
+        assert_eq!(
+            s.ratios,
+            BTreeMap::from([(
+                6,
+                Ratio {
+                    scenes: 2,
+                    median: 1.5
+                }
+            )])
+        );
+
+        let md = to_markdown(&s, &[]);
+        assert!(md.contains("## Moves per success"), "{md}");
+        assert!(md.contains("| 6 | 2 / 4 (3) | 2 / 2 (3) |"), "{md}");
+        assert!(md.contains("| 8 | 6 / 6 (1) | – |"), "{md}");
+        assert!(md.contains("| 6 | 67 % (2/3) | 100 % (3/3) |"), "{md}");
+        assert!(
+            md.contains("rc-heuristic moves ÷ clairvoyant moves"),
+            "{md}"
+        );
+        assert!(md.contains("max(h, 1) / max(c, 1)"), "{md}");
+        assert!(md.contains("| 6 | 2 | 1.50 |"), "{md}");
+
+        // Without clairvoyant there is no ratio table.
+        let md = to_markdown(&summarize(&rows[..1]), &[]);
+        assert!(!md.contains("÷"), "{md}");
     }
 }

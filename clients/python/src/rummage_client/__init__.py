@@ -1,7 +1,8 @@
 """Python client and RGB-D sensor bridge for rummage (Zenoh).
 
 - :func:`connect` → :class:`Client`: planner state, dependency graph, map
-  summary, start a retrieval, follow ``task/events``.
+  summary, start a retrieval (optionally with a target prior: ``near=``,
+  ``region=``, ``behind=``), follow ``task/events``, or ``retrieve`` and wait.
 - :mod:`rummage_client.bridge`: publish RGB-D frames from image files in the
   native rummage wire format (:mod:`rummage_client.codec`).
 """
@@ -24,10 +25,13 @@ from .messages import (
     ALGORITHMS,
     PHASES,
     TERMINAL_PHASES,
+    DEFAULT_NEAR_RADIUS,
     ActionRecord,
+    MoveCounts,
     PlannerState,
     TaskEvent,
     Timings,
+    prior_json,
     task_request_json,
 )
 
@@ -41,6 +45,8 @@ __all__ = [
     "TERMINAL_PHASES",
     "ActionRecord",
     "Client",
+    "DEFAULT_NEAR_RADIUS",
+    "MoveCounts",
     "EventStream",
     "Keys",
     "NoReply",
@@ -53,5 +59,6 @@ __all__ = [
     "WaitTimeout",
     "client_config",
     "connect",
+    "prior_json",
     "task_request_json",
 ]

@@ -17,7 +17,7 @@ import json
 import queue
 import threading
 import time
-from typing import Any, Callable, Dict, Iterator, List, Optional, Union
+from typing import Any, Callable, Dict, Iterable, Iterator, List, Optional, Sequence, Union
 
 import zenoh
 
@@ -349,13 +349,22 @@ class Client:
         seed: Optional[int] = None,
         time_limit_s: Optional[float] = None,
         timeout: Optional[float] = None,
+        near: Optional[Sequence[float]] = None,
+        region: Optional[Sequence[float]] = None,
+        behind: Union[None, int, Iterable[int]] = None,
+        prior: Optional[Dict[str, Any]] = None,
     ) -> str:
         """Asks the task planner to retrieve ``target`` (model name or id); returns the task id.
 
+        ``near=(x, y)`` or ``(x, y, r)``, ``region=(x0, y0, x1, y1)``,
+        ``behind=<object id>`` and ``prior={"regions": [...]}`` say where the
+        target probably is (table coordinates, m; see
+        :func:`rummage_client.messages.prior_json`).
+
         Raises :class:`RetrievalRefused` with the planner's reason, e.g. when a
-        retrieval is already running.
+        retrieval is already running or the prior is unusable.
         """
-        req = task_request_json(target, algorithm, seed, time_limit_s)
+        req = task_request_json(target, algorithm, seed, time_limit_s, near, region, behind, prior)
         reply = self.query_json(
             self.keys.task_retrieve,
             payload=json.dumps(req).encode(),
@@ -367,6 +376,38 @@ class Client:
         if isinstance(reply, dict) and "refused" in reply:
             raise RetrievalRefused(str(reply["refused"].get("reason", "")))
         raise RummageError(f"unexpected task reply: {reply!r}")
+
+    def retrieve(
+        self,
+        target: Union[str, int] = "target",
+        *,
+        algorithm: Optional[str] = None,
+        seed: Optional[int] = None,
+        time_limit_s: Optional[float] = None,
+        near: Optional[Sequence[float]] = None,
+        region: Optional[Sequence[float]] = None,
+        behind: Union[None, int, Iterable[int]] = None,
+        prior: Optional[Dict[str, Any]] = None,
+        timeout: float = 600.0,
+    ) -> PlannerState:
+        """Starts a retrieval (as :meth:`start_retrieval`) and waits until it is over.
+
+        Returns the final :class:`PlannerState` (check ``phase`` for
+        ``"succeeded"``); raises :class:`RetrievalRefused` if it was not
+        started and :class:`WaitTimeout` if it is not over after ``timeout`` s.
+        """
+        deadline = time.monotonic() + timeout
+        task_id = self.start_retrieval(
+            target,
+            algorithm=algorithm,
+            seed=seed,
+            time_limit_s=time_limit_s,
+            near=near,
+            region=region,
+            behind=behind,
+            prior=prior,
+        )
+        return self.wait_done(timeout=max(deadline - time.monotonic(), 0.1), task_id=task_id)
 
     def events(self) -> EventStream:
         """Subscribes to ``task/events``; events are queued from now on."""

@@ -32,7 +32,7 @@ from enum import IntEnum
 from typing import List, Sequence, Tuple
 
 MAGIC = b"RMG1"
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 HEADER_LEN = 12
 MAX_MESSAGE_BYTES = 64 << 20
 

@@ -10,7 +10,7 @@ decoded JSON in ``raw`` so fields added later are not lost.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional, Tuple, Union
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
 #: Phases of Algorithm 1 (``Phase``, snake_case).
 PHASES = (
@@ -27,6 +27,8 @@ PHASES = (
 TERMINAL_PHASES = frozenset({"succeeded", "failed"})
 #: Retrieval algorithms (``Algorithm``, kebab-case).
 ALGORITHMS = ("rc-heuristic", "rc-uniform", "random")
+#: Radius of ``near=(x, y)`` when none is given (m), as ``rummage retrieve --near``.
+DEFAULT_NEAR_RADIUS = 0.05
 
 
 def _variant(value: Any) -> Tuple[str, Dict[str, Any]]:
@@ -105,6 +107,27 @@ class Timings:
 
 
 @dataclass(frozen=True)
+class MoveCounts:
+    """How much the robot moved objects that are not the target (``MoveCounts``)."""
+
+    #: Executed relocations: picks that ended in a place or a put-back (the retrieve not counted).
+    moves: int = 0
+    #: Distinct objects relocated.
+    objects_moved: int = 0
+    #: The most relocations of any one object.
+    max_moves_one_object: int = 0
+
+    @classmethod
+    def from_json(cls, d: Optional[Dict[str, Any]]) -> "MoveCounts":
+        d = d or {}
+        return cls(
+            moves=int(d.get("moves", 0)),
+            objects_moved=int(d.get("objects_moved", 0)),
+            max_moves_one_object=int(d.get("max_moves_one_object", 0)),
+        )
+
+
+@dataclass(frozen=True)
 class PlannerState:
     """The task planner's state (``planner/state``)."""
 
@@ -121,6 +144,10 @@ class PlannerState:
     graph: Optional[Dict[str, Any]]
     timings: Timings
     failure: Optional[str]
+    #: The task's target prior as JSON (``{"regions": [...]}``), ``None`` without one.
+    prior: Optional[Dict[str, Any]] = None
+    #: Relocations so far.
+    moves: MoveCounts = field(default_factory=MoveCounts)
     raw: Dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -146,8 +173,62 @@ class PlannerState:
                 wall_s=float(t.get("wall_s", 0.0)),
             ),
             failure=d.get("failure"),
+            prior=d.get("prior"),
+            moves=MoveCounts.from_json(d.get("moves")),
             raw=d,
         )
+
+
+def _numbers(value: Sequence[float], lengths: Tuple[int, ...], what: str) -> List[float]:
+    """``value`` as a list of floats of one of ``lengths``; ``TypeError``/``ValueError`` otherwise."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise TypeError(f"{what} must be a tuple of numbers")
+    if len(value) not in lengths:
+        raise ValueError(f"{what} needs {' or '.join(map(str, lengths))} numbers, got {len(value)}")
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise TypeError(f"{what} must be a tuple of numbers, got {v!r}")
+        out.append(float(v))
+    return out
+
+
+def prior_json(
+    near: Optional[Sequence[float]] = None,
+    region: Optional[Sequence[float]] = None,
+    behind: Union[None, int, Iterable[int]] = None,
+    prior: Optional[Dict[str, Any]] = None,
+) -> Optional[Dict[str, Any]]:
+    """A JSON ``TargetPrior``, or ``None`` when nothing is given.
+
+    ``near`` is ``(x, y)`` or ``(x, y, r)`` (m; ``r`` defaults to
+    :data:`DEFAULT_NEAR_RADIUS`), ``region`` a box ``(x0, y0, x1, y1)``,
+    ``behind`` an object id (or several): each becomes a region of weight 1,
+    after those of ``prior`` (a ``{"regions": [...]}`` dict passed as is).
+    Only the form is checked here; the task planner checks the values
+    (a radius ≤ 0 or an empty box is refused with a reason naming the prior).
+    """
+    regions: List[Dict[str, Any]] = []
+    if prior is not None:
+        if not isinstance(prior, dict) or not isinstance(prior.get("regions"), list):
+            raise TypeError('prior must be a dict {"regions": [...]}')
+        regions.extend(prior["regions"])
+    if near is not None:
+        v = _numbers(near, (2, 3), "near")
+        r = v[2] if len(v) == 3 else DEFAULT_NEAR_RADIUS
+        regions.append({"disc": {"centre": v[:2], "radius": r, "weight": 1.0}})
+    if region is not None:
+        v = _numbers(region, (4,), "region")
+        regions.append({"box": {"min": v[:2], "max": v[2:], "weight": 1.0}})
+    if behind is not None:
+        ids = [behind] if isinstance(behind, int) else list(behind)
+        for o in ids:
+            if isinstance(o, bool) or not isinstance(o, int) or not 0 <= o <= 0xFFFF_FFFF:
+                raise ValueError(f"behind must be object ids (unsigned 32-bit), got {o!r}")
+            regions.append({"behind": {"object": o, "weight": 1.0}})
+    if prior is None and not regions:
+        return None
+    return {"regions": regions}
 
 
 def task_request_json(
@@ -155,8 +236,13 @@ def task_request_json(
     algorithm: Optional[str] = None,
     seed: Optional[int] = None,
     time_limit_s: Optional[float] = None,
+    near: Optional[Sequence[float]] = None,
+    region: Optional[Sequence[float]] = None,
+    behind: Union[None, int, Iterable[int]] = None,
+    prior: Optional[Dict[str, Any]] = None,
 ) -> Dict[str, Any]:
-    """A JSON ``TaskRequest``: target by model name (str) or model id (int)."""
+    """A JSON ``TaskRequest``: target by model name (str) or model id (int),
+    and an optional target prior (see :func:`prior_json`)."""
     if isinstance(target, bool):
         raise TypeError("target must be a model name (str) or a model id (int)")
     if isinstance(target, int):
@@ -176,4 +262,5 @@ def task_request_json(
         "algorithm": algorithm,
         "seed": None if seed is None else int(seed),
         "time_limit_s": None if time_limit_s is None else float(time_limit_s),
+        "prior": prior_json(near, region, behind, prior),
     }
