@@ -572,7 +572,7 @@ mod tests {
         let grasps: BTreeMap<_, _> = [feasible(1), feasible(2), feasible(3)]
             .into_iter()
             .collect();
-        let g = build(&GraphInput {
+        let input = GraphInput {
             iteration: 4,
             objects: &objects,
             library: &lib,
@@ -583,7 +583,8 @@ mod tests {
             max_rank_expansions: 1000,
             prior_masses: None,
             prior_floor: 0.05,
-        });
+        };
+        let g = build(&input);
         assert_eq!(g.target_node, VIRTUAL_TARGET);
         assert_eq!(g.target_object, None);
         // 1 is below 2, so 1 is no sink even though it has grasps.
@@ -600,16 +601,9 @@ mod tests {
             .into_iter()
             .collect();
         let p = build(&GraphInput {
-            iteration: 4,
-            objects: &objects,
-            library: &lib,
-            map: &m,
-            target_model: ModelId(0),
-            grasps: &grasps,
-            contact: contact(),
-            max_rank_expansions: 1000,
             prior_masses: Some(&masses),
             prior_floor: 0.1,
+            ..input
         });
         assert!((p.ranks.ranks[&ObjectId(2)] - 0.075).abs() < 1e-12);
         assert!((p.ranks.ranks[&ObjectId(3)] - 0.925).abs() < 1e-12);

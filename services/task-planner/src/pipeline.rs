@@ -663,10 +663,7 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
                 "no pickable object is worth moving for the target: refining the \
                  resolution before moving objects that reveal and free nothing",
             );
-            r.level += 1;
-            let next = r.level();
-            r.tracker
-                .event(&format!("escalating to resolution {}", next.describe()));
+            escalate(r);
             progress.reset();
             continue;
         }
@@ -783,6 +780,14 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
     }
 }
 
+/// Moves to the next resolution level (the caller checks there is one).
+fn escalate<C: Cell + ?Sized>(r: &mut Runner<'_, C>) {
+    r.level += 1;
+    let next = r.level();
+    r.tracker
+        .event(&format!("escalating to resolution {}", next.describe()));
+}
+
 /// A failure detected at the current resolution: refine it (`Ok`) or, at
 /// the last level, stop with "infeasible up to resolution …".
 fn fail_or_escalate<C: Cell + ?Sized>(r: &mut Runner<'_, C>, reason: String) -> Result<(), Halt> {
@@ -792,10 +797,7 @@ fn fail_or_escalate<C: Cell + ?Sized>(r: &mut Runner<'_, C>, reason: String) -> 
         level.describe()
     ));
     if r.level < r.cfg.max_escalations {
-        r.level += 1;
-        let next = r.level();
-        r.tracker
-            .event(&format!("escalating to resolution {}", next.describe()));
+        escalate(r);
         return Ok(());
     }
     Err(Halt(format!(

@@ -218,21 +218,11 @@ fn shadow_cost(
 /// Columns holding an occluded or unknown voxel that is not `object`'s
 /// own shadow (its direct occluder is another object, or nobody saw it).
 pub fn unseen_columns(grid: &GridSpec, states: &[VoxelState], object: ObjectId) -> Mask2 {
-    let [nx, ny, _] = grid.dims;
-    let mut m = Mask2::filled(nx, ny, false);
-    let cols = grid.columns();
-    for (idx, s) in states.iter().enumerate() {
-        let unseen = match s {
-            VoxelState::Unknown => true,
-            VoxelState::Occluded { direct, .. } => *direct != object,
-            _ => false,
-        };
-        if unseen {
-            let c = idx % cols;
-            m.set((c % nx as usize) as u32, (c / nx as usize) as u32, true);
-        }
-    }
-    m
+    columns_where(grid, states, |s| match s {
+        VoxelState::Unknown => true,
+        VoxelState::Occluded { direct, .. } => *direct != object,
+        _ => false,
+    })
 }
 
 /// Blocked or out-of-grid cells of `mask` in `ring` (offsets) around `cell`.
@@ -499,13 +489,28 @@ pub fn sample<R: Rng + ?Sized>(
 
 /// The columns (top-down cells) holding a voxel occupied by `object`.
 pub fn own_columns(grid: &GridSpec, states: &[VoxelState], object: ObjectId) -> Mask2 {
+    columns_where(grid, states, |s| *s == VoxelState::Occupied(object))
+}
+
+/// The column `[i, j]` of the voxel at linear index `idx`.
+pub(crate) fn column_of(grid: &GridSpec, idx: usize) -> [u32; 2] {
+    let nx = grid.dims[0] as usize;
+    let c = idx % grid.columns();
+    [(c % nx) as u32, (c / nx) as u32]
+}
+
+/// The columns holding a voxel whose state satisfies `pred`.
+fn columns_where(
+    grid: &GridSpec,
+    states: &[VoxelState],
+    pred: impl Fn(&VoxelState) -> bool,
+) -> Mask2 {
     let [nx, ny, _] = grid.dims;
     let mut m = Mask2::filled(nx, ny, false);
-    let cols = grid.columns();
     for (idx, s) in states.iter().enumerate() {
-        if *s == VoxelState::Occupied(object) {
-            let c = idx % cols;
-            m.set((c % nx as usize) as u32, (c / nx as usize) as u32, true);
+        if pred(s) {
+            let [i, j] = column_of(grid, idx);
+            m.set(i, j, true);
         }
     }
     m

@@ -36,10 +36,8 @@ fn covers(
         }
         (PriorRegion::Behind { .. }, _) => false,
         (_, VoxelState::Occluded { .. } | VoxelState::Unknown) => {
-            let cols = grid.columns();
-            let c = idx % cols;
-            let nx = grid.dims[0] as usize;
-            let [x, y] = crate::placement::column_xy(grid, (c % nx) as u32, (c / nx) as u32);
+            let [i, j] = crate::placement::column_of(grid, idx);
+            let [x, y] = crate::placement::column_xy(grid, i, j);
             r.contains_xy(x, y)
         }
         _ => false,

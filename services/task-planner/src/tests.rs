@@ -215,21 +215,9 @@ fn mutual_grasp_blocking_fails_with_no_object_can_be_grasped() {
 #[test]
 fn a_deadlock_beside_a_movable_object_escalates_then_explores_without_giving_up() {
     // The wall (1) hides the target; it and the cube behind it (2) block
-    // each other's grasps; a free cube (3) can always be moved.
-    let scene = || {
-        let mut m = MockCell::new();
-        m.add(1, 2, 0.82, 0.0, TABLE_Z)
-            .add(9, 0, 0.92, 0.0, TABLE_Z)
-            .add(2, 1, 0.92, 0.12, TABLE_Z)
-            .add(3, 1, 0.75, -0.25, TABLE_Z);
-        m.blocks = vec![(ObjectId(1), ObjectId(2)), (ObjectId(2), ObjectId(1))];
-        m.regions.push(Region {
-            by: Some(ObjectId(1)),
-            min: [0.84, -0.09, 0.90],
-            max: [1.07, 0.09, 1.06],
-        });
-        m
-    };
+    // each other's grasps; a free cube (3), hiding a little, can always be
+    // moved.
+    let scene = || stuck_wall_scene(false);
     let cfg = PlannerConfig {
         max_iterations: 40,
         ..PlannerConfig::default()
@@ -847,11 +835,11 @@ fn run_events(cell: &mut MockCell, seed: u64, cfg: &PlannerConfig) -> (TaskOutco
 }
 
 /// The wall (1) hides the target; it and the cube behind it (2) block
-/// each other's grasps; cube 3 hides nothing; cube 4, when present,
-/// hides a little.
+/// each other's grasps; a free cube (3), and with `with_4` a cube (4) that
+/// hides a little. Each object hides the mock's `self_volume` (10 voxels)
+/// besides its regions.
 fn stuck_wall_scene(with_4: bool) -> MockCell {
     let mut m = MockCell::new();
-    m.self_volume = 0;
     m.add(1, 2, 0.82, 0.0, TABLE_Z)
         .add(9, 0, 0.92, 0.0, TABLE_Z)
         .add(2, 1, 0.92, 0.12, TABLE_Z)
@@ -873,6 +861,12 @@ fn stuck_wall_scene(with_4: bool) -> MockCell {
     m
 }
 
+/// `m` where objects hide only their regions (cube 3 hides nothing).
+fn nothing_hidden_by(mut m: MockCell) -> MockCell {
+    m.self_volume = 0;
+    m
+}
+
 #[test]
 fn with_nothing_worth_moving_the_resolution_is_refined_before_anything_moves() {
     let cfg = PlannerConfig {
@@ -885,7 +879,7 @@ fn with_nothing_worth_moving_the_resolution_is_refined_before_anything_moves() {
             .position(|e| e.starts_with("pick executed"))
             .unwrap_or(usize::MAX)
     };
-    let (_, events) = run_events(&mut stuck_wall_scene(false), 5, &cfg);
+    let (_, events) = run_events(&mut nothing_hidden_by(stuck_wall_scene(false)), 5, &cfg);
     let refined: Vec<usize> = events
         .iter()
         .enumerate()
@@ -899,7 +893,7 @@ fn with_nothing_worth_moving_the_resolution_is_refined_before_anything_moves() {
         value_first: false,
         ..cfg
     };
-    let (_, events) = run_events(&mut stuck_wall_scene(false), 5, &off);
+    let (_, events) = run_events(&mut nothing_hidden_by(stuck_wall_scene(false)), 5, &off);
     assert!(events
         .iter()
         .all(|e| !e.starts_with("no pickable object is worth")));
@@ -920,7 +914,7 @@ fn a_sink_that_hides_something_is_moved_before_one_that_hides_nothing() {
         ..PlannerConfig::default()
     };
     let first = |cfg: &PlannerConfig, seed: u64| {
-        let mut c = stuck_wall_scene(true);
+        let mut c = nothing_hidden_by(stuck_wall_scene(true));
         run_events(&mut c, seed, cfg);
         moved_objects(&c).first().cloned()
     };

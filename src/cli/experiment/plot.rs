@@ -50,6 +50,28 @@ type Lines = Vec<(String, Vec<Vec<(i32, f64)>>)>;
 
 const LEGEND_WIDTH: u32 = 170;
 
+/// A chart's title, marked when there is nothing to plot.
+fn caption(title: &str, empty: bool) -> String {
+    if empty {
+        format!("{title} (no data)")
+    } else {
+        title.to_string()
+    }
+}
+
+/// A drawing area of a bitmap.
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// A white canvas of [`SIZE`] at `path`: the whole of it (to present) and
+/// its plot area, with the legend beside it where it hides no data.
+fn canvas(path: &Path) -> Result<(Area<'_>, Area<'_>, Area<'_>)> {
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE)
+        .map_err(|e| anyhow!("plotting {}: {e}", path.display()))?;
+    let (plot_area, legend_area) = root.split_horizontally(SIZE.0 - LEGEND_WIDTH);
+    Ok((root, plot_area, legend_area))
+}
+
 fn line_chart(
     path: &Path,
     title: &str,
@@ -66,18 +88,9 @@ fn line_chart(
         .flat_map(|(_, runs)| runs.iter().flatten().map(|p| p.1))
         .fold(0.0f64, f64::max);
     let y_hi = y_max.unwrap_or(if data_max > 0.0 { data_max * 1.15 } else { 1.0 });
-    let empty = lines.iter().all(|(_, runs)| runs.is_empty());
-    let caption = if empty {
-        format!("{title} (no data)")
-    } else {
-        title.to_string()
-    };
-
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    let caption = caption(title, lines.iter().all(|(_, runs)| runs.is_empty()));
     let err = |e: &dyn std::fmt::Display| anyhow!("plotting {}: {e}", path.display());
-    root.fill(&WHITE).map_err(|e| err(&e))?;
-    // The legend beside the chart, where it hides no data.
-    let (plot_area, legend_area) = root.split_horizontally(SIZE.0 - LEGEND_WIDTH);
+    let (root, plot_area, legend_area) = canvas(path)?;
     let mut chart = ChartBuilder::on(&plot_area)
         .caption(caption, (FONT, 26))
         .margin(16)
@@ -176,18 +189,12 @@ fn moves_chart(path: &Path, s: &Summary) -> Result<()> {
         .map(|&(m, _)| m as f64)
         .fold(0.0f64, f64::max);
     let y_hi = (data_max * 1.1).max(5.0);
-    let empty = s.success_moves.values().all(Vec::is_empty);
-    let title = "Moves per success";
-    let caption = if empty {
-        format!("{title} (no data)")
-    } else {
-        title.to_string()
-    };
-
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    let caption = caption(
+        "Moves per success",
+        s.success_moves.values().all(Vec::is_empty),
+    );
     let err = |e: &dyn std::fmt::Display| anyhow!("plotting {}: {e}", path.display());
-    root.fill(&WHITE).map_err(|e| err(&e))?;
-    let (plot_area, legend_area) = root.split_horizontally(SIZE.0 - LEGEND_WIDTH);
+    let (root, plot_area, legend_area) = canvas(path)?;
     let mut chart = ChartBuilder::on(&plot_area)
         .caption(caption, (FONT, 26))
         .margin(16)

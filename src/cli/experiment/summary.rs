@@ -349,44 +349,26 @@ fn moves_section(out: &mut String, s: &Summary) {
          that at least 90 % of the successes do not exceed), then the number of \
          successes counted.\n"
     );
-    table_header(out, "objects", &s.algorithms);
-    for &n in &s.objects {
-        let cells: Vec<String> = s
-            .algorithms
-            .iter()
-            .map(|a| match s.move_stats(n, a) {
-                Some(m) => format!(
-                    "{} / {} ({})",
-                    fmt_num(m.median),
-                    fmt_num(m.p90),
-                    m.successes
-                ),
-                None => "–".into(),
-            })
-            .collect();
-        let _ = writeln!(out, "| {n} | {} |", cells.join(" | "));
-    }
+    moves_table(out, s, |m| {
+        format!(
+            "{} / {} ({})",
+            fmt_num(m.median),
+            fmt_num(m.p90),
+            m.successes
+        )
+    });
     let _ = writeln!(
         out,
         "\n### Successes that moved no object more than twice\n"
     );
-    table_header(out, "objects", &s.algorithms);
-    for &n in &s.objects {
-        let cells: Vec<String> = s
-            .algorithms
-            .iter()
-            .map(|a| match s.move_stats(n, a) {
-                Some(m) => format!(
-                    "{:.0} % ({}/{})",
-                    m.at_most_twice_pct(),
-                    m.at_most_twice,
-                    m.successes
-                ),
-                None => "–".into(),
-            })
-            .collect();
-        let _ = writeln!(out, "| {n} | {} |", cells.join(" | "));
-    }
+    moves_table(out, s, |m| {
+        format!(
+            "{:.0} % ({}/{})",
+            m.at_most_twice_pct(),
+            m.at_most_twice,
+            m.successes
+        )
+    });
     if s.ratios.is_empty() {
         let _ = writeln!(out);
         return;
@@ -403,6 +385,20 @@ fn moves_section(out: &mut String, s: &Summary) {
         let _ = writeln!(out, "| {n} | {} | {:.2} |", r.scenes, r.median);
     }
     let _ = writeln!(out);
+}
+
+/// One table of the moves section: a row per object count, a cell per
+/// algorithm made by `cell` from its move statistics ("–" without successes).
+fn moves_table(out: &mut String, s: &Summary, cell: impl Fn(&MoveStats) -> String) {
+    table_header(out, "objects", &s.algorithms);
+    for &n in &s.objects {
+        let cells: Vec<String> = s
+            .algorithms
+            .iter()
+            .map(|a| s.move_stats(n, a).map_or("–".into(), |m| cell(&m)))
+            .collect();
+        let _ = writeln!(out, "| {n} | {} |", cells.join(" | "));
+    }
 }
 
 /// A whole number without decimals, anything else with one.
