@@ -70,6 +70,11 @@ pub struct PlannerConfig {
     /// arm posture collides (with itself, the table or the clutter).
     /// Default 3.
     pub ik_retries: u32,
+    /// Place postures: further closed-form IK solutions (other arm angles
+    /// and branches, nearest the start first) offered when the nearest one
+    /// collides with the arm itself, the held object or the scene. 0: only
+    /// the nearest. Default 16.
+    pub place_ik_alternatives: u32,
     /// Approach pitches between side and top-down grasps, aimed at the top
     /// edge of a face (see `grasps`); 2 gives 30° and 60°. Default 0: with
     /// 2, runs on 10- and 14-object scenes had picks refused by the
@@ -181,6 +186,7 @@ impl Default for PlannerConfig {
             home_after_place: true,
             ik_alternatives: 2,
             ik_retries: 3,
+            place_ik_alternatives: 16,
             pitched_grasp_steps: 0,
             robot_space_margin: 0.01,
             pre_place_offset: 0.08,

@@ -32,7 +32,7 @@ use crate::verify::{verify_motion, HeldSpec, PlannedMotion, SegmentMode};
 use nalgebra::{Isometry3, Translation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rummage_geom::Pose;
+use rummage_geom::{Pose, Shape};
 use rummage_msgs::motion::{
     BlockCount, GraspReport, PlanFailure, PlanGoal, PlanOutcome, PlanRequest, PlanSuccess,
 };
@@ -598,6 +598,53 @@ impl<'a> Ctx<'a> {
         r.map(|s| s.q)
     }
 
+    /// The arm posture that puts the held object `h` down with the tool
+    /// at `tool`: the IK solution nearest `seed` whose arm is free of
+    /// itself and of the held object and, the held object's own record
+    /// aside, of the scene; when the nearest is not, the closed form's
+    /// other solutions (other arm angles and branches, up to
+    /// `place_ik_alternatives`), nearest first. Most refused place
+    /// postures fold the elbow into the upper arm, and another arm angle
+    /// reaches the same tool pose without doing so.
+    fn place_ik(&mut self, h: &HeldSpec, tool: &Isometry3<f64>, seed: &[f64]) -> Option<Vec<f64>> {
+        let t = Instant::now();
+        self.stats.ik_calls += 1;
+        let view = self.view();
+        let env = self.env;
+        let empty = Environment::new();
+        let links = CheckOptions {
+            held: Some(h.full()),
+            ..Default::default()
+        };
+        let robot = CheckOptions {
+            exemptions: vec![Exemption {
+                object: h.id.0,
+                scope: ExemptScope::All,
+            }],
+            ..Default::default()
+        };
+        let mut checks = 0;
+        let mut accept = |q: &[f64]| {
+            checks += 2;
+            view.check_config(&empty, q, &links).is_free()
+                && view.check_config(env, q, &robot).is_free()
+        };
+        let r = self
+            .model()
+            .solve_ik_accepting(
+                &IkTarget::pose(*tool),
+                seed,
+                &self.ik,
+                &mut self.warm,
+                self.p.cfg.place_ik_alternatives as usize,
+                &mut accept,
+            )
+            .ok();
+        self.stats.config_checks += checks;
+        self.stats.ik_s += t.elapsed().as_secs_f64();
+        r.map(|s| s.q)
+    }
+
     fn line(&mut self, q: &[f64], to: &Isometry3<f64>) -> Option<Vec<Vec<f64>>> {
         let t = Instant::now();
         let c = &self.p.cfg;
@@ -1158,14 +1205,17 @@ impl<'a> Ctx<'a> {
                     all_contacts: true,
                     ..robot.clone()
                 };
-                let hit = descent.iter().enumerate().find_map(|(k, q)| {
-                    let r = self.view().exact_check_config(env, q, &o);
+                let fine = refined(descent, self.req.resolution.max_joint_step_rad);
+                let hit = fine.iter().enumerate().find_map(|(k, q)| {
+                    let r = self.view().check_config(env, q, &o);
                     (!r.is_free()).then(|| (k, r.describe(self.model()).join("; ")))
                 });
                 tracing::trace!(
-                    "descent of {} ({} waypoints): the arm meets {hit:?}",
+                    "descent of {} ({} waypoints): the arm meets {hit:?} top {:.2?} bottom {:.2?}",
                     h.id,
-                    descent.len()
+                    descent.len(),
+                    descent[0],
+                    descent[last]
                 );
             }
             return false;
@@ -1798,7 +1848,6 @@ impl<'a> Ctx<'a> {
         candidates: &[Pose],
     ) -> Result<(PlannedMotion, u32), PlanFailure> {
         let start = self.req.start.clone();
-        let cfg = self.p.cfg.clone();
         let held_full = CheckOptions {
             held: Some(h.full()),
             ..Default::default()
@@ -1812,85 +1861,112 @@ impl<'a> Ctx<'a> {
             if !c.is_valid() {
                 continue;
             }
-            let obj_pose = c.to_isometry();
-            let tool = obj_pose * h.tool_to_object.inverse();
-            let Some(qp) = self.solve(IkTarget::pose(tool), &start) else {
-                tracing::debug!(candidate = i, "place: no IK");
-                continue;
-            };
-            // Descent from the pre-place (or from higher up, through the
-            // pre-place, when the held cover does not clear the neighbours).
-            let mut found = None;
-            for extra in [0.0, cfg.hover_height] {
-                let height = cfg.pre_place_offset + extra;
-                let pre = Isometry3::translation(0.0, 0.0, height) * tool;
-                let Some(mut d) = self.line(&qp, &pre) else {
-                    continue;
-                };
-                d.reverse();
-                if self.descent_free(h, &obj_pose, &d, height)
-                    && self.config_free(self.env, &d[0], &held_full)
-                {
-                    found = Some(d);
+            for (turn, obj_pose) in same_volume_poses(&h.shape, &c.to_isometry())
+                .into_iter()
+                .enumerate()
+            {
+                if turn > 0 && Instant::now() >= self.deadline {
                     break;
                 }
+                if let Some(m) = self.place_at(h, &obj_pose, &start, &held_full, i, turn) {
+                    return Ok((m, i as u32));
+                }
             }
-            let Some(descent) = found else {
-                tracing::debug!(candidate = i, "place: descent blocked");
+        }
+        Err(PlanFailure::PlacementInfeasible { tried })
+    }
+
+    /// The motion that puts the held object `h` down at `obj_pose` from
+    /// `start` (transit, descent, release, retreat, and home when
+    /// configured), or `None` when some part of it is blocked; `i` and
+    /// `turn` name the candidate in the log.
+    fn place_at(
+        &mut self,
+        h: &HeldSpec,
+        obj_pose: &Isometry3<f64>,
+        start: &[f64],
+        held_full: &CheckOptions,
+        i: usize,
+        turn: usize,
+    ) -> Option<PlannedMotion> {
+        let cfg = self.p.cfg.clone();
+        let obj_pose = *obj_pose;
+        let tool = obj_pose * h.tool_to_object.inverse();
+        let Some(qp) = self.place_ik(h, &tool, start) else {
+            tracing::debug!(candidate = i, turn, "place: no IK");
+            return None;
+        };
+        // Descent from the pre-place (or from higher up, through the
+        // pre-place, when the held cover does not clear the neighbours).
+        let mut found = None;
+        for extra in [0.0, cfg.hover_height] {
+            let height = cfg.pre_place_offset + extra;
+            let pre = Isometry3::translation(0.0, 0.0, height) * tool;
+            let Some(mut d) = self.line(&qp, &pre) else {
                 continue;
             };
-            // Retreat: the descent reversed, against the released object.
-            let placed = EnvObject {
+            d.reverse();
+            if self.descent_free(h, &obj_pose, &d, height)
+                && self.config_free(self.env, &d[0], held_full)
+            {
+                found = Some(d);
+                break;
+            }
+        }
+        let Some(descent) = found else {
+            tracing::debug!(candidate = i, turn, "place: descent blocked");
+            return None;
+        };
+        // Retreat: the descent reversed, against the released object.
+        let placed = EnvObject {
+            id: h.id.0,
+            shape: h.shape,
+            pose: self.model().tool_pose(&qp) * h.tool_to_object,
+        };
+        let mut local = Environment::new();
+        local.add_object(placed);
+        let retreat_opts = CheckOptions {
+            exemptions: Self::fingers(h.id),
+            skip_self: true,
+            ..Default::default()
+        };
+        let retreat: Vec<Vec<f64>> = descent.iter().rev().cloned().collect();
+        if !self.line_free(&local, &retreat, &retreat_opts) {
+            tracing::debug!(candidate = i, turn, "place: retreat blocked");
+            return None;
+        }
+        let transit = match self.transit(start, &descent[0], held_full) {
+            Ok(t) => t,
+            Err(e) => {
+                tracing::debug!(candidate = i, turn, "place: no transit: {e:?}");
+                return None;
+            }
+        };
+        let mut m = PlannedMotion::start_at(start);
+        m.extend(&transit, SegmentMode::Transit);
+        m.extend(&descent, SegmentMode::Support);
+        m.events.push(GripperEvent {
+            at_point: m.last_index(),
+            action: GripperAction::Detach { object: h.id },
+        });
+        m.extend(&retreat, SegmentMode::Retreat { object: h.id });
+        if self.p.cfg.home_after_place {
+            // Out of the camera's way before the next frame, around the
+            // object just released.
+            let mut after = self.env.clone();
+            after.add_object(EnvObject {
                 id: h.id.0,
                 shape: h.shape,
                 pose: self.model().tool_pose(&qp) * h.tool_to_object,
-            };
-            let mut local = Environment::new();
-            local.add_object(placed);
-            let retreat_opts = CheckOptions {
-                exemptions: Self::fingers(h.id),
-                skip_self: true,
-                ..Default::default()
-            };
-            let retreat: Vec<Vec<f64>> = descent.iter().rev().cloned().collect();
-            if !self.line_free(&local, &retreat, &retreat_opts) {
-                tracing::debug!(candidate = i, "place: retreat blocked");
-                continue;
-            }
-            let transit = match self.transit(&start, &descent[0], &held_full) {
-                Ok(t) => t,
-                Err(e) => {
-                    tracing::debug!(candidate = i, "place: no transit: {e:?}");
-                    continue;
-                }
-            };
-            let mut m = PlannedMotion::start_at(&start);
-            m.extend(&transit, SegmentMode::Transit);
-            m.extend(&descent, SegmentMode::Support);
-            m.events.push(GripperEvent {
-                at_point: m.last_index(),
-                action: GripperAction::Detach { object: h.id },
             });
-            m.extend(&retreat, SegmentMode::Retreat { object: h.id });
-            if self.p.cfg.home_after_place {
-                // Out of the camera's way before the next frame, around the
-                // object just released.
-                let mut after = self.env.clone();
-                after.add_object(EnvObject {
-                    id: h.id.0,
-                    shape: h.shape,
-                    pose: self.model().tool_pose(&qp) * h.tool_to_object,
-                });
-                let home = self.model().home().to_vec();
-                let from = descent[0].clone();
-                match self.transit_in(&after, &from, &home, &CheckOptions::default()) {
-                    Ok(back) => m.extend(&back, SegmentMode::Transit),
-                    Err(e) => tracing::debug!(candidate = i, "place: no way home: {e:?}"),
-                }
+            let home = self.model().home().to_vec();
+            let from = descent[0].clone();
+            match self.transit_in(&after, &from, &home, &CheckOptions::default()) {
+                Ok(back) => m.extend(&back, SegmentMode::Transit),
+                Err(e) => tracing::debug!(candidate = i, turn, "place: no way home: {e:?}"),
             }
-            return Ok((m, i as u32));
         }
-        Err(PlanFailure::PlacementInfeasible { tried })
+        Some(m)
     }
 
     /// Times, verifies and packages a motion.
@@ -1970,12 +2046,7 @@ fn is_upright(pose: &Isometry3<f64>) -> bool {
 
 /// The shape extruded `up` metres along its (vertical) z axis: the volume
 /// it sweeps in a straight vertical motion of `up` from `pose`.
-fn extruded(
-    shape: &rummage_geom::Shape,
-    pose: &Isometry3<f64>,
-    up: f64,
-) -> (rummage_geom::Shape, Isometry3<f64>) {
-    use rummage_geom::Shape;
+fn extruded(shape: &Shape, pose: &Isometry3<f64>, up: f64) -> (Shape, Isometry3<f64>) {
     let s = match *shape {
         Shape::Box { size } => Shape::Box {
             size: [size[0], size[1], size[2] + up],
@@ -1997,12 +2068,76 @@ pub fn held_from_robot(h: &HeldObject) -> HeldSpec {
     }
 }
 
+/// The poses that put `shape` in the same volume as the upright pose `c`:
+/// `c` itself, then `c` turned about its vertical axis by half a turn (a
+/// box) or by each further quarter turn (a cylinder). For the same held
+/// grasp a turn puts the wrist on another side of the object, which can
+/// turn an unreachable or elbow-folding put-down into a reachable one.
+pub(crate) fn same_volume_poses(shape: &Shape, c: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
+    let turns: &[f64] = match shape {
+        Shape::Box { .. } => &[0.0, std::f64::consts::PI],
+        Shape::Cylinder { .. } => &[
+            0.0,
+            std::f64::consts::PI,
+            std::f64::consts::FRAC_PI_2,
+            -std::f64::consts::FRAC_PI_2,
+        ],
+    };
+    turns
+        .iter()
+        .map(|&a| c * nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use rummage_geom::GridSpec;
     use rummage_robot::environment::WorkspaceBox;
     use rummage_robot::SplitMix64;
+
+    #[test]
+    fn same_volume_poses_turn_about_the_vertical_and_keep_the_volume() {
+        let c = Pose::from_xyz_yaw([0.9, -0.1, 0.95], 0.4).to_isometry();
+        let boxed = Shape::Box {
+            size: [0.03, 0.15, 0.12],
+        };
+        let cyl = Shape::Cylinder {
+            radius: 0.02,
+            height: 0.12,
+        };
+        for (shape, n) in [(boxed, 2), (cyl, 4)] {
+            let poses = same_volume_poses(&shape, &c);
+            assert_eq!(poses.len(), n);
+            assert_eq!(poses[0], c);
+            let corners = |p: &Isometry3<f64>| {
+                let h = match shape {
+                    Shape::Box { size } => [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0],
+                    Shape::Cylinder { radius, height } => [radius, radius, height / 2.0],
+                };
+                let mut v: Vec<[i64; 3]> = [-1.0, 1.0]
+                    .iter()
+                    .flat_map(|&sx| [-1.0, 1.0].map(move |sy| (sx, sy)))
+                    .flat_map(|(sx, sy)| [-1.0, 1.0].map(move |sz| (sx, sy, sz)))
+                    .map(|(sx, sy, sz)| {
+                        let w = p * nalgebra::Point3::new(sx * h[0], sy * h[1], sz * h[2]);
+                        [w.x, w.y, w.z].map(|x| (x * 1e6).round() as i64)
+                    })
+                    .collect();
+                v.sort();
+                v
+            };
+            for p in &poses[1..] {
+                assert!((p.translation.vector - c.translation.vector).norm() < 1e-12);
+                let up = p.rotation * Vector3::z();
+                assert!((up - Vector3::z()).norm() < 1e-9, "still upright");
+                assert!(p.rotation.angle_to(&c.rotation) > 1.0, "a real turn");
+                if matches!(shape, Shape::Box { .. }) {
+                    assert_eq!(corners(p), corners(&c), "the box fills the same volume");
+                }
+            }
+        }
+    }
 
     /// The table and blobs of blocked voxels over it.
     fn cluttered_env() -> Environment {

@@ -59,6 +59,11 @@ pub struct PlannerConfig {
     /// Footprint padding in voxels; default `4` (the paper used 2; 4 cm
     /// leaves room for the fingers of a later grasp of a neighbour).
     pub footprint_padding: u32,
+    /// Padding in voxels of the fallback table spots offered after every
+    /// spot with `footprint_padding` when those are few (RC variants only);
+    /// default `2` (the paper's padding); `footprint_padding` or more turns
+    /// the fallback off.
+    pub tight_padding: u32,
     /// Placement stride in cells at level 0 (every `stride`-th cell along x
     /// and y is a candidate centre); default `2`.
     pub placement_stride: u32,
@@ -181,6 +186,7 @@ impl Default for PlannerConfig {
             box_yaw_steps: 12,
             cylinder_yaw_steps: 1,
             footprint_padding: 4,
+            tight_padding: 2,
             placement_stride: 2,
             shadow_temperature: 8.0,
             keep_clear_m: 0.12,

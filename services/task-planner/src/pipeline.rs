@@ -37,6 +37,7 @@
 use crate::cell::Cell;
 use crate::graph::{self, ContactParams, GraphInput};
 use crate::log::{pose_text, ActionKind};
+use crate::placement::PlacementParams;
 use crate::progress::{Progress, Signature};
 use crate::rank::{has_value, sample_order, RankMode};
 use crate::runner::{demote, Exec, Halt, Held, PickPlan, RetrieveResult, Runner, Scene};
@@ -303,6 +304,12 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
             let Some((shape, params, reach)) = self.placement_setup(scene, s, uniform_places)
             else {
                 continue;
+            };
+            // A tight table spot is a spot: the sink fits nowhere only
+            // when it has none of those either.
+            let params = PlacementParams {
+                padding: params.tight_padding.unwrap_or(params.padding),
+                ..params
             };
             // Re-stacking comes after every table spot (a last resort),
             // so only table spots count here.

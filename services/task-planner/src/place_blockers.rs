@@ -167,6 +167,7 @@ mod tests {
             unseen_weight: 0.0,
             compact_weight: 0.0,
             restack_last: false,
+            tight_padding: None,
         }
     }
 

@@ -56,6 +56,12 @@ pub struct PlacementParams {
     /// Re-stacking spots only after every table spot (used when no table
     /// spot is left); `false` = mixed in with the table spots.
     pub restack_last: bool,
+    /// Padding (cells, below `padding`) of a fallback set of table spots,
+    /// offered after every spot with the full padding (and before any
+    /// re-stacking spot) when those are fewer than `max_candidates`: tight
+    /// spots leave less room for a later grasp of a neighbour, but on a
+    /// crowded table they are often the only ones. `None`: no fallback.
+    pub tight_padding: Option<u32>,
 }
 
 /// A top-down region a new spot keeps clear of: the points within
@@ -253,6 +259,8 @@ struct Raw {
     /// Top of the support (table or object).
     base_z: f64,
     support: Option<ObjectId>,
+    /// A table spot free only with [`PlacementParams::tight_padding`].
+    tight: bool,
 }
 
 /// Every collision-free table placement of `shape` on `mask` (centres on the
@@ -357,6 +365,7 @@ fn restack_candidates(
                             yaw_step: ys,
                             base_z: top,
                             support: Some(s.id),
+                            tight: false,
                         });
                     }
                 }
@@ -388,13 +397,16 @@ pub fn sample<R: Rng + ?Sized>(
     } else {
         Mask2::filled(mask.width, mask.height, false)
     };
-    let mut raws: Vec<Raw> = table_placements(&mask, grid, shape, p)
-        .into_iter()
-        .map(|(cell, yaw_step)| Raw {
+    let table = table_placements(&mask, grid, shape, p);
+    let padded = table.len();
+    let mut raws: Vec<Raw> = table
+        .iter()
+        .map(|&(cell, yaw_step)| Raw {
             cell,
             yaw_step,
             base_z: p.table_z,
             support: None,
+            tight: false,
         })
         .collect();
     if p.allow_restacking {
@@ -402,6 +414,27 @@ pub fn sample<R: Rng + ?Sized>(
     }
     raws.shuffle(rng);
     raws.truncate(p.pool.max(p.max_candidates));
+    if let Some(tp) = p
+        .tight_padding
+        .filter(|&t| t < p.padding && padded < p.max_candidates)
+    {
+        let have: std::collections::HashSet<([u32; 2], u32)> = table.into_iter().collect();
+        let tight_p = PlacementParams { padding: tp, ..*p };
+        let mut tight: Vec<Raw> = table_placements(&mask, grid, shape, &tight_p)
+            .into_iter()
+            .filter(|c| !have.contains(c))
+            .map(|(cell, yaw_step)| Raw {
+                cell,
+                yaw_step,
+                base_z: p.table_z,
+                support: None,
+                tight: true,
+            })
+            .collect();
+        tight.shuffle(rng);
+        tight.truncate(p.pool.max(p.max_candidates));
+        raws.extend(tight);
+    }
     let fps: Vec<Vec<(i64, i64)>> = (0..p.yaw_steps.max(1))
         .map(|s| {
             offsets(&Mask2::footprint(
@@ -466,9 +499,12 @@ pub fn sample<R: Rng + ?Sized>(
             let near = scene.keep_clear.iter().any(|k| k.contains(x, y));
             // Behind every other candidate, in the same relative order.
             let key = if near { key - 1e12 } else { key };
-            // Re-stacking last: after every table spot, kept clear or not.
+            // Re-stacking last: after every table spot, kept clear or not;
+            // tight table spots after every padded one.
             let key = if p.restack_last && r.support.is_some() {
                 key - 1e15
+            } else if r.tight {
+                key - 1e13
             } else {
                 key
             };
@@ -563,6 +599,7 @@ mod tests {
             unseen_weight: 0.0,
             compact_weight: 0.0,
             restack_last: false,
+            tight_padding: None,
         }
     }
 
@@ -650,6 +687,69 @@ mod tests {
         }
         // Sorted by cost with temperature 0.
         assert!(out.windows(2).all(|w| w[0].shadow_cost <= w[1].shadow_cost));
+    }
+
+    #[test]
+    fn tight_spots_come_after_padded_ones_and_only_when_those_are_few() {
+        // A free 11 × 11 hole in a blocked workspace, and a free strip:
+        // the box fits the hole only with the tight padding, the strip
+        // with either.
+        let g = grid();
+        let mut states = vec![VoxelState::Unknown; g.len()];
+        fill(&mut states, &g, [5, 5, 0], [16, 16, 20], VoxelState::Free);
+        fill(&mut states, &g, [25, 0, 0], [40, 40, 20], VoxelState::Free);
+        let objects = empty_objects();
+        let lib = ModelLibrary::default();
+        let scene = PlacementScene {
+            grid: &g,
+            states: &states,
+            objects: &objects,
+            library: &lib,
+            camera: [0.3, 0.0, 1.25],
+            keep_clear: &[],
+        };
+        let padded = PlacementParams {
+            padding: 4,
+            ..params()
+        };
+        let in_hole = |p: &Placement| p.cell[0] < 20;
+        let run = |p: &PlacementParams| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+            sample(&scene, ObjectId(1), &[], &BOX, p, &mut rng)
+        };
+        let without = run(&padded);
+        assert!(!without.is_empty() && !without.iter().any(in_hole));
+        let with = run(&PlacementParams {
+            tight_padding: Some(2),
+            ..padded
+        });
+        let key = |p: &Placement| (p.cell, (p.yaw * 1e6).round() as i64);
+        let padded_set: std::collections::HashSet<_> = without.iter().map(key).collect();
+        assert!(with.len() > without.len(), "tight spots offered");
+        assert!(
+            with[..without.len()]
+                .iter()
+                .all(|p| padded_set.contains(&key(p))),
+            "every padded spot first"
+        );
+        let tight = &with[without.len()..];
+        assert!(tight.iter().all(|p| !padded_set.contains(&key(p))));
+        assert!(tight.iter().any(in_hole), "the hole is offered");
+        for p in tight {
+            let kernel = Mask2::footprint(&BOX, p.yaw, g.resolution, 2);
+            let blocked = VoxelMap::top_down_mask(&g, &states, &[]);
+            assert!(offsets(&kernel).iter().all(|&(di, dj)| {
+                !blocked.get_or(p.cell[0] as i64 + di, p.cell[1] as i64 + dj, true)
+            }));
+        }
+        // Enough padded spots: no tight ones.
+        let few = run(&PlacementParams {
+            tight_padding: Some(2),
+            max_candidates: 5,
+            ..padded
+        });
+        assert_eq!(few.len(), 5);
+        assert!(!few.iter().any(in_hole));
     }
 
     #[test]

@@ -689,6 +689,9 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
                 self.cfg.compact_weight
             },
             restack_last: self.algorithm != Algorithm::Random,
+            // RAND-ACT keeps the one padding it samples with.
+            tight_padding: Some(self.cfg.tight_padding)
+                .filter(|&t| t < self.cfg.footprint_padding && self.algorithm != Algorithm::Random),
         };
         // Centre to centre: the clearance plus the moved object's reach.
         let reach = match shape {

@@ -156,6 +156,13 @@ pub enum IkError {
         /// Position error reached by the seeded descent.
         best_position_error: f64,
     },
+    /// Solutions were found, but the caller's test refused every one
+    /// offered ([`RobotModel::solve_ik_accepting`]).
+    #[error("IK found {offered} solution(s), all refused (e.g. in self-collision)")]
+    Refused {
+        /// Distinct solutions offered to the test.
+        offered: usize,
+    },
     /// The seed has the wrong length.
     #[error("IK seed has {got} values, the model has {expected} active joints")]
     BadSeed {
@@ -366,6 +373,63 @@ impl RobotModel {
         cfg: &IkConfig,
     ) -> Result<IkSolution, IkError> {
         self.solve_ik_warm(target, seed, cfg, &mut IkWarmStart::default())
+    }
+
+    /// [`RobotModel::solve_ik_warm`] from `seed`, where the solution must
+    /// also pass `accept` (for example: free of self-collision). When the
+    /// solver's own solution is refused, on an S-R-S arm the closed form's
+    /// other solutions ([`crate::SrsArm::ranked_solutions`]: other arm
+    /// angles, elbow, shoulder and wrist branches) are polished and
+    /// offered, nearest to `seed` first, at most `alternatives` of them.
+    /// Without a closed form, or when every offer is refused:
+    /// [`IkError::Refused`].
+    pub fn solve_ik_accepting(
+        &self,
+        target: &IkTarget,
+        seed: &[f64],
+        cfg: &IkConfig,
+        warm: &mut IkWarmStart,
+        alternatives: usize,
+        accept: &mut dyn FnMut(&[f64]) -> bool,
+    ) -> Result<IkSolution, IkError> {
+        let first = self.solve_ik_warm(target, Some(seed), cfg, warm)?;
+        if accept(&first.q) {
+            return Ok(first);
+        }
+        let mut offered = 1;
+        let (Some(arm), true) = (self.srs.as_ref(), self.closed_form_applies(target, cfg)) else {
+            return Err(IkError::Refused { offered });
+        };
+        let tip = self.base_pose.inverse() * target.pose * self.tool_offset.inverse();
+        let tool_origin = Point3::from(self.tool_offset.translation.vector);
+        let lever = (arm.wrist_in_tip() - tool_origin).norm();
+        let eps = cfg.position_tolerance + cfg.orientation_tolerance * lever;
+        let mut scratch = IkScratch::new(self.dof());
+        let mut q = vec![0.0; self.dof()];
+        let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-3);
+        let mut tried: Vec<Vec<f64>> = vec![first.q];
+        for qc in arm.ranked_solutions(&tip, cfg.arm_angle_samples, eps, seed, alternatives) {
+            q.copy_from_slice(&qc);
+            self.clamp(&mut q);
+            let e = self.dls(target, &mut q, cfg, &mut scratch, cfg.max_iterations, warm);
+            if e.0 > cfg.position_tolerance || e.1 > cfg.orientation_tolerance {
+                continue;
+            }
+            if tried.iter().any(|t| same(t, &q)) {
+                continue;
+            }
+            offered += 1;
+            if accept(&q) {
+                return Ok(IkSolution {
+                    q,
+                    position_error: e.0,
+                    orientation_error: e.1,
+                    attempts: offered,
+                });
+            }
+            tried.push(q.clone());
+        }
+        Err(IkError::Refused { offered })
     }
 
     /// Whether the closed form ([`RobotModel::closed_form`]) can answer

@@ -379,6 +379,43 @@ impl SrsArm {
         found
     }
 
+    /// Every solution of `target` (the tip link's pose, root frame) within
+    /// the joint limits at `samples` evenly spaced arm angles (both elbow
+    /// branches, every shoulder and wrist branch), nearest to `seed`
+    /// (squared joint distance) first, at most `limit`. The alternatives
+    /// to [`SrsArm::sweep`]'s nearest one, for a caller that must reject
+    /// some (for example a posture in self-collision).
+    pub fn ranked_solutions(
+        &self,
+        target: &Isometry3<f64>,
+        samples: usize,
+        reach_eps: f64,
+        seed: &[f64],
+        limit: usize,
+    ) -> Vec<[f64; 7]> {
+        let n = samples.max(1);
+        let step = 2.0 * PI / n as f64;
+        let (lo, hi) = (&self.lower, &self.upper);
+        let mut all: Vec<(f64, [f64; 7])> = Vec::new();
+        let mut out = Vec::new();
+        for e in self.elbows(target, 0.0, reach_eps) {
+            for k in 0..n {
+                let psi = -PI + step * k as f64;
+                let (sp, cp) = psi.sin_cos();
+                out.clear();
+                e.solutions(self, sp, cp, 0.0, &mut out);
+                for q in &out {
+                    if (0..7).all(|i| q[i] >= lo[i] && q[i] <= hi[i]) {
+                        let d: f64 = q.iter().zip(seed).map(|(a, b)| (a - b) * (a - b)).sum();
+                        all.push((d, *q));
+                    }
+                }
+            }
+        }
+        all.sort_by(|a, b| a.0.total_cmp(&b.0));
+        all.into_iter().take(limit).map(|(_, q)| q).collect()
+    }
+
     /// The elbow branches of `target` (at most two).
     fn elbows(&self, target: &Isometry3<f64>, slack: f64, reach_eps: f64) -> Vec<Elbow> {
         let ax = &self.axes;

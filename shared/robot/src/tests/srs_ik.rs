@@ -223,3 +223,57 @@ fn a_sweep_without_a_solution_within_the_limits_offers_the_one_least_beyond_them
         "{outside} targets with solutions only beyond the limits"
     );
 }
+
+#[test]
+fn ranked_solutions_reach_the_target_nearest_the_seed_first() {
+    let m = RobotModel::default_sda10f();
+    let arm = m.srs_arm().unwrap();
+    let mut rng = SplitMix64::new(17);
+    for _ in 0..50 {
+        let q = m.random_config(&mut rng);
+        let seed = m.random_config(&mut rng);
+        let target = root_tip(&m, &q);
+        let sols = arm.ranked_solutions(&target, 360, 0.0, &seed, 40);
+        assert!(!sols.is_empty() && sols.len() <= 40);
+        let d = |s: &[f64; 7]| -> f64 { s.iter().zip(&seed).map(|(a, b)| (a - b) * (a - b)).sum() };
+        assert!(sols.windows(2).all(|w| d(&w[0]) <= d(&w[1])));
+        for s in &sols {
+            assert!(m.within_limits(s, 1e-12));
+            assert!(close(&arm.tip_pose(s), &target, 1e-8));
+        }
+    }
+}
+
+#[test]
+fn an_accepting_solve_offers_other_solutions_of_the_same_pose_until_one_is_accepted() {
+    let m = RobotModel::default_sda10f();
+    let cfg = IkConfig::default();
+    let mut rng = SplitMix64::new(23);
+    let mut differs = 0;
+    for _ in 0..30 {
+        let q = m.random_config(&mut rng);
+        let target = IkTarget::pose(m.tool_pose(&q));
+        let mut warm = Default::default();
+        let first = m.solve_ik(&target, Some(&q), &cfg).unwrap().q;
+        // Refuse the solver's own answer (and anything near it).
+        let far = |a: &[f64]| a.iter().zip(&first).any(|(x, y)| (x - y).abs() > 0.2);
+        let mut offers = 0;
+        let got = m.solve_ik_accepting(&target, &q, &cfg, &mut warm, 16, &mut |s: &[f64]| {
+            offers += 1;
+            far(s)
+        });
+        if let Ok(got) = got {
+            assert!(far(&got.q) && offers >= 2);
+            let reached = m.tool_pose(&got.q);
+            assert!(close(&reached, &target.pose, 1e-2), "{reached:?}");
+            differs += 1;
+        }
+        // Refusing everything ends in `Refused`, counting the offers.
+        match m.solve_ik_accepting(&target, &q, &cfg, &mut warm, 4, &mut |_: &[f64]| false) {
+            Err(IkError::Refused { offered }) => assert!((2..=5).contains(&offered)),
+            other => panic!("{other:?}"),
+        }
+    }
+    // Most poses have another arm angle or branch within the limits.
+    assert!(differs >= 20, "{differs} of 30");
+}
