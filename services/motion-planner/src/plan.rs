@@ -1889,7 +1889,7 @@ impl<'a> Ctx<'a> {
         i: usize,
         turn: usize,
     ) -> Option<PlannedMotion> {
-        let cfg = self.p.cfg.clone();
+        let (pre_place, hover) = (self.p.cfg.pre_place_offset, self.p.cfg.hover_height);
         let obj_pose = *obj_pose;
         let tool = obj_pose * h.tool_to_object.inverse();
         let Some(qp) = self.place_ik(h, &tool, start) else {
@@ -1899,8 +1899,8 @@ impl<'a> Ctx<'a> {
         // Descent from the pre-place (or from higher up, through the
         // pre-place, when the held cover does not clear the neighbours).
         let mut found = None;
-        for extra in [0.0, cfg.hover_height] {
-            let height = cfg.pre_place_offset + extra;
+        for extra in [0.0, hover] {
+            let height = pre_place + extra;
             let pre = Isometry3::translation(0.0, 0.0, height) * tool;
             let Some(mut d) = self.line(&qp, &pre) else {
                 continue;

@@ -399,16 +399,14 @@ pub fn sample<R: Rng + ?Sized>(
     };
     let table = table_placements(&mask, grid, shape, p);
     let padded = table.len();
-    let mut raws: Vec<Raw> = table
-        .iter()
-        .map(|&(cell, yaw_step)| Raw {
-            cell,
-            yaw_step,
-            base_z: p.table_z,
-            support: None,
-            tight: false,
-        })
-        .collect();
+    let on_table = |(cell, yaw_step): ([u32; 2], u32), tight: bool| Raw {
+        cell,
+        yaw_step,
+        base_z: p.table_z,
+        support: None,
+        tight,
+    };
+    let mut raws: Vec<Raw> = table.iter().map(|&c| on_table(c, false)).collect();
     if p.allow_restacking {
         raws.extend(restack_candidates(scene, object, no_support, shape, p));
     }
@@ -423,13 +421,7 @@ pub fn sample<R: Rng + ?Sized>(
         let mut tight: Vec<Raw> = table_placements(&mask, grid, shape, &tight_p)
             .into_iter()
             .filter(|c| !have.contains(c))
-            .map(|(cell, yaw_step)| Raw {
-                cell,
-                yaw_step,
-                base_z: p.table_z,
-                support: None,
-                tight: true,
-            })
+            .map(|c| on_table(c, true))
             .collect();
         tight.shuffle(rng);
         tight.truncate(p.pool.max(p.max_candidates));
