@@ -27,6 +27,23 @@ fn run_in_cell(
     algorithm: Algorithm,
     time_limit_s: f64,
 ) -> (rummage_task_planner::TaskOutcome, InProcessCell) {
+    run_in_cell_with(
+        objects,
+        seed,
+        algorithm,
+        time_limit_s,
+        PlannerConfig::default(),
+    )
+}
+
+/// [`run_in_cell`] with the task planner's configuration `cfg`.
+fn run_in_cell_with(
+    objects: usize,
+    seed: u64,
+    algorithm: Algorithm,
+    time_limit_s: f64,
+    cfg: PlannerConfig,
+) -> (rummage_task_planner::TaskOutcome, InProcessCell) {
     let scene = generate(&GenerateOptions {
         objects,
         seed,
@@ -48,7 +65,6 @@ fn run_in_cell(
         time_limit_s: Some(time_limit_s),
         prior: None,
     };
-    let cfg = PlannerConfig::default();
     let out = rummage_task_planner::run(&mut cell, &req, &cfg, &mut |_, msg| eprintln!("  {msg}"));
     (out, cell)
 }
@@ -582,9 +598,16 @@ fn rc_variants_retrieve_wherever_random_does() {
 /// view no put-down plans (its old spot is unseen space now), and the
 /// robot puts it back by running its pick and lift backwards — through
 /// space it has just swept — instead of stopping with the object in hand.
+/// The table is kept crowded by sampling with the full padding only (no
+/// tight spots, which on this scene leave room to put every object down).
 #[test]
 fn a_lifted_object_that_cannot_be_put_down_goes_back_by_retracing_its_pick() {
-    let (out, cell) = run_in_cell(14, 2, Algorithm::RcHeuristic, 45.0);
+    let cfg = PlannerConfig::default();
+    let crowded = PlannerConfig {
+        tight_padding: cfg.footprint_padding,
+        ..cfg
+    };
+    let (out, cell) = run_in_cell_with(14, 2, Algorithm::RcHeuristic, 45.0, crowded);
     let stats = cell.stats();
     assert_eq!((stats.collisions, stats.refusals), (0, 0));
     let failure = out.failure.clone().unwrap_or_default();
