@@ -613,6 +613,24 @@ mod tests {
         PerceivedObjects::default()
     }
 
+    /// A placement scene over `states` with the camera at low x and
+    /// nothing kept clear.
+    fn scene_of<'a>(
+        g: &'a GridSpec,
+        states: &'a [VoxelState],
+        objects: &'a PerceivedObjects,
+        lib: &'a ModelLibrary,
+    ) -> PlacementScene<'a> {
+        PlacementScene {
+            grid: g,
+            states,
+            objects,
+            library: lib,
+            camera: [0.3, 0.0, 1.25],
+            keep_clear: &[],
+        }
+    }
+
     #[test]
     fn placements_are_free_and_inside() {
         let g = grid();
@@ -651,14 +669,7 @@ mod tests {
         );
         let objects = empty_objects();
         let lib = ModelLibrary::default();
-        let scene = PlacementScene {
-            grid: &g,
-            states: &states,
-            objects: &objects,
-            library: &lib,
-            camera: [0.3, 0.0, 1.25],
-            keep_clear: &[],
-        };
+        let scene = scene_of(&g, &states, &objects, &lib);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let out = sample(&scene, ObjectId(7), &[], &BOX, &params(), &mut rng);
         assert!(!out.is_empty());
@@ -692,14 +703,7 @@ mod tests {
         fill(&mut states, &g, [25, 0, 0], [40, 40, 20], VoxelState::Free);
         let objects = empty_objects();
         let lib = ModelLibrary::default();
-        let scene = PlacementScene {
-            grid: &g,
-            states: &states,
-            objects: &objects,
-            library: &lib,
-            camera: [0.3, 0.0, 1.25],
-            keep_clear: &[],
-        };
+        let scene = scene_of(&g, &states, &objects, &lib);
         let padded = PlacementParams {
             padding: 4,
             ..params()
@@ -752,14 +756,7 @@ mod tests {
         let lib = ModelLibrary::default();
         let c = g.center([20, 20, 0]);
         let keep = [KeepClear::disc([c.x, c.y], 0.1)];
-        let plain = PlacementScene {
-            grid: &g,
-            states: &states,
-            objects: &objects,
-            library: &lib,
-            camera: [0.3, 0.0, 1.25],
-            keep_clear: &[],
-        };
+        let plain = scene_of(&g, &states, &objects, &lib);
         let guarded = PlacementScene {
             keep_clear: &keep,
             ..plain
@@ -819,14 +816,7 @@ mod tests {
         let states = vec![VoxelState::Unknown; g.len()];
         let objects = empty_objects();
         let lib = ModelLibrary::default();
-        let scene = PlacementScene {
-            grid: &g,
-            states: &states,
-            objects: &objects,
-            library: &lib,
-            camera: [0.3, 0.0, 1.25],
-            keep_clear: &[],
-        };
+        let scene = scene_of(&g, &states, &objects, &lib);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         assert!(sample(&scene, ObjectId(1), &[], &BOX, &params(), &mut rng).is_empty());
         // A gap narrower than the padded footprint is not enough either.
@@ -845,14 +835,7 @@ mod tests {
         let states = vec![VoxelState::Free; g.len()];
         let objects = empty_objects();
         let lib = ModelLibrary::default();
-        let scene = PlacementScene {
-            grid: &g,
-            states: &states,
-            objects: &objects,
-            library: &lib,
-            camera: [0.3, 0.0, 1.25],
-            keep_clear: &[],
-        };
+        let scene = scene_of(&g, &states, &objects, &lib);
         let p = PlacementParams {
             temperature: 0.0,
             yaw_steps: 1,
@@ -935,14 +918,7 @@ mod tests {
             VoxelState::Occupied(ObjectId(2)),
         );
         fill(&mut states, &g, [10, 10, 4], [30, 30, 20], VoxelState::Free);
-        let scene = PlacementScene {
-            grid: &g,
-            states: &states,
-            objects: &objects,
-            library: &lib,
-            camera: [0.3, 0.0, 1.25],
-            keep_clear: &[],
-        };
+        let scene = scene_of(&g, &states, &objects, &lib);
         let small = Shape::Box {
             size: [0.03, 0.03, 0.05],
         };
