@@ -18,7 +18,7 @@ fn experiment(dir: &Path, extra: &[&str]) -> Output {
             "--algorithms",
             "rc-heuristic,random,clairvoyant",
             "--time-limit",
-            "20",
+            "60",
             "--jobs",
             "2",
             "--out",

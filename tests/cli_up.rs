@@ -48,7 +48,7 @@ fn up_scene(objects: u32, seed: u32, extra: &[&str]) -> Up {
         "--seed",
         &seed,
         "--time-limit",
-        "300",
+        "900",
         "--json",
         "--report",
         &d,

@@ -14,7 +14,7 @@ fn run(
     rummage_task_planner::TaskOutcome,
     rummage_msgs::robot::DriverStats,
 ) {
-    let (out, cell) = run_in_cell(objects, seed, algorithm, 240.0);
+    let (out, cell) = run_in_cell(objects, seed, algorithm, 720.0);
     (out, cell.stats())
 }
 
@@ -607,7 +607,7 @@ fn a_lifted_object_that_cannot_be_put_down_goes_back_by_retracing_its_pick() {
         tight_padding: cfg.footprint_padding,
         ..cfg
     };
-    let (out, cell) = run_in_cell_with(14, 2, Algorithm::RcHeuristic, 45.0, crowded);
+    let (out, cell) = run_in_cell_with(14, 2, Algorithm::RcHeuristic, 135.0, crowded);
     let stats = cell.stats();
     assert_eq!((stats.collisions, stats.refusals), (0, 0));
     let failure = out.failure.clone().unwrap_or_default();

@@ -29,18 +29,18 @@ fn mask_matches_the_robots_pixels() {
             q[1] += j2;
             let t = JointTrajectory {
                 joint_names: js.names.clone(),
-                points: vec![
-                    TrajectoryPoint {
-                        positions: d.backend().joint_state().positions,
-                        velocities: vec![],
-                        time_from_start_s: 0.0,
-                    },
-                    TrajectoryPoint {
-                        positions: q.clone(),
-                        velocities: vec![],
-                        time_from_start_s: 10.0,
-                    },
-                ],
+                points: rummage_robot::dynamics::min_jerk_samples(
+                    &d.backend().joint_state().positions,
+                    &q,
+                    10.0,
+                )
+                .into_iter()
+                .map(|(t, positions)| TrajectoryPoint {
+                    positions,
+                    velocities: vec![],
+                    time_from_start_s: t,
+                })
+                .collect(),
                 events: vec![],
             };
             let id = format!("m{j1}{j2}");

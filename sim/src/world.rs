@@ -271,6 +271,31 @@ impl World {
         Ok(())
     }
 
+    /// Whether object `id` may rest at `pose` (the rules [`World::place`]
+    /// applies), without changing anything: for checks before the robot
+    /// moves.
+    pub fn check_placement(&self, id: ObjectId, pose: &Isometry3<f64>) -> Result<(), WorldError> {
+        let i = self.index(id)?;
+        self.check_rest(i, pose)
+    }
+
+    /// Whether object `id` may be grasped now (the rules [`World::attach`]
+    /// applies, other than what is already held), without changing anything.
+    pub fn check_grasp(&self, id: ObjectId) -> Result<(), WorldError> {
+        let i = self.index(id)?;
+        if self.removed[i] {
+            return Err(WorldError::UnknownObject(id));
+        }
+        let supported = self.supported_by(id);
+        if !supported.is_empty() {
+            return Err(WorldError::SupportsOthers {
+                object: id,
+                supported,
+            });
+        }
+        Ok(())
+    }
+
     /// Places the held object `id` at `pose` and opens the gripper.
     /// Refused, with nothing changed, when the placement breaks a rule.
     pub fn place(&mut self, id: ObjectId, pose: &Isometry3<f64>) -> Result<(), WorldError> {

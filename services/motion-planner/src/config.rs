@@ -114,6 +114,11 @@ pub struct PlannerConfig {
     /// Height above the candidate pose at which the placed object's volume
     /// is checked (m). Default 0.002.
     pub place_clearance: f64,
+    /// Height above a put-down pose at which the held object is released
+    /// (m): the object may sit that much lower in the gripper than
+    /// perception measured, and the driver counts a release that needs
+    /// more than 2 mm to settle as a collision. Default 0.001.
+    pub release_height: f64,
     /// Height of the hover waypoints tried before RRT-Connect (the tool
     /// raised above the goal and above the start, m). Default 0.15.
     pub hover_height: f64,
@@ -155,6 +160,21 @@ pub struct PlannerConfig {
     pub velocity_scale: f64,
     /// Velocity used for joints whose URDF gives no limit (rad/s). Default 1.0.
     pub fallback_velocity: f64,
+    /// Fraction of the joint acceleration limits used by the time
+    /// parameterisation. Default 0.5.
+    pub acceleration_scale: f64,
+    /// Fraction of the joint jerk limits used by the time
+    /// parameterisation. Default 0.5.
+    pub jerk_scale: f64,
+    /// Largest time between trajectory samples while the arm moves (s;
+    /// at most the driver's 0.05). Default 0.04.
+    pub sample_period_s: f64,
+    /// Time the arm stands still at each gripper event while the gripper
+    /// opens or closes (s). Default 0.5.
+    pub gripper_seconds: f64,
+    /// Waypoints where a path turns by more than this are full stops
+    /// (rad, between joint-space directions). Default 0.3.
+    pub max_turn_rad: f64,
     /// Attach the full grasp report to successful picks (costs an IK per
     /// grasp). Default false (failed picks always carry it).
     pub report_on_pick: bool,
@@ -198,6 +218,7 @@ impl Default for PlannerConfig {
             gripper_width: rummage_robot::sda10f::GRIPPER_USABLE_WIDTH,
             support_clearance: 0.02,
             place_clearance: 0.002,
+            release_height: 0.001,
             hover_height: 0.15,
             cartesian_step: 0.01,
             cartesian_max_joint_jump: 0.2,
@@ -210,6 +231,11 @@ impl Default for PlannerConfig {
             rrt: RrtConfig::default(),
             velocity_scale: 0.5,
             fallback_velocity: 1.0,
+            acceleration_scale: 0.5,
+            jerk_scale: 0.5,
+            sample_period_s: 0.04,
+            gripper_seconds: 0.5,
+            max_turn_rad: 0.3,
             report_on_pick: false,
             lift_in_grasp_check: true,
             prefer_table_placeable: true,

@@ -27,7 +27,7 @@ use crate::grasps::{enumerate_grasps, tool_frame, Grasp, GraspGeometry};
 use crate::rrt::{rrt_connect, RrtStats};
 use crate::scene::{Blocker, PickEnvironment, PlanningScene, SceneObject};
 use crate::shortcut::shortcut;
-use crate::timing::time_parameterize;
+use crate::timing::{time_parameterize, TimingConfig};
 use crate::verify::{verify_motion, HeldSpec, PlannedMotion, SegmentMode};
 use nalgebra::{Isometry3, Translation3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -41,6 +41,7 @@ use rummage_msgs::ObjectId;
 use rummage_robot::collision::{
     CheckOptions, CollisionReport, ExemptScope, Exemption, GripperView, PreparedEnvironment,
 };
+use rummage_robot::dynamics::DynamicLimits;
 use rummage_robot::environment::{EnvObject, Environment, HeldObject};
 use rummage_robot::sda10f::{finger_opening_for, finger_opening_for_width};
 use rummage_robot::{CollisionConfig, CollisionModel, IkConfig, IkTarget, IkWarmStart, RobotModel};
@@ -1890,7 +1891,9 @@ impl<'a> Ctx<'a> {
         turn: usize,
     ) -> Option<PlannedMotion> {
         let (pre_place, hover) = (self.p.cfg.pre_place_offset, self.p.cfg.hover_height);
-        let obj_pose = *obj_pose;
+        // Released a little above the spot: what the gripper holds may sit
+        // a millimetre lower than perception measured.
+        let obj_pose = Isometry3::translation(0.0, 0.0, self.p.cfg.release_height) * obj_pose;
         let tool = obj_pose * h.tool_to_object.inverse();
         let Some(qp) = self.place_ik(h, &tool, start) else {
             tracing::debug!(candidate = i, turn, "place: no IK");
@@ -1996,14 +1999,19 @@ impl<'a> Ctx<'a> {
                 Err(e) => return Err(no_path(format!("final exact check failed: {e}"))),
             }
         }
-        let mut trajectory = time_parameterize(
+        let cfg = &self.p.cfg;
+        let trajectory = time_parameterize(
             self.p.joint_names.clone(),
             &motion.points,
-            self.model().velocity_limits(),
-            self.p.cfg.velocity_scale,
-            self.p.cfg.fallback_velocity,
-        );
-        trajectory.events = motion.events;
+            &motion.events,
+            &planning_limits(self.model(), cfg),
+            &TimingConfig {
+                sample_period_s: cfg.sample_period_s,
+                gripper_s: cfg.gripper_seconds,
+                max_turn_rad: cfg.max_turn_rad,
+            },
+        )
+        .map_err(|e| no_path(format!("time parameterisation: {e}")))?;
         Ok(PlanSuccess {
             trajectory,
             grasp: grasp.map(|g| Pose::from_isometry(&g)),
@@ -2011,6 +2019,39 @@ impl<'a> Ctx<'a> {
             grasp_report,
         })
     }
+}
+
+/// The limits the time parameterisation keeps: the robot's, a joint
+/// without a velocity limit at `fallback_velocity` (and the default
+/// acceleration and jerk for it), each scaled as configured.
+fn planning_limits(model: &RobotModel, cfg: &PlannerConfig) -> DynamicLimits {
+    let robot = model.dynamic_limits();
+    let fallback = DynamicLimits::from_velocity(&[cfg.fallback_velocity]);
+    let pick = |v: &[f64], k: usize, f: f64| {
+        let x = v[k];
+        if x.is_finite() && x > 0.0 {
+            x
+        } else {
+            f
+        }
+    };
+    let n = robot.velocity.len();
+    let full = DynamicLimits {
+        velocity: (0..n)
+            .map(|k| pick(&robot.velocity, k, fallback.velocity[0]))
+            .collect(),
+        acceleration: (0..n)
+            .map(|k| pick(&robot.acceleration, k, fallback.acceleration[0]))
+            .collect(),
+        jerk: (0..n)
+            .map(|k| pick(&robot.jerk, k, fallback.jerk[0]))
+            .collect(),
+    };
+    full.scaled(
+        cfg.velocity_scale.clamp(1e-3, 1.0),
+        cfg.acceleration_scale.clamp(1e-3, 1.0),
+        cfg.jerk_scale.clamp(1e-3, 1.0),
+    )
 }
 
 /// The objects other than `own` among `found` (each once) — none when

@@ -230,14 +230,22 @@ fn estimate_cylinder(
 pub const SUPPORT_SNAP: f64 = 0.006;
 
 /// Height of the centre of an upright object of height `h` whose measured
-/// top is `top`: on `support` unless the bottom this top gives lies more
-/// than [`SUPPORT_SNAP`] above it, then from the measured top.
-pub fn centre_height(h: f64, top: f64, support: f64) -> f64 {
+/// top is `top` and whose nearest support height is `support`.
+///
+/// A measured top (of the object or of its support) is a lower bound of
+/// the true one: it comes from points on the object, and what hides the
+/// highest of them (an object on top) only lowers it. On the table (whose
+/// height is fitted, not measured from a top) the object rests on it
+/// unless the bottom this top gives lies more than [`SUPPORT_SNAP`] above
+/// it; then the measured top decides. On another object both the support's
+/// top and the object's own top minus its height bound the bottom from
+/// below, so the higher of the two is the estimate.
+pub fn centre_height(h: f64, top: f64, support: f64, support_is_table: bool) -> f64 {
     let bottom = top - h;
-    if bottom - support <= SUPPORT_SNAP {
+    if support_is_table && bottom - support <= SUPPORT_SNAP {
         support + 0.5 * h
     } else {
-        top - 0.5 * h
+        bottom.max(support) + 0.5 * h
     }
 }
 
@@ -247,11 +255,12 @@ pub fn estimate_pose(
     model: &ObjectModel,
     seg: &Segment,
     support: f64,
+    support_is_table: bool,
     top: f64,
     camera_xy: Vector2<f64>,
 ) -> Pose {
     let h = model.shape.height();
-    let z = centre_height(h, top, support);
+    let z = centre_height(h, top, support, support_is_table);
     let [x, y, yaw] = match model.shape {
         Shape::Box { size } => estimate_box(size, &seg.points, camera_xy, z),
         Shape::Cylinder { radius, height } => {
@@ -318,7 +327,7 @@ pub fn recognise(
             if cost > cfg.max_match_cost {
                 return partial;
             }
-            let pose = estimate_pose(model, seg, support, tops[i], camera_xy);
+            let pose = estimate_pose(model, seg, support, support == table_z, tops[i], camera_xy);
             // A pose that leaves seen points outside the model would let
             // the planner replace what the camera saw by a shape that
             // misses it.
@@ -350,13 +359,26 @@ mod tests {
     fn the_bottom_rests_on_a_support_only_when_the_seen_top_agrees() {
         let h = 0.0916;
         // Measured top 4 mm above what the support gives: snapped.
-        let z = centre_height(h, 1.02 + h + 0.004, 1.02);
+        let z = centre_height(h, 1.02 + h + 0.004, 1.02, true);
         assert!((z - (1.02 + 0.5 * h)).abs() < 1e-12);
         // 14 mm: the support belongs to something else; the top decides.
         let top = 1.02 + h + 0.014;
-        assert!((centre_height(h, top, 1.02) - (top - 0.5 * h)).abs() < 1e-12);
+        assert!((centre_height(h, top, 1.02, true) - (top - 0.5 * h)).abs() < 1e-12);
         // Below the support (the top is partly hidden): on the support.
-        let z = centre_height(h, 1.02 + h - 0.01, 1.02);
+        let z = centre_height(h, 1.02 + h - 0.01, 1.02, true);
         assert!((z - (1.02 + 0.5 * h)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn on_another_object_the_higher_of_two_lower_bounds_decides() {
+        let h = 0.0852;
+        // The support's top is hidden under the object and measured 3 mm
+        // low; the object's own top is seen: the top decides.
+        let top = 1.0256 + h;
+        let z = centre_height(h, top, 1.0226, false);
+        assert!((z - (1.0256 + 0.5 * h)).abs() < 1e-12, "{z}");
+        // The object's top is hidden under another one: the support decides.
+        let z = centre_height(h, 1.0256 + h - 0.008, 1.0256, false);
+        assert!((z - (1.0256 + 0.5 * h)).abs() < 1e-12);
     }
 }

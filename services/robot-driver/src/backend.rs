@@ -19,6 +19,10 @@ pub struct JointLimits {
     pub upper: Vec<f64>,
     /// Velocity limits (absolute).
     pub velocity: Vec<f64>,
+    /// Acceleration limits (absolute).
+    pub acceleration: Vec<f64>,
+    /// Jerk limits (absolute).
+    pub jerk: Vec<f64>,
 }
 
 /// Why a backend refused or failed a trajectory.

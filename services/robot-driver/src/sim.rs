@@ -1,32 +1,50 @@
 //! The simulator backend: owns the simulated world and its camera.
 //!
 //! Gripper events name perception's object ids, which the simulator does
-//! not know; an `Attach` grasps the true object nearest to where the
-//! planner believes the object is (tool pose × `tool_to_object`), within
-//! [`GRASP_MATCH_DISTANCE`]. A `Detach` releases the held object where the
-//! gripper holds it and lets it settle onto the support below (a drop of at
-//! most [`MAX_SETTLE_DROP`]); the world's rules then accept or refuse it.
+//! not know; an `Attach` grasps the true object the closing fingers
+//! enclose: the line between the finger pads passes through it and it
+//! fits between the open fingers (sticking out past neither by more than
+//! [`ENCLOSURE_TOLERANCE`]); of several, the one nearest to where the
+//! planner believes the object is (tool pose × `tool_to_object`). A
+//! `Detach` releases the held object where the gripper holds it; it
+//! settles onto the support below, and a release that needs more than
+//! [`MAX_SETTLE`] to settle (a drop, or a push into the support) is a
+//! collision.
 //!
-//! Pre-flight checks every segment of a trajectory with the robot crate's
-//! exact checker against the **true** world: workspace boxes and every
-//! object, hidden ones included.
+//! Pre-flight, before anything moves, checks against the **true** world:
+//! - every segment with the robot crate's continuous exact check
+//!   ([`rummage_robot::collision::sweep`]): every instant of the motion,
+//!   the whole held object (shrunk by [`CONTACT_TOLERANCE`], as it rests
+//!   on its support), workspace boxes and every object, hidden ones
+//!   included;
+//! - every grasp (the fingers enclose an object that supports nothing)
+//!   and every put-down (where it settles, the world's rules: upright,
+//!   inside the workspace, no interpenetration, stably supported).
 
 use crate::backend::{BackendError, JointLimits, RobotBackend};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+use parry3d_f64::query::intersection_test;
+use parry3d_f64::shape::Segment;
 use rummage_geom::Pose;
 use rummage_msgs::robot::{GripperAction, JointState, JointTrajectory, Release};
 use rummage_msgs::sensor::RgbdFrame;
 use rummage_msgs::ObjectId;
 use rummage_robot::collision::{CheckOptions, CollisionModel, ExemptScope, Exemption};
 use rummage_robot::environment::{EnvObject, Environment, HeldObject, WorkspaceBox};
+use rummage_robot::sda10f::{finger_opening_for, width_between_fingers};
 use rummage_robot::RobotModel;
 use rummage_sim::{Renderable, Scene, World};
 
-/// Largest distance between the planner's belief of a grasped object's
-/// centre and the true centre (m).
-pub const GRASP_MATCH_DISTANCE: f64 = 0.03;
-/// Largest drop when a released object settles onto its support (m).
-pub const MAX_SETTLE_DROP: f64 = 0.02;
+/// Largest distance (m) a released object may move to settle onto its
+/// support (a drop, or a rise out of it); more is a collision.
+pub const MAX_SETTLE: f64 = 0.002;
+/// The held object is checked shrunk by this much on every side (m): it
+/// starts on, and is set down onto, its support, where the exact distance
+/// is 0. Anything deeper than this into the held object is a collision.
+pub const CONTACT_TOLERANCE: f64 = 0.001;
+/// How far (m) an object may stick out past a finger's plane (the fingers
+/// open as the object needs) for a grasp to hold it.
+pub const ENCLOSURE_TOLERANCE: f64 = 0.001;
 
 /// The simulated robot, world and camera.
 pub struct SimBackend {
@@ -112,26 +130,60 @@ impl SimBackend {
         env
     }
 
-    /// The true object the planner means when it grasps with `tool_to_object` at `q`.
-    fn match_object(
+    /// The true object the fingers enclose when they close with the tool at
+    /// `q` (see the module documentation); the error says why none.
+    fn enclosed_object(
         &self,
         q: &[f64],
         tool_to_object: &Isometry3<f64>,
-    ) -> Option<(ObjectId, Isometry3<f64>)> {
+    ) -> Result<(ObjectId, Isometry3<f64>), String> {
         let tool = self.model().tool_pose(q);
-        let believed = tool * tool_to_object;
-        let c = Point3::from(believed.translation.vector);
-        let (id, _, pose) = self.world.objects().min_by(|a, b| {
-            let da = (Point3::from(a.2.translation.vector) - c).norm();
-            let db = (Point3::from(b.2.translation.vector) - c).norm();
-            da.total_cmp(&db)
-        })?;
-        let d = (Point3::from(pose.translation.vector) - c).norm();
-        (d <= GRASP_MATCH_DISTANCE).then(|| (id, tool.inverse() * pose))
+        let believed = Point3::from((tool * tool_to_object).translation.vector);
+        let held = self.world.held().map(|h| h.0);
+        let mut best: Option<(f64, ObjectId, Isometry3<f64>)> = None;
+        let mut sticks_out = Vec::new();
+        for (id, shape, pose) in self.world.objects() {
+            if Some(id) == held {
+                continue;
+            }
+            let tf = tool.inverse() * pose;
+            let open = finger_opening_for(&shape, &tf);
+            let pads = Segment::new(
+                Point3::new(0.0, -open / 2.0, 0.0),
+                Point3::new(0.0, open / 2.0, 0.0),
+            );
+            let (ps, local) = shape.to_parry();
+            let between =
+                intersection_test(&Isometry3::identity(), &pads, &(tf * local), ps.as_ref())
+                    .unwrap_or(false);
+            if !between {
+                continue;
+            }
+            let half = width_between_fingers(&shape, &tf) / 2.0;
+            let out = tf.translation.y.abs() + half - open / 2.0;
+            if out > ENCLOSURE_TOLERANCE {
+                sticks_out.push(format!("{id} sticks out {:.1} mm past a finger", out * 1e3));
+                continue;
+            }
+            let d = (Point3::from(pose.translation.vector) - believed).norm();
+            if best.as_ref().is_none_or(|b| d < b.0) {
+                best = Some((d, id, tf));
+            }
+        }
+        best.map(|(_, id, tf)| (id, tf)).ok_or_else(|| {
+            if sticks_out.is_empty() {
+                "the fingers enclose no object".to_string()
+            } else {
+                format!("the fingers enclose no object ({})", sticks_out.join(", "))
+            }
+        })
     }
 
-    /// Where a released object comes to rest: upright, on the highest support under it.
-    fn settle(&self, id: ObjectId, pose: &Isometry3<f64>) -> Isometry3<f64> {
+    /// Where a released object comes to rest: upright, on the highest
+    /// support under it within [`MAX_SETTLE`] below its bottom (the table
+    /// or an object's top); an error when it would have to move more than
+    /// [`MAX_SETTLE`] to get there.
+    fn settle(&self, id: ObjectId, pose: &Isometry3<f64>) -> Result<Isometry3<f64>, String> {
         let shape = self
             .world
             .shape(id)
@@ -146,22 +198,26 @@ impl SimBackend {
             }
             let top = p.translation.z + s.height() * 0.5;
             let dxy = ((p.translation.x - x).powi(2) + (p.translation.y - y).powi(2)).sqrt();
-            if top <= bottom + 1e-3
+            if top <= bottom + MAX_SETTLE
                 && top > support
                 && dxy < s.footprint_radius() + shape.footprint_radius()
             {
                 support = top;
             }
         }
-        let z = if bottom - support <= MAX_SETTLE_DROP && bottom - support >= -MAX_SETTLE_DROP {
-            support
-        } else {
-            bottom
-        };
-        Isometry3::from_parts(
-            nalgebra::Translation3::new(x, y, z + shape.height() * 0.5),
+        let gap = bottom - support;
+        if gap.abs() > MAX_SETTLE {
+            return Err(format!(
+                "{id} released {:.1} mm {} its support (more than {:.0} mm to settle)",
+                gap.abs() * 1e3,
+                if gap > 0.0 { "above" } else { "into" },
+                MAX_SETTLE * 1e3
+            ));
+        }
+        Ok(Isometry3::from_parts(
+            nalgebra::Translation3::new(x, y, support + shape.height() * 0.5),
             UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
-        )
+        ))
     }
 
     /// Checks every segment of the trajectory against the true world.
@@ -186,10 +242,13 @@ impl SimBackend {
                     GripperAction::Attach { tool_to_object, .. } => {
                         let q = &t.points[i].positions;
                         let (id, tool_to_true) = self
-                            .match_object(q, &tool_to_object.to_isometry())
-                            .ok_or_else(|| {
-                                BackendError::Refused(format!("nothing to grasp at waypoint {i}"))
+                            .enclosed_object(q, &tool_to_object.to_isometry())
+                            .map_err(|e| {
+                                BackendError::Refused(format!("grasp at waypoint {i}: {e}"))
                             })?;
+                        self.world.check_grasp(id).map_err(|e| {
+                            BackendError::Refused(format!("grasp at waypoint {i}: {e}"))
+                        })?;
                         attach_here = Some((id, tool_to_true));
                     }
                     GripperAction::Detach { .. } => {
@@ -215,7 +274,12 @@ impl SimBackend {
                 // Released: the object joins the environment where it settles.
                 let tool = model.tool_pose(&t.points[i].positions);
                 let at = held.map(|h| tool * h.1).unwrap_or_else(Isometry3::identity);
-                let rest = self.settle(d, &at);
+                let rest = self.settle(d, &at).map_err(|e| {
+                    BackendError::Collision(format!("release at waypoint {i}: {e}"))
+                })?;
+                self.world
+                    .check_placement(d, &rest)
+                    .map_err(|e| BackendError::Refused(format!("put-down at waypoint {i}: {e}")))?;
                 held = None;
                 env = self.environment(None);
                 let shape = self
@@ -250,13 +314,15 @@ impl SimBackend {
     ) -> Option<f64> {
         let shape_of = |id: ObjectId| self.world.shape(id);
         if let Some((id, tf)) = held {
-            return shape_of(id).map(|s| rummage_robot::sda10f::finger_opening_for(&s, &tf));
+            return shape_of(id).map(|s| finger_opening_for(&s, &tf));
         }
         t.events.iter().find_map(|e| match &e.action {
             GripperAction::Attach { tool_to_object, .. } => {
                 let q = &t.points.get(e.at_point as usize)?.positions;
-                let (id, tf) = self.match_object(q, &tool_to_object.to_isometry())?;
-                shape_of(id).map(|s| rummage_robot::sda10f::finger_opening_for(&s, &tf))
+                let (id, tf) = self
+                    .enclosed_object(q, &tool_to_object.to_isometry())
+                    .ok()?;
+                shape_of(id).map(|s| finger_opening_for(&s, &tf))
             }
             GripperAction::Detach { .. } => None,
         })
@@ -279,13 +345,10 @@ impl SimBackend {
                     .world
                     .shape(id)
                     .unwrap_or(rummage_geom::Shape::Box { size: [0.01; 3] });
-                let m = self.model();
-                let (a, b) = (m.tool_pose(q0) * tf, m.tool_pose(q1) * tf);
-                let (shape, tool_from_object) = support_trim(shape, tf, &a, &b);
                 HeldObject {
                     id: id.0,
-                    shape,
-                    tool_from_object,
+                    shape: shrunk(shape, CONTACT_TOLERANCE),
+                    tool_from_object: tf,
                 }
             }),
             exemptions: exempt
@@ -303,7 +366,7 @@ impl SimBackend {
         let r = self
             .collision
             .with_opening(opening)
-            .exact_check_motion(env, q0, q1, &opts);
+            .swept_check_motion(env, q0, q1, &opts);
         if r.is_free() {
             Ok(())
         } else {
@@ -321,38 +384,17 @@ impl SimBackend {
     }
 }
 
-/// Bottom slab of a held object left out of the check of a vertical motion
-/// (lifting it off, or lowering it onto, its support), as the planner does.
-pub const SUPPORT_SLAB: f64 = 0.02;
-
-/// The held shape and transform for a segment moving the held object from
-/// `a` to `b`: an upright object moving straight up or down loses its
-/// bottom [`SUPPORT_SLAB`] (it rests on, or is set down onto, its support;
-/// the slab only sweeps the object's own column), anything else is whole.
-fn support_trim(
-    shape: rummage_geom::Shape,
-    tf: Isometry3<f64>,
-    a: &Isometry3<f64>,
-    b: &Isometry3<f64>,
-) -> (rummage_geom::Shape, Isometry3<f64>) {
-    let upright = |p: &Isometry3<f64>| (p.rotation * Vector3::z()).z > 0.999;
-    let d = b.translation.vector - a.translation.vector;
-    let vertical = (d.x * d.x + d.y * d.y).sqrt() < 0.005;
-    let h = shape.height();
-    if !(upright(a) && upright(b) && vertical && h > 2.0 * SUPPORT_SLAB) {
-        return (shape, tf);
-    }
-    let trimmed = match shape {
+/// `shape` shrunk by `by` on every side.
+fn shrunk(shape: rummage_geom::Shape, by: f64) -> rummage_geom::Shape {
+    match shape {
         rummage_geom::Shape::Box { size } => rummage_geom::Shape::Box {
-            size: [size[0], size[1], size[2] - SUPPORT_SLAB],
+            size: size.map(|s| (s - 2.0 * by).max(by)),
         },
         rummage_geom::Shape::Cylinder { radius, height } => rummage_geom::Shape::Cylinder {
-            radius,
-            height: height - SUPPORT_SLAB,
+            radius: (radius - by).max(by),
+            height: (height - 2.0 * by).max(by),
         },
-    };
-    let up = Isometry3::translation(0.0, 0.0, SUPPORT_SLAB * 0.5);
-    (trimmed, tf * up)
+    }
 }
 
 impl RobotBackend for SimBackend {
@@ -367,6 +409,8 @@ impl RobotBackend for SimBackend {
             lower: m.lower_limits().to_vec(),
             upper: m.upper_limits().to_vec(),
             velocity: m.velocity_limits().to_vec(),
+            acceleration: m.dynamic_limits().acceleration.clone(),
+            jerk: m.dynamic_limits().jerk.clone(),
         }
     }
 
@@ -407,9 +451,9 @@ impl RobotBackend for SimBackend {
                         tool_to_object,
                     } => {
                         let (id, tf) = self
-                            .match_object(&self.q, &tool_to_object.to_isometry())
-                            .ok_or_else(|| {
-                                BackendError::Failed(format!("nothing to grasp at waypoint {i}"))
+                            .enclosed_object(&self.q, &tool_to_object.to_isometry())
+                            .map_err(|e| {
+                                BackendError::Failed(format!("grasp at waypoint {i}: {e}"))
                             })?;
                         self.world
                             .attach(id, tf)
@@ -419,7 +463,9 @@ impl RobotBackend for SimBackend {
                     }
                     GripperAction::Detach { .. } => {
                         if let Some((id, tf)) = self.world.held() {
-                            let rest = self.settle(id, &(tool * tf));
+                            let rest = self
+                                .settle(id, &(tool * tf))
+                                .map_err(|e| BackendError::Failed(format!("release: {e}")))?;
                             self.world
                                 .place(id, &rest)
                                 .map_err(|e| BackendError::Failed(e.to_string()))?;
@@ -478,29 +524,22 @@ mod tests {
     use super::*;
 
     #[test]
-    fn only_a_vertical_upright_motion_loses_the_support_slab() {
+    fn a_shrunk_shape_loses_the_same_on_every_side() {
+        let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12);
         let b = rummage_geom::Shape::Box {
-            size: [0.04, 0.04, 0.1],
+            size: [0.04, 0.03, 0.1],
         };
-        let tf = Isometry3::translation(0.0, 0.0, 0.05);
-        let a = Isometry3::translation(0.9, 0.0, 0.95);
-        let up = Isometry3::translation(0.9, 0.0, 1.0);
-        let (s, t) = support_trim(b, tf, &a, &up);
-        assert_eq!(
-            s,
-            rummage_geom::Shape::Box {
-                size: [0.04, 0.04, 0.1 - SUPPORT_SLAB]
-            }
-        );
-        // The trimmed box keeps its top: its centre moves up by half the slab.
-        assert!((t.translation.z - (0.05 + SUPPORT_SLAB / 2.0)).abs() < 1e-12);
-        // Sideways, or tilted: whole.
-        let side = Isometry3::translation(0.95, 0.0, 0.95);
-        assert_eq!(support_trim(b, tf, &a, &side).0, b);
-        let tilt = Isometry3::from_parts(
-            a.translation,
-            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.3),
-        );
-        assert_eq!(support_trim(b, tf, &tilt, &tilt).0, b);
+        let rummage_geom::Shape::Box { size } = shrunk(b, 0.001) else {
+            panic!("a box stays a box")
+        };
+        assert!(close(&size, &[0.038, 0.028, 0.098]), "{size:?}");
+        let c = rummage_geom::Shape::Cylinder {
+            radius: 0.02,
+            height: 0.1,
+        };
+        let rummage_geom::Shape::Cylinder { radius, height } = shrunk(c, 0.001) else {
+            panic!("a cylinder stays a cylinder")
+        };
+        assert!(close(&[radius, height], &[0.019, 0.098]));
     }
 }

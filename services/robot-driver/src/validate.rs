@@ -1,11 +1,19 @@
-//! Checks every trajectory gets before any backend sees it.
+//! Checks every trajectory gets before any backend sees it: joint names,
+//! finite values, increasing time, position limits, a start at the
+//! current position, gripper events in order, and the motion within the
+//! joints' velocity, acceleration and jerk limits by the rule of
+//! [`rummage_robot::dynamics::check_dynamics_from_rest`] (samples at most
+//! 0.05 s apart while moving; divided differences, so no sampling hides
+//! a limit; the arm is at rest before and after).
 
 use crate::backend::JointLimits;
 use rummage_msgs::robot::{GripperAction, JointState, JointTrajectory};
+use rummage_robot::dynamics::{check_dynamics_from_rest, DynamicLimits};
 
 /// Position tolerance for limits and continuity (rad or m).
 pub const POSITION_TOL: f64 = 1e-3;
-/// Velocity limits may be exceeded by this factor (finite-difference slack).
+/// Velocity, acceleration and jerk limits may be exceeded by this factor
+/// (rounding of times and positions).
 pub const VELOCITY_SLACK: f64 = 1.05;
 
 /// Validates `t` against the limits and the current state; the error says why.
@@ -71,24 +79,25 @@ pub fn validate(
                 }
             }
         }
-        if i > 0 {
-            let a = &t.points[i - 1];
-            let dt = p.time_from_start_s - a.time_from_start_s;
-            for j in 0..n {
-                let dq = (p.positions[j] - a.positions[j]).abs();
-                if dq > POSITION_TOL && (dt <= 0.0 || dq / dt > limits.velocity[j] * VELOCITY_SLACK)
-                {
-                    return Err(format!(
-                        "segment {}→{i}: joint {} moves {dq:.4} in {dt:.4} s, faster than {:.3}/s",
-                        i - 1,
-                        limits.names[j],
-                        limits.velocity[j]
-                    ));
-                }
-            }
-        }
         prev_t = p.time_from_start_s;
     }
+    let times: Vec<f64> = t.points.iter().map(|p| p.time_from_start_s).collect();
+    let positions: Vec<&[f64]> = t.points.iter().map(|p| p.positions.as_slice()).collect();
+    let dynamic = DynamicLimits {
+        velocity: limits.velocity.clone(),
+        acceleration: limits.acceleration.clone(),
+        jerk: limits.jerk.clone(),
+    };
+    check_dynamics_from_rest(&times, &positions, &dynamic, VELOCITY_SLACK).map_err(|e| {
+        let name = |j: usize| limits.names.get(j).cloned().unwrap_or_default();
+        use rummage_robot::dynamics::DynamicsViolation as V;
+        match &e {
+            V::Exceeds { joint, .. } | V::NoTime { joint, .. } => {
+                format!("{e} (joint {}); faster than the robot allows", name(*joint))
+            }
+            V::SparseSamples { .. } => e.to_string(),
+        }
+    })?;
     if current.positions.len() == n {
         for j in 0..n {
             let d = (t.points[0].positions[j] - current.positions[j]).abs();
@@ -146,6 +155,8 @@ mod tests {
             lower: vec![-1.0; 2],
             upper: vec![1.0; 2],
             velocity: vec![1.0; 2],
+            acceleration: vec![2.0; 2],
+            jerk: vec![20.0; 2],
         }
     }
 
@@ -173,16 +184,46 @@ mod tests {
         }
     }
 
+    /// Joints a and b moving `d` and `−d` from rest to rest in `secs`
+    /// (minimum jerk), sampled every 20 ms.
+    fn smooth(d: f64, secs: f64) -> JointTrajectory {
+        traj(
+            rummage_robot::dynamics::min_jerk_samples(&[0.0, 0.0], &[d, -d], secs)
+                .into_iter()
+                .map(|(t, q)| pt([q[0], q[1]], t))
+                .collect(),
+        )
+    }
+
     #[test]
     fn accepts_a_good_trajectory() {
-        assert_eq!(
-            validate(
-                &traj(vec![pt([0.0, 0.0], 0.0), pt([0.5, -0.5], 1.0)]),
-                &limits(),
-                &state()
-            ),
-            Ok(())
-        );
+        assert_eq!(validate(&smooth(0.5, 2.0), &limits(), &state()), Ok(()));
+    }
+
+    #[test]
+    fn a_path_of_sub_milliradian_steps_at_near_zero_time_is_too_fast() {
+        // 0.9 mrad per step, 1 µs apart: 0.09 rad in 0.1 ms.
+        let points = (0..=100)
+            .map(|k| pt([k as f64 * 0.0009, 0.0], k as f64 * 1e-6))
+            .collect();
+        let e = validate(&traj(points), &limits(), &state()).unwrap_err();
+        assert!(e.contains("faster"), "{e}");
+        // The same distance, smoothly in 2 s, passes; in 0.2 s it is too
+        // fast, too, however finely it is sampled.
+        assert_eq!(validate(&smooth(0.09, 2.0), &limits(), &state()), Ok(()));
+        let mut quick = smooth(0.09, 0.2);
+        assert!(validate(&quick, &limits(), &state()).is_err());
+        // Cut into 0.1 ms samples: still too fast.
+        let fine: Vec<TrajectoryPoint> = (0..=2000)
+            .map(|k| {
+                let x = k as f64 / 2000.0;
+                let f = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x) * 0.09;
+                pt([f, -f], 0.2 * x)
+            })
+            .collect();
+        quick.points = fine;
+        let e = validate(&quick, &limits(), &state()).unwrap_err();
+        assert!(e.contains("acceleration") || e.contains("jerk"), "{e}");
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 use rummage_msgs::robot::{ExecuteOutcome, ExecuteRequest, JointTrajectory, TrajectoryPoint};
 use rummage_msgs::sensor::LABEL_ROBOT;
+use rummage_robot::dynamics::min_jerk_samples;
 use rummage_robot::RobotModel;
 use rummage_robot_driver::{Driver, RobotBackend, SimBackend};
 use rummage_sim::{generate, GenerateOptions};
@@ -16,22 +17,37 @@ fn driver() -> Driver<SimBackend> {
     Driver::new(SimBackend::new(scene, RobotModel::default_sda10f()))
 }
 
+/// Minimum-jerk rest-to-rest moves through `waypoints`, `seconds` each
+/// (2 s for up to 2 rad stays within the robot's limits), and the sample
+/// index of each waypoint.
+fn rest_to_rest(waypoints: &[Vec<f64>], seconds: f64) -> (Vec<TrajectoryPoint>, Vec<usize>) {
+    let mut out = vec![TrajectoryPoint {
+        positions: waypoints[0].clone(),
+        velocities: vec![],
+        time_from_start_s: 0.0,
+    }];
+    let mut index = vec![0];
+    for (w, pair) in waypoints.windows(2).enumerate() {
+        for (t, q) in min_jerk_samples(&pair[0], &pair[1], seconds)
+            .into_iter()
+            .skip(1)
+        {
+            out.push(TrajectoryPoint {
+                positions: q,
+                velocities: vec![],
+                time_from_start_s: seconds * w as f64 + t,
+            });
+        }
+        index.push(out.len() - 1);
+    }
+    (out, index)
+}
+
 fn traj(d: &Driver<SimBackend>, to: &[f64], seconds: f64) -> JointTrajectory {
     let js = d.backend().joint_state();
     JointTrajectory {
         joint_names: js.names.clone(),
-        points: vec![
-            TrajectoryPoint {
-                positions: js.positions.clone(),
-                velocities: vec![],
-                time_from_start_s: 0.0,
-            },
-            TrajectoryPoint {
-                positions: to.to_vec(),
-                velocities: vec![],
-                time_from_start_s: seconds,
-            },
-        ],
+        points: rest_to_rest(&[js.positions.clone(), to.to_vec()], seconds).0,
         events: vec![],
     }
 }
@@ -79,7 +95,7 @@ fn executes_safe_motion_refuses_unsafe_and_is_idempotent() {
     // Too fast: refused, nothing moves.
     let mut far = small.clone();
     far[1] += 1.0;
-    let r = d.execute(&req("a2", traj(&d, &far, 0.01)));
+    let r = d.execute(&req("a2", traj(&d, &far, 0.2)));
     assert!(
         matches!(r.outcome, ExecuteOutcome::Refused { ref reason } if reason.contains("faster")),
         "{:?}",
@@ -114,4 +130,190 @@ fn motion_into_the_table_is_refused_as_a_collision() {
     }
     assert_eq!(d.backend().joint_state().positions, start);
     assert_eq!(d.stats().collisions, 1);
+}
+
+/// Pick-and-place trials on a table with one 3 × 3 × 6.5 cm box at
+/// (0.90, 0.0): top-down grasps, the fingers closing along world y.
+mod pick_and_place {
+    use super::*;
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+    use rummage_msgs::robot::{GripperAction, GripperEvent};
+    use rummage_msgs::ObjectId;
+
+    const HEIGHT: f64 = 0.065;
+    const TABLE: f64 = 0.90;
+
+    fn one_box() -> Driver<SimBackend> {
+        let mut scene = generate(&GenerateOptions {
+            objects: 2,
+            seed: 3,
+            ..Default::default()
+        })
+        .unwrap();
+        let target = scene.target;
+        scene.objects.retain(|o| o.id == target);
+        let model = scene.objects[0].model;
+        for m in &mut scene.models {
+            if m.id == model {
+                m.shape = rummage_geom::Shape::Box {
+                    size: [0.03, 0.03, HEIGHT],
+                };
+            }
+        }
+        scene.objects[0].pose =
+            rummage_geom::Pose::from_xyz_yaw([0.90, 0.0, TABLE + HEIGHT / 2.0], 0.0);
+        Driver::new(SimBackend::new(scene, RobotModel::default_sda10f()))
+    }
+
+    /// The tool pointing down with its grasp centre at `(x, y, z)`.
+    fn down(x: f64, y: f64, z: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
+        )
+    }
+
+    /// A trajectory through the tool poses `via` (IK seeded by the previous
+    /// waypoint), 2 s rest to rest per segment, with an attach at `attach` and a detach
+    /// at `detach` (waypoint indices, the start being 0).
+    fn through(
+        d: &Driver<SimBackend>,
+        via: &[Isometry3<f64>],
+        attach: Option<(usize, Isometry3<f64>)>,
+        detach: Option<usize>,
+    ) -> JointTrajectory {
+        let robot = RobotModel::default_sda10f();
+        let js = d.backend().joint_state();
+        let mut qs = vec![js.positions.clone()];
+        for p in via {
+            let seed = qs.last().unwrap().clone();
+            let s = robot
+                .solve_ik(
+                    &rummage_robot::ik::IkTarget::pose(*p),
+                    Some(&seed),
+                    &Default::default(),
+                )
+                .expect("reachable");
+            qs.push(s.q);
+        }
+        let (points, index) = rest_to_rest(&qs, 2.0);
+        let mut events = Vec::new();
+        if let Some((at, tool_to_object)) = attach {
+            events.push(GripperEvent {
+                at_point: index[at] as u32,
+                action: GripperAction::Attach {
+                    object: ObjectId(1),
+                    tool_to_object: rummage_geom::Pose::from_isometry(&tool_to_object),
+                },
+            });
+        }
+        if let Some(at) = detach {
+            events.push(GripperEvent {
+                at_point: index[at] as u32,
+                action: GripperAction::Detach {
+                    object: ObjectId(1),
+                },
+            });
+        }
+        JointTrajectory {
+            joint_names: js.names,
+            points,
+            events,
+        }
+    }
+
+    /// Picks the box with its grasp centre `off` from the box's centre.
+    fn pick(d: &mut Driver<SimBackend>, off: [f64; 3]) -> rummage_msgs::robot::ExecuteReply {
+        let c = [0.90 + off[0], off[1], TABLE + HEIGHT / 2.0 + off[2]];
+        let grasp = down(c[0], c[1], c[2]);
+        // The planner's belief: the box at the grasp centre.
+        let t = through(
+            d,
+            &[
+                down(0.90, 0.0, TABLE + 0.35),
+                down(c[0], c[1], c[2] + 0.10),
+                grasp,
+                down(c[0], c[1], c[2] + 0.10),
+            ],
+            Some((3, grasp.inverse() * Isometry3::translation(0.90, 0.0, c[2]))),
+            None,
+        );
+        d.execute(&req("pick", t))
+    }
+
+    /// Puts the held box down with its bottom `dz` above the table at (x, y).
+    fn put(
+        d: &mut Driver<SimBackend>,
+        x: f64,
+        y: f64,
+        dz: f64,
+    ) -> rummage_msgs::robot::ExecuteReply {
+        let z = TABLE + HEIGHT / 2.0 + dz;
+        let t = through(
+            d,
+            &[down(x, y, z + 0.10), down(x, y, z), down(x, y, z + 0.10)],
+            None,
+            Some(2),
+        );
+        d.execute(&req(&format!("put {x} {y} {dz}"), t))
+    }
+
+    fn refused(r: &rummage_msgs::robot::ExecuteReply) -> String {
+        match &r.outcome {
+            ExecuteOutcome::Refused { reason } => reason.clone(),
+            other => panic!("expected a refusal, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_centred_grasp_and_a_put_down_on_the_table_execute() {
+        let mut d = one_box();
+        let r = pick(&mut d, [0.0; 3]);
+        assert_eq!(r.outcome, ExecuteOutcome::Executed, "{:?}", r.outcome);
+        assert_eq!(d.backend().joint_state().held, Some(ObjectId(1)));
+        let r = put(&mut d, 0.90, 0.15, 0.0005);
+        assert_eq!(r.outcome, ExecuteOutcome::Executed, "{:?}", r.outcome);
+        let p = d.backend().world().pose(ObjectId(1)).unwrap();
+        assert!((p.translation.y - 0.15).abs() < 1e-3, "{p}");
+        assert!((p.translation.z - (TABLE + HEIGHT / 2.0)).abs() < 1e-9);
+        assert_eq!(d.stats().refusals, 0);
+    }
+
+    #[test]
+    fn a_grasp_2_cm_off_the_object_is_refused_before_moving() {
+        for off in [[0.02, 0.0, 0.0], [0.0, 0.02, 0.0]] {
+            let mut d = one_box();
+            let start = d.backend().joint_state().positions;
+            let why = refused(&pick(&mut d, off));
+            assert!(why.contains("enclose"), "{off:?}: {why}");
+            assert_eq!(d.backend().joint_state().positions, start);
+            assert_eq!(d.backend().joint_state().held, None);
+        }
+    }
+
+    #[test]
+    fn a_release_5_mm_into_or_above_the_table_is_a_collision() {
+        for dz in [-0.005, 0.005] {
+            let mut d = one_box();
+            assert_eq!(pick(&mut d, [0.0; 3]).outcome, ExecuteOutcome::Executed);
+            let before = d.backend().joint_state().positions;
+            let why = refused(&put(&mut d, 0.90, 0.15, dz));
+            assert!(why.contains("collide"), "{dz}: {why}");
+            assert_eq!(d.stats().collisions, 1, "{dz}: {why}");
+            assert_eq!(d.backend().joint_state().positions, before);
+            assert_eq!(d.backend().joint_state().held, Some(ObjectId(1)));
+        }
+    }
+
+    #[test]
+    fn a_put_down_outside_the_workspace_is_refused_before_moving() {
+        let mut d = one_box();
+        assert_eq!(pick(&mut d, [0.0; 3]).outcome, ExecuteOutcome::Executed);
+        let before = d.backend().joint_state().positions;
+        // On the table, but past the workspace's edge (y ≤ 0.35).
+        let why = refused(&put(&mut d, 0.90, 0.37, 0.0005));
+        assert!(why.contains("put-down"), "{why}");
+        assert_eq!(d.backend().joint_state().positions, before);
+        assert_eq!(d.stats().collisions, 0);
+    }
 }

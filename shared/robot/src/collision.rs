@@ -30,6 +30,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 
 mod advance;
 mod exact_walk;
+pub mod sweep;
 
 /// Resolution of a motion check.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -635,6 +636,20 @@ impl<'a> GripperView<'a> {
             self.shift,
             &mut exact_walk::Carry::default(),
         )
+    }
+
+    /// The continuous exact check of the straight joint-space motion
+    /// `q0 → q1`: every instant of it, not samples ([`sweep`]).
+    pub fn swept_check_motion(
+        &self,
+        env: &Environment,
+        q0: &[f64],
+        q1: &[f64],
+        opts: &CheckOptions,
+    ) -> MotionCheck {
+        let prep = CollisionModel::exact_prepare(env);
+        self.cm
+            .swept_check_motion_shift(env, &prep, q0, q1, opts, self.shift)
     }
 
     /// The exact dense check of the motions between consecutive waypoints

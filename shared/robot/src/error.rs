@@ -134,6 +134,9 @@ pub enum RobotError {
         /// What went wrong.
         reason: String,
     },
+    /// The model spec's limits are malformed.
+    #[error("model spec: {0}")]
+    InvalidSpec(String),
     /// A model specification names a link that does not exist.
     #[error("model spec: no link named `{link}`")]
     NoSuchLink {

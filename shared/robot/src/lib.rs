@@ -69,6 +69,7 @@
 
 pub mod collision;
 pub mod distance_field;
+pub mod dynamics;
 pub mod environment;
 pub mod error;
 pub mod geometry;

@@ -31,6 +31,12 @@ pub struct ModelSpec {
     /// Preferred ("home") configuration: IK's second seed and null-space
     /// bias. Default: every active joint at 0 clamped into its limits.
     pub home: Option<Vec<f64>>,
+    /// Acceleration limits of the active joints (a data sheet's). Default:
+    /// from the velocity limits ([`crate::dynamics::DynamicLimits::from_velocity`]).
+    pub acceleration_limits: Option<Vec<f64>>,
+    /// Jerk limits of the active joints. Default: from the acceleration
+    /// limits ([`crate::dynamics::DynamicLimits::from_velocity`]).
+    pub jerk_limits: Option<Vec<f64>>,
 }
 
 impl ModelSpec {
@@ -47,6 +53,8 @@ impl ModelSpec {
             gripper_links: None,
             finger_links: None,
             home: None,
+            acceleration_limits: None,
+            jerk_limits: None,
         }
     }
 
@@ -180,6 +188,7 @@ pub struct RobotModel {
     pub(crate) lower: Vec<f64>,
     pub(crate) upper: Vec<f64>,
     pub(crate) velocity: Vec<f64>,
+    pub(crate) dynamics: crate::dynamics::DynamicLimits,
     pub(crate) base_link: usize,
     pub(crate) tip_link: usize,
     pub(crate) chain_links: Vec<usize>,
@@ -306,7 +315,26 @@ impl RobotModel {
 
         let lower: Vec<f64> = active.iter().map(|&j| tree.joints[j].lower).collect();
         let upper: Vec<f64> = active.iter().map(|&j| tree.joints[j].upper).collect();
-        let velocity = active.iter().map(|&j| tree.joints[j].velocity).collect();
+        let velocity: Vec<f64> = active.iter().map(|&j| tree.joints[j].velocity).collect();
+        let mut dynamics = crate::dynamics::DynamicLimits::from_velocity(&velocity);
+        for (given, into, what) in [
+            (
+                &spec.acceleration_limits,
+                &mut dynamics.acceleration,
+                "acceleration",
+            ),
+            (&spec.jerk_limits, &mut dynamics.jerk, "jerk"),
+        ] {
+            if let Some(v) = given {
+                if v.len() != active.len() || v.iter().any(|x| !x.is_finite() || *x <= 0.0) {
+                    return Err(RobotError::InvalidSpec(format!(
+                        "{what} limits: {} positive values expected, got {v:?}",
+                        active.len()
+                    )));
+                }
+                into.clone_from(v);
+            }
+        }
 
         let mut below_tip = vec![false; tree.links.len()];
         below_tip[tip] = true;
@@ -365,6 +393,7 @@ impl RobotModel {
             lower,
             upper,
             velocity,
+            dynamics,
             base_link: base,
             tip_link: tip,
             chain_links,
@@ -448,6 +477,11 @@ impl RobotModel {
     /// Velocity limits of the active joints (0 when the URDF gives none).
     pub fn velocity_limits(&self) -> &[f64] {
         &self.velocity
+    }
+
+    /// Velocity, acceleration and jerk limits of the active joints.
+    pub fn dynamic_limits(&self) -> &crate::dynamics::DynamicLimits {
+        &self.dynamics
     }
 
     /// The chain's base and tip link indices.

@@ -25,7 +25,7 @@ use parry3d_f64::shape::SharedShape;
 /// One separately scheduled piece of the exact check, in the order the
 /// dense walk checks them at a sample.
 #[derive(Clone, Copy, Debug)]
-enum Piece {
+pub(super) enum Piece {
     /// A link's shapes against the environment.
     Link(usize),
     /// A checked pair of links (index into the model's pairs).
@@ -92,7 +92,7 @@ pub(crate) struct Carry(Vec<f64>);
 
 /// The displacement bound of `piece` per unit motion parameter (as
 /// `piece_time_to_contact` divides by).
-fn piece_rate(piece: Piece, rates: &MotionRates) -> f64 {
+pub(super) fn piece_rate(piece: Piece, rates: &MotionRates) -> f64 {
     match piece {
         Piece::Link(l) => rates.links[l],
         Piece::Pair(i) => rates.pairs[i],
@@ -113,7 +113,7 @@ struct HeldShape {
 
 impl CollisionModel {
     /// The pieces of the exact check under `opts`, in the dense walk's order.
-    fn pieces(&self, opts: &CheckOptions) -> Vec<Piece> {
+    pub(super) fn pieces(&self, opts: &CheckOptions) -> Vec<Piece> {
         let mut out: Vec<Piece> = (0..self.model.link_count())
             .filter(|&l| !self.exact[l].is_empty())
             .map(Piece::Link)
