@@ -43,8 +43,9 @@ pub struct UpArgs {
     /// Motion-planner workers.
     #[arg(long, default_value_t = 2)]
     pub workers: usize,
-    /// Time limit of the retrieval (s).
-    #[arg(long, default_value_t = 300.0)]
+    /// Time limit of the retrieval (s): planning wall time plus simulated
+    /// execution time (about 9.5 s per action with the default timing).
+    #[arg(long, default_value_t = 900.0)]
     pub time_limit: f64,
     /// Write report.json, camera images, dependency graphs and the action log here.
     #[arg(long)]

@@ -63,7 +63,7 @@ pub struct ExperimentArgs {
     pub algorithms: Vec<EvalAlgorithm>,
     /// Time limit of each retrieval (s): planning wall time plus simulated
     /// execution time, as in `rummage up`.
-    #[arg(long, default_value_t = 300.0, value_name = "SECS")]
+    #[arg(long, default_value_t = 900.0, value_name = "SECS")]
     pub time_limit: f64,
     /// Trials run at once, each its own `rummage up` process.
     #[arg(long, default_value_t = 1, value_name = "J")]
