@@ -27,7 +27,7 @@ use crate::grasps::{enumerate_grasps, tool_frame, Grasp, GraspGeometry};
 use crate::rrt::{rrt_connect, RrtStats};
 use crate::scene::{Blocker, PickEnvironment, PlanningScene, SceneObject};
 use crate::shortcut::shortcut;
-use crate::timing::{time_parameterize, TimingConfig};
+use crate::timing::{planning_limits, time_parameterize, TimingConfig};
 use crate::verify::{verify_motion, HeldSpec, PlannedMotion, SegmentMode};
 use nalgebra::{Isometry3, Translation3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -41,7 +41,6 @@ use rummage_msgs::ObjectId;
 use rummage_robot::collision::{
     CheckOptions, CollisionReport, ExemptScope, Exemption, GripperView, PreparedEnvironment,
 };
-use rummage_robot::dynamics::DynamicLimits;
 use rummage_robot::environment::{EnvObject, Environment, HeldObject};
 use rummage_robot::sda10f::{finger_opening_for, finger_opening_for_width};
 use rummage_robot::{CollisionConfig, CollisionModel, IkConfig, IkTarget, IkWarmStart, RobotModel};
@@ -2004,7 +2003,11 @@ impl<'a> Ctx<'a> {
             self.p.joint_names.clone(),
             &motion.points,
             &motion.events,
-            &planning_limits(self.model(), cfg),
+            &planning_limits(
+                self.model().dynamic_limits(),
+                [cfg.velocity_scale, cfg.acceleration_scale, cfg.jerk_scale],
+                cfg.fallback_velocity,
+            ),
             &TimingConfig {
                 sample_period_s: cfg.sample_period_s,
                 gripper_s: cfg.gripper_seconds,
@@ -2019,39 +2022,6 @@ impl<'a> Ctx<'a> {
             grasp_report,
         })
     }
-}
-
-/// The limits the time parameterisation keeps: the robot's, a joint
-/// without a velocity limit at `fallback_velocity` (and the default
-/// acceleration and jerk for it), each scaled as configured.
-fn planning_limits(model: &RobotModel, cfg: &PlannerConfig) -> DynamicLimits {
-    let robot = model.dynamic_limits();
-    let fallback = DynamicLimits::from_velocity(&[cfg.fallback_velocity]);
-    let pick = |v: &[f64], k: usize, f: f64| {
-        let x = v[k];
-        if x.is_finite() && x > 0.0 {
-            x
-        } else {
-            f
-        }
-    };
-    let n = robot.velocity.len();
-    let full = DynamicLimits {
-        velocity: (0..n)
-            .map(|k| pick(&robot.velocity, k, fallback.velocity[0]))
-            .collect(),
-        acceleration: (0..n)
-            .map(|k| pick(&robot.acceleration, k, fallback.acceleration[0]))
-            .collect(),
-        jerk: (0..n)
-            .map(|k| pick(&robot.jerk, k, fallback.jerk[0]))
-            .collect(),
-    };
-    full.scaled(
-        cfg.velocity_scale.clamp(1e-3, 1.0),
-        cfg.acceleration_scale.clamp(1e-3, 1.0),
-        cfg.jerk_scale.clamp(1e-3, 1.0),
-    )
 }
 
 /// The objects other than `own` among `found` (each once) — none when

@@ -109,6 +109,34 @@ fn along(u: &[f64], limit: &[f64]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// The limits a path is timed within: the robot's `limits`, where a joint
+/// has none (not positive and finite) those of `fallback_velocity` with
+/// the default ramps ([`DynamicLimits::from_velocity`]), scaled by
+/// `scales` (velocity, acceleration, jerk; each clamped into
+/// `[0.001, 1]`).
+pub fn planning_limits(
+    limits: &DynamicLimits,
+    scales: [f64; 3],
+    fallback_velocity: f64,
+) -> DynamicLimits {
+    let fallback = DynamicLimits::from_velocity(&[fallback_velocity]);
+    let pick = |v: &[f64], f: f64| -> Vec<f64> {
+        v.iter()
+            .map(|&x| if x.is_finite() && x > 0.0 { x } else { f })
+            .collect()
+    };
+    DynamicLimits {
+        velocity: pick(&limits.velocity, fallback.velocity[0]),
+        acceleration: pick(&limits.acceleration, fallback.acceleration[0]),
+        jerk: pick(&limits.jerk, fallback.jerk[0]),
+    }
+    .scaled(
+        scales[0].clamp(1e-3, 1.0),
+        scales[1].clamp(1e-3, 1.0),
+        scales[2].clamp(1e-3, 1.0),
+    )
+}
+
 /// Times `points` (the first is the start configuration) with gripper
 /// `events` at waypoint indices; the events of the result index its
 /// samples.
@@ -509,6 +537,19 @@ mod tests {
         // Between the stops the arm does not stop at every waypoint.
         let mid = tr.points.iter().find(|s| s.positions == pts[10]).unwrap();
         assert!(mid.velocities.iter().any(|v| v.abs() > 0.1), "{mid:?}");
+    }
+
+    #[test]
+    fn a_joint_without_limits_gets_the_fallbacks_and_everything_is_scaled() {
+        let robot = DynamicLimits {
+            velocity: vec![2.0, 0.0],
+            acceleration: vec![4.0, 0.0],
+            jerk: vec![40.0, f64::NAN],
+        };
+        let l = planning_limits(&robot, [0.5, 0.25, 2.0], 1.0);
+        assert_eq!(l.velocity, vec![1.0, 0.5]);
+        assert_eq!(l.acceleration, vec![1.0, 0.5]);
+        assert_eq!(l.jerk, vec![40.0, 20.0]);
     }
 
     #[test]
