@@ -232,7 +232,7 @@ pub fn time_parameterize(
                 return Ok(trajectory);
             }
             Err(v) => {
-                let (from, to) = violation_span(&v);
+                let (from, to) = v.span();
                 let mut slowed = false;
                 for r in run_of_sample
                     [from.min(run_of_sample.len() - 1)..=to.min(run_of_sample.len() - 1)]
@@ -240,12 +240,10 @@ pub fn time_parameterize(
                     .flatten()
                     .copied()
                 {
-                    {
-                        if timed[r].is_some() {
-                            runs[r].factor *= 0.7;
-                            timed[r] = None;
-                            slowed = true;
-                        }
+                    if timed[r].is_some() {
+                        runs[r].factor *= 0.7;
+                        timed[r] = None;
+                        slowed = true;
                     }
                 }
                 if !slowed {
@@ -257,16 +255,6 @@ pub fn time_parameterize(
     Err(TimingError::Limits(format!(
         "still beyond the limits after {MAX_RETIMES} slower timings"
     )))
-}
-
-/// The samples a violation spans.
-fn violation_span(v: &rummage_robot::dynamics::DynamicsViolation) -> (usize, usize) {
-    use rummage_robot::dynamics::DynamicsViolation as V;
-    match *v {
-        V::SparseSamples { from, to, .. }
-        | V::NoTime { from, to, .. }
-        | V::Exceeds { from, to, .. } => (from, to),
-    }
 }
 
 /// Times one run: a rest-to-rest profile of its arc length, sampled.

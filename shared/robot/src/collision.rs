@@ -882,6 +882,14 @@ impl CollisionModel {
         }
     }
 
+    /// Whether the exact checks skip object `id` for `body`: the held
+    /// object (its scene record is stale) and objects `body` is exempt from.
+    fn exact_ignores(&self, opts: &CheckOptions, body: Body, id: u32) -> bool {
+        matches!(body, Body::Held(h) if h == id)
+            || opts.held.as_ref().is_some_and(|h| h.id == id)
+            || self.exempt(opts, id, body)
+    }
+
     fn exempt(&self, opts: &CheckOptions, object: u32, body: Body) -> bool {
         opts.exemptions.iter().any(|e| {
             e.object == object
@@ -1948,11 +1956,7 @@ impl CollisionModel {
         }
         for (range, ga) in &prep.groups {
             let id = prep.objects[range.start].0;
-            if !aabb.intersects(ga)
-                || matches!(body, Body::Held(h) if h == id)
-                || opts.held.as_ref().is_some_and(|h| h.id == id)
-                || self.exempt(opts, id, body)
-            {
+            if !aabb.intersects(ga) || self.exact_ignores(opts, body, id) {
                 continue;
             }
             for (_, os, op, oa) in &prep.objects[range.clone()] {

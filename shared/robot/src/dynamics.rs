@@ -143,6 +143,26 @@ pub enum DynamicsViolation {
     },
 }
 
+impl DynamicsViolation {
+    /// The first and last sample the violation spans.
+    pub fn span(&self) -> (usize, usize) {
+        match *self {
+            DynamicsViolation::SparseSamples { from, to, .. }
+            | DynamicsViolation::NoTime { from, to, .. }
+            | DynamicsViolation::Exceeds { from, to, .. } => (from, to),
+        }
+    }
+
+    /// The span's first and last sample, to renumber them.
+    fn span_mut(&mut self) -> (&mut usize, &mut usize) {
+        match self {
+            DynamicsViolation::SparseSamples { from, to, .. }
+            | DynamicsViolation::NoTime { from, to, .. }
+            | DynamicsViolation::Exceeds { from, to, .. } => (from, to),
+        }
+    }
+}
+
 /// Checks samples `(times[i], positions[i])` against `limits` (each times
 /// `slack`, ≥ 1 for rounding): see the module documentation. A limit that
 /// is not positive and finite is not checked.
@@ -294,42 +314,11 @@ pub fn check_dynamics_from_rest(
     let mut p = vec![positions[0], positions[0]];
     p.extend_from_slice(&positions[..n]);
     p.extend([positions[n - 1], positions[n - 1]]);
-    let shift = |i: usize| i.saturating_sub(2).min(n - 1);
-    check_dynamics(&t, &p, limits, slack).map_err(|e| match e {
-        DynamicsViolation::SparseSamples { from, to, dt, max } => {
-            DynamicsViolation::SparseSamples {
-                from: shift(from),
-                to: shift(to),
-                dt,
-                max,
-            }
-        }
-        DynamicsViolation::NoTime {
-            from,
-            to,
-            joint,
-            dq,
-        } => DynamicsViolation::NoTime {
-            from: shift(from),
-            to: shift(to),
-            joint,
-            dq,
-        },
-        DynamicsViolation::Exceeds {
-            from,
-            to,
-            joint,
-            quantity,
-            value,
-            limit,
-        } => DynamicsViolation::Exceeds {
-            from: shift(from),
-            to: shift(to),
-            joint,
-            quantity,
-            value,
-            limit,
-        },
+    check_dynamics(&t, &p, limits, slack).map_err(|mut e| {
+        let (from, to) = e.span_mut();
+        *from = from.saturating_sub(2).min(n - 1);
+        *to = to.saturating_sub(2).min(n - 1);
+        e
     })
 }
 

@@ -230,11 +230,7 @@ impl CollisionModel {
         }
         for (range, ga) in &prep.groups {
             let id = prep.objects[range.start].0;
-            if matches!(body, Body::Held(h) if h == id)
-                || opts.held.as_ref().is_some_and(|h| h.id == id)
-                || self.exempt(opts, id, body)
-                || aabb_distance(&aabb, ga) >= near.d
-            {
+            if self.exact_ignores(opts, body, id) || aabb_distance(&aabb, ga) >= near.d {
                 continue;
             }
             for (_, os, op, oa) in &prep.objects[range.clone()] {
