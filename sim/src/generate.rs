@@ -64,13 +64,24 @@ pub enum GenerateError {
 /// Height of the paper's table top (m).
 pub const TABLE_Z: f64 = 0.90;
 
+/// Centre of the simulated table top's footprint (m).
+pub const TABLE_CENTER_XY: [f64; 2] = [0.895, 0.075];
+
+/// Size of the simulated table (m): x ∈ [0.62, 1.17], y ∈ [−0.40, 0.55],
+/// the paper's workspace (x ∈ [0.67, 1.07], y ∈ [−0.35, 0.35]) with 5 cm
+/// in front (the robot's pedestal stands there) and on the right arm's
+/// side (its elbow passes below the table top there), 10 cm behind and
+/// 20 cm on the left where objects may be put down (`--place-region
+/// table`; the right arm reaches most of it).
+pub const TABLE_SIZE: [f64; 3] = [0.55, 0.95, 0.05];
+
 /// The paper's workspace: the table region, 0.30 m tall, with optional shelf walls.
 pub fn paper_workspace(shelf: bool) -> Workspace {
     let (min, max) = ([0.67, -0.35, TABLE_Z], [1.07, 0.35, TABLE_Z + 0.30]);
     let mut boxes = vec![WorkspaceBox {
         name: "table".into(),
-        center: [0.87, 0.0, TABLE_Z - 0.025],
-        size: [0.50, 0.80, 0.05],
+        center: [TABLE_CENTER_XY[0], TABLE_CENTER_XY[1], TABLE_Z - 0.025],
+        size: TABLE_SIZE,
         color: [150, 120, 90],
     }];
     if shelf {

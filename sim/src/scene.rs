@@ -45,6 +45,19 @@ impl Workspace {
         self.min[2]
     }
 
+    /// Where objects may rest, `(min xy, max xy)`: the top of the box named
+    /// `table` when there is one (objects may be put down anywhere on it),
+    /// else the workspace region.
+    pub fn rest_bounds(&self) -> ([f64; 2], [f64; 2]) {
+        match self.boxes.iter().find(|b| b.name == "table") {
+            Some(t) => (
+                [t.center[0] - t.size[0] / 2.0, t.center[1] - t.size[1] / 2.0],
+                [t.center[0] + t.size[0] / 2.0, t.center[1] + t.size[1] / 2.0],
+            ),
+            None => ([self.min[0], self.min[1]], [self.max[0], self.max[1]]),
+        }
+    }
+
     /// True when the (x, y) point lies inside the workspace region.
     pub fn contains_xy(&self, x: f64, y: f64) -> bool {
         x >= self.min[0] && x <= self.max[0] && y >= self.min[1] && y <= self.max[1]

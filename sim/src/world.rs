@@ -58,8 +58,8 @@ pub enum WorldError {
         /// Workspace box hit.
         part: String,
     },
-    /// The placement leaves the workspace.
-    #[error("cannot place {0}: it would leave the workspace")]
+    /// The placement leaves the table top (or the workspace, without a table).
+    #[error("cannot place {0}: it would leave the table top")]
     OutsideWorkspace(ObjectId),
     /// The placement does not rest on the table or stably on an object.
     #[error("cannot place {0}: it would not rest on the table or stably on another object")]
@@ -228,10 +228,11 @@ impl World {
         let ws = &self.scene.workspace;
         let aabb = shape.world_aabb(pose);
         let eps = 1e-6;
-        if aabb.mins.x < ws.min[0] - eps
-            || aabb.mins.y < ws.min[1] - eps
-            || aabb.maxs.x > ws.max[0] + eps
-            || aabb.maxs.y > ws.max[1] + eps
+        let (lo, hi) = ws.rest_bounds();
+        if aabb.mins.x < lo[0] - eps
+            || aabb.mins.y < lo[1] - eps
+            || aabb.maxs.x > hi[0] + eps
+            || aabb.maxs.y > hi[1] + eps
             || aabb.maxs.z > ws.max[2] + eps
         {
             return Err(WorldError::OutsideWorkspace(id));

@@ -33,6 +33,9 @@ pub struct PerceptionBenchArgs {
     /// Scenes per object count.
     #[arg(long, default_value_t = 4)]
     pub scenes: u64,
+    /// Seed of the first scene (scenes use consecutive seeds).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
     /// Map updates timed per scene (after the first).
     #[arg(long, default_value_t = 10)]
     pub repeats: usize,
@@ -76,7 +79,7 @@ pub fn perception_bench(a: &PerceptionBenchArgs) -> Result<PerceptionBenchFigure
     let (mut with_mask, mut depth_only, mut times, mut labelled) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for &n in &a.objects {
-        for seed in 0..a.scenes {
+        for seed in a.seed..a.seed + a.scenes {
             let s = generate(&GenerateOptions {
                 objects: n,
                 seed,

@@ -202,6 +202,7 @@ pub fn all_bench(a: &AllBenchArgs) -> Result<AllFigures> {
     let perception = super::bench::perception_bench(&PerceptionBenchArgs {
         objects: vec![6, 8, 10, 12, 14],
         scenes: 2,
+        seed: 0,
         repeats: 5,
         json: false,
     })?;

@@ -13,6 +13,7 @@ use rummage_msgs::task::{
     ActionOutcome, MoveCounts, Phase, PlannerState, TargetPrior, TargetSpec, TaskEvent, TaskReply,
     TaskRequest,
 };
+use rummage_task_planner::PlaceRegion;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -62,6 +63,11 @@ pub struct UpArgs {
     /// Execution time scale: 0 = instant, 1 = real time.
     #[arg(long, default_value_t = 0.0)]
     pub time_scale: f64,
+    /// Where objects may be put down: `workspace` (the paper's rule),
+    /// `table` (the simulated table top beside the workspace too) or
+    /// `X0,Y0,X1,Y1` (m) [default: the configuration's, `workspace`].
+    #[arg(long, value_name = "REGION")]
+    pub place_region: Option<PlaceRegion>,
     /// Where the target probably is (`--near`, `--region`, `--behind`).
     #[command(flatten)]
     pub prior: PriorArgs,
@@ -131,6 +137,10 @@ pub async fn run_up(a: UpArgs, verbose: bool) -> Result<Report> {
         Some(p) => Config::load(p)?,
         None => Config::default(),
     };
+    if let Some(r) = a.place_region {
+        cfg.task_planner.planner.place_region = r;
+        cfg.cover_place_region();
+    }
     cfg.robot_driver.scene = a.scene.clone();
     cfg.robot_driver.objects = a.objects;
     cfg.robot_driver.seed = a.seed;

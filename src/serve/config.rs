@@ -90,13 +90,38 @@ impl Config {
         Self::parse(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
     }
 
-    /// Parses configuration text.
+    /// Parses configuration text (and widens the mapped and perceived
+    /// boxes to the place region, [`Config::cover_place_region`]).
     pub fn parse(text: &str) -> Result<Config> {
         let de = toml::Deserializer::new(text);
-        serde_path_to_error::deserialize(de).map_err(|e| {
+        let mut cfg: Config = serde_path_to_error::deserialize(de).map_err(|e| {
             let field = e.path().to_string();
             anyhow::anyhow!("field `{field}`: {}", e.into_inner().message().trim())
-        })
+        })?;
+        cfg.cover_place_region();
+        Ok(cfg)
+    }
+
+    /// Widens the mapping's grid and perception's workspace (in x and y) to
+    /// cover `[task_planner.planner] place_region`: a put-down must land in
+    /// space the map has seen free, and an object put down there must stay
+    /// perceived. The task planner searches what the map covers, so with a
+    /// region beyond the workspace the searched volume grows with it. No
+    /// change for `"workspace"`.
+    pub fn cover_place_region(&mut self) {
+        let Some([x0, y0, x1, y1]) = self.task_planner.planner.place_bounds() else {
+            return;
+        };
+        let widen = |min: &mut [f64; 3], max: &mut [f64; 3]| {
+            min[0] = min[0].min(x0);
+            min[1] = min[1].min(y0);
+            max[0] = max[0].max(x1);
+            max[1] = max[1].max(y1);
+        };
+        let m = &mut self.mapping.map;
+        widen(&mut m.workspace_min, &mut m.workspace_max);
+        let w = &mut self.perception.pipeline.workspace;
+        widen(&mut w.min, &mut w.max);
     }
 
     /// The defaults as TOML.
@@ -113,6 +138,28 @@ mod tests {
     fn defaults_round_trip_through_toml() {
         let text = Config::default_toml();
         assert_eq!(Config::parse(&text).unwrap(), Config::default());
+    }
+
+    #[test]
+    fn a_place_region_beyond_the_workspace_is_mapped_and_perceived() {
+        let c = Config::parse("").unwrap();
+        assert_eq!(c.mapping.map.workspace_min, [0.67, -0.35, 0.90]);
+        let c = Config::parse("[task_planner.planner]\nplace_region = \"table\"\n").unwrap();
+        let t = c.task_planner.planner.table_region;
+        assert_eq!(c.mapping.map.workspace_min, [t[0], t[1], 0.90]);
+        assert_eq!(c.mapping.map.workspace_max, [t[2], t[3], 1.20]);
+        assert_eq!(c.perception.pipeline.workspace.min, [t[0], t[1], 0.90]);
+        // A region inside the workspace leaves the boxes alone.
+        let c =
+            Config::parse("[task_planner.planner]\nplace_region = \"0.7,-0.3,1.0,0.3\"\n").unwrap();
+        assert_eq!(c.mapping.map.workspace_max, [1.07, 0.35, 1.20]);
+        let e = Config::parse("[task_planner.planner]\nplace_region = \"tabel\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("task_planner.planner.place_region") && e.contains("tabel"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -49,8 +49,9 @@ impl Default for RrtConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlannerConfig {
-    /// Static workspace boxes. Default: the paper's table, centre
-    /// (0.87, 0, 0.875), size (0.5, 0.8, 0.05). [`PlannerConfig::with_shelf`]
+    /// Static workspace boxes. Default: the simulated cell's table, centre
+    /// (0.895, 0.075, 0.875), size (0.55, 0.95, 0.05) (it holds the paper's
+    /// workspace with room around it to put objects down). [`PlannerConfig::with_shelf`]
     /// adds the shelf walls and ceiling of the simulator's shelf scenes.
     pub static_boxes: Vec<StaticBox>,
     /// Pre-grasp offset back along the approach direction (m). Default 0.02 (paper).
@@ -198,8 +199,8 @@ impl Default for PlannerConfig {
         PlannerConfig {
             static_boxes: vec![StaticBox {
                 name: "table".into(),
-                center: [0.87, 0.0, 0.875],
-                size: [0.5, 0.8, 0.05],
+                center: [0.895, 0.075, 0.875],
+                size: [0.55, 0.95, 0.05],
             }],
             pre_grasp_offset: 0.02,
             approach_standoff: 0.05,

@@ -53,6 +53,31 @@ impl Rect {
     pub fn area(&self) -> f64 {
         (self.a[1] - self.a[0]) * (self.b[1] - self.b[0])
     }
+
+    /// The four corners in world coordinates.
+    pub fn corners(&self) -> [Vector2<f64>; 4] {
+        let (s, c) = self.angle.sin_cos();
+        let w = |a: f64, b: f64| Vector2::new(c * a - s * b, s * a + c * b);
+        [
+            w(self.a[0], self.b[0]),
+            w(self.a[1], self.b[0]),
+            w(self.a[1], self.b[1]),
+            w(self.a[0], self.b[1]),
+        ]
+    }
+
+    /// Whether the two rectangles, each grown by `margin` on every side,
+    /// intersect (separating-axis test over both rectangles' axes).
+    pub fn overlaps(&self, other: &Rect, margin: f64) -> bool {
+        let separated = |r: &Rect, q: &Rect| {
+            let cq = extents(&q.corners(), r.angle);
+            cq.a[1] < r.a[0] - 2.0 * margin
+                || cq.a[0] > r.a[1] + 2.0 * margin
+                || cq.b[1] < r.b[0] - 2.0 * margin
+                || cq.b[0] > r.b[1] + 2.0 * margin
+        };
+        !separated(self, other) && !separated(other, self)
+    }
 }
 
 /// Extents of the points along the axes of `angle`.
@@ -288,6 +313,28 @@ mod tests {
             "{r:?}"
         );
         assert!((r.area() - 0.0003).abs() < 1e-9);
+    }
+
+    #[test]
+    fn rectangles_overlap_only_within_the_margin() {
+        let r = |angle: f64, a: [f64; 2], b: [f64; 2]| Rect { angle, a, b };
+        let unit = r(0.0, [0.0, 0.1], [0.0, 0.1]);
+        // 8 mm apart along x: separate without a margin, touching with 5 mm.
+        let right = r(0.0, [0.108, 0.2], [0.0, 0.1]);
+        assert!(!unit.overlaps(&right, 0.0));
+        assert!(unit.overlaps(&right, 0.005));
+        // A diamond whose corner points at the square's corner: the
+        // bounding boxes overlap, the shapes do not (the diamond's axes
+        // separate them).
+        let q = std::f64::consts::FRAC_PI_4;
+        let d = 0.05 * std::f64::consts::SQRT_2;
+        let a0 = 0.32 / std::f64::consts::SQRT_2;
+        let diamond = r(q, [a0 - d, a0 + d], [-d, d]);
+        let c = diamond.corners();
+        assert!(c.iter().all(|p| p.x > 0.05 && p.y > 0.05), "{c:?}");
+        assert!(!unit.overlaps(&diamond, 0.0));
+        assert!(unit.overlaps(&diamond, 0.008));
+        assert!(unit.overlaps(&r(0.3, [0.05, 0.15], [0.0, 0.1]), 0.0));
     }
 
     #[test]

@@ -18,16 +18,18 @@
 //! minimum-area rectangle of the points' top-down projection, the centre
 //! placed behind the visible faces using the model's footprint; both are
 //! refined by minimising point-to-surface distances. Height comes from the
-//! support unless the measured top puts the bottom above it: the bottom
-//! rests on the support when the model's height puts it at most
-//! [`SUPPORT_SNAP`] above it (or anywhere below it: the top is partly
-//! hidden, say under another object); a bottom higher than that rests on
-//! something unseen (or the nearest support height belongs to an object
-//! elsewhere), and the top is the measured one, so the shape never sinks
-//! below the points seen on its top.
+//! support, the table or a lower segment whose seen footprint touches the
+//! object's (within [`SUPPORT_REACH`]), unless the measured top puts the
+//! bottom above it: the bottom rests on the support when the model's
+//! height puts it at most [`SUPPORT_SNAP`] above it (or anywhere below it:
+//! the top is partly hidden, say under another object); a bottom higher
+//! than that rests on something unseen, and the top is the measured one,
+//! so the shape never sinks below the points seen on its top.
 
 use crate::config::PerceptionConfig;
-use crate::fit::{circle_known_radius, kasa_circle, min_area_rect, outside_fraction, refine_pose};
+use crate::fit::{
+    circle_known_radius, kasa_circle, min_area_rect, outside_fraction, refine_pose, Rect,
+};
 use crate::segment::Segment;
 use crate::silhouette::render_model;
 use nalgebra::{Point3, Vector2};
@@ -102,17 +104,21 @@ fn nearest_support(bottom: f64, table_z: f64, tops: &[f64]) -> f64 {
     best
 }
 
-/// Scores `model` against a segment: `(cost, support height)`.
+/// Scores `model` against a segment whose measured top is `top`; the
+/// height cue compares the bottom the model gives with the table and the
+/// tops of the lower segments `lower_tops` (any of them: a support's top
+/// is mostly hidden under what it carries, so the one under the object
+/// measures low, and a height seen elsewhere is the weaker but fairer cue).
 pub fn match_cost(
     seg: &Segment,
     model: &ObjectModel,
     top: f64,
     table_z: f64,
-    other_tops: &[f64],
-) -> (f64, f64) {
+    lower_tops: &[f64],
+) -> f64 {
     let h = model.shape.height();
     let bottom = top - h;
-    let support = nearest_support(bottom, table_z, other_tops);
+    let support = nearest_support(bottom, table_z, lower_tops);
     let ch = (bottom - support).abs() / 0.006;
     let cc = colour_cost(seg.colour, model.color);
     let xy: Vec<Vector2<f64>> = seg.points.iter().map(|p| p.xy().coords).collect();
@@ -127,7 +133,7 @@ pub fn match_cost(
         }
         None => 0.0,
     };
-    (cc + ch + cf, support)
+    cc + ch + cf
 }
 
 fn estimate_box(
@@ -278,6 +284,28 @@ fn centroid(points: &[Point3<f64>]) -> [f64; 3] {
     [s.x / n, s.y / n, s.z / n]
 }
 
+/// How far apart (m) the seen footprints of two segments may be for the
+/// lower one to be the upper one's support: the support's seen part ends
+/// where the object on it hides the rest, so the two touch up to the
+/// footprint estimate's error.
+pub const SUPPORT_REACH: f64 = 0.01;
+
+/// The minimum-area rectangle of a segment's points seen from above.
+fn footprint(seg: &Segment) -> Option<Rect> {
+    let xy: Vec<Vector2<f64>> = seg.points.iter().map(|p| p.xy().coords).collect();
+    min_area_rect(&xy)
+}
+
+/// Whether a segment with seen footprint `lower` can hold one with seen
+/// footprint `upper`: only what lies under an object carries it, so the
+/// top of an object elsewhere is no support height.
+fn may_support(lower: Option<&Rect>, upper: Option<&Rect>) -> bool {
+    match (lower, upper) {
+        (Some(l), Some(u)) => l.overlaps(u, 0.5 * SUPPORT_REACH),
+        _ => false,
+    }
+}
+
 /// Recognises every segment of a frame.
 pub fn recognise(
     segments: &[Segment],
@@ -286,6 +314,7 @@ pub fn recognise(
     cfg: &PerceptionConfig,
 ) -> Vec<Detection> {
     let tops: Vec<f64> = segments.iter().map(top_height).collect();
+    let footprints: Vec<Option<Rect>> = segments.iter().map(footprint).collect();
     let cam = frame.camera_pose.position;
     let camera_xy = Vector2::new(cam[0], cam[1]);
     let table_z = cfg.workspace.table_z;
@@ -293,12 +322,19 @@ pub fn recognise(
         .iter()
         .enumerate()
         .map(|(i, seg)| {
-            let others: Vec<f64> = tops
-                .iter()
-                .enumerate()
-                .filter(|(j, t)| *j != i && **t < tops[i] - 0.01)
-                .map(|(_, t)| *t)
-                .collect();
+            let lower = |under_only: bool| -> Vec<f64> {
+                tops.iter()
+                    .enumerate()
+                    .filter(|(j, t)| {
+                        *j != i
+                            && **t < tops[i] - 0.01
+                            && (!under_only
+                                || may_support(footprints[*j].as_ref(), footprints[i].as_ref()))
+                    })
+                    .map(|(_, t)| *t)
+                    .collect()
+            };
+            let (lower_tops, under_tops) = (lower(false), lower(true));
             let partial = Detection {
                 model: None,
                 pose: Pose::from_xyz_yaw(centroid(&seg.points), 0.0),
@@ -316,17 +352,16 @@ pub fn recognise(
                 .models
                 .iter()
                 .filter(|m| m.shape.validate().is_ok())
-                .map(|m| {
-                    let (c, s) = match_cost(seg, m, tops[i], table_z, &others);
-                    (m, c, s)
-                })
+                .map(|m| (m, match_cost(seg, m, tops[i], table_z, &lower_tops)))
                 .min_by(|a, b| a.1.total_cmp(&b.1));
-            let Some((model, cost, support)) = best else {
+            let Some((model, cost)) = best else {
                 return partial;
             };
             if cost > cfg.max_match_cost {
                 return partial;
             }
+            let bottom = tops[i] - model.shape.height();
+            let support = nearest_support(bottom, table_z, &under_tops);
             let pose = estimate_pose(model, seg, support, support == table_z, tops[i], camera_xy);
             // A pose that leaves seen points outside the model would let
             // the planner replace what the camera saw by a shape that

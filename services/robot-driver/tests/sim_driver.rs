@@ -306,14 +306,27 @@ mod pick_and_place {
     }
 
     #[test]
-    fn a_put_down_outside_the_workspace_is_refused_before_moving() {
+    fn a_put_down_off_the_table_is_refused_before_moving() {
         let mut d = one_box();
         assert_eq!(pick(&mut d, [0.0; 3]).outcome, ExecuteOutcome::Executed);
         let before = d.backend().joint_state().positions;
-        // On the table, but past the workspace's edge (y ≤ 0.35).
-        let why = refused(&put(&mut d, 0.90, 0.37, 0.0005));
-        assert!(why.contains("put-down"), "{why}");
+        // Half a centimetre over the table's edge (y ≥ −0.40).
+        let why = refused(&put(&mut d, 0.80, -0.39, 0.0005));
+        assert!(
+            why.contains("put-down") && why.contains("table top"),
+            "{why}"
+        );
         assert_eq!(d.backend().joint_state().positions, before);
         assert_eq!(d.stats().collisions, 0);
+    }
+
+    #[test]
+    fn a_put_down_on_the_table_beside_the_workspace_executes() {
+        let mut d = one_box();
+        assert_eq!(pick(&mut d, [0.0; 3]).outcome, ExecuteOutcome::Executed);
+        // Past the workspace's edge (y ≤ 0.35), on the table (y ≤ 0.55).
+        let r = put(&mut d, 0.90, 0.42, 0.0005);
+        assert_eq!(r.outcome, ExecuteOutcome::Executed, "{:?}", r.outcome);
+        assert_eq!(d.backend().joint_state().held, None);
     }
 }

@@ -4,6 +4,86 @@ use rummage_msgs::motion::PlanResolution;
 use rummage_msgs::task::Algorithm;
 use serde::{Deserialize, Serialize};
 
+/// Where put-downs may go (`[task_planner.planner] place_region`).
+///
+/// Written as `"workspace"`, `"table"` or `"X0,Y0,X1,Y1"` (world xy, m).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum PlaceRegion {
+    /// The map's grid: the workspace that is searched (the paper's rule).
+    #[default]
+    Workspace,
+    /// The table top of [`PlannerConfig::table_region`].
+    Table,
+    /// A box `[x0, y0, x1, y1]` in world xy (m), `x0 < x1`, `y0 < y1`.
+    Rect([f64; 4]),
+}
+
+/// A place region that is not `workspace`, `table` or `X0,Y0,X1,Y1`.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("place region `{text}`: {reason} (expected `workspace`, `table` or `X0,Y0,X1,Y1` in m)")]
+pub struct PlaceRegionError {
+    /// What was given.
+    pub text: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+impl std::str::FromStr for PlaceRegion {
+    type Err = PlaceRegionError;
+
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        let err = |reason: &str| PlaceRegionError {
+            text: text.into(),
+            reason: reason.into(),
+        };
+        match text.trim() {
+            "workspace" => return Ok(PlaceRegion::Workspace),
+            "table" => return Ok(PlaceRegion::Table),
+            _ => {}
+        }
+        let v: Vec<f64> = text
+            .split(',')
+            .map(|t| t.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| err("not a name and not four numbers"))?;
+        let r: [f64; 4] = v
+            .try_into()
+            .map_err(|_| err("needs exactly four numbers"))?;
+        if r.iter().any(|c| !c.is_finite()) {
+            return Err(err("every corner must be finite"));
+        }
+        if r[0] >= r[2] || r[1] >= r[3] {
+            return Err(err("needs X0 < X1 and Y0 < Y1"));
+        }
+        Ok(PlaceRegion::Rect(r))
+    }
+}
+
+impl std::fmt::Display for PlaceRegion {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PlaceRegion::Workspace => f.write_str("workspace"),
+            PlaceRegion::Table => f.write_str("table"),
+            PlaceRegion::Rect([a, b, c, d]) => write!(f, "{a},{b},{c},{d}"),
+        }
+    }
+}
+
+impl TryFrom<String> for PlaceRegion {
+    type Error = PlaceRegionError;
+
+    fn try_from(s: String) -> Result<Self, Self::Error> {
+        s.parse()
+    }
+}
+
+impl From<PlaceRegion> for String {
+    fn from(r: PlaceRegion) -> String {
+        r.to_string()
+    }
+}
+
 /// How each resolution-escalation level refines the discretisation: level
 /// `L` multiplies yaw and grasp steps by `factor^L`, adds `L` grasp heights
 /// and divides the placement stride by `stride_divisor^L` (never below 1).
@@ -96,6 +176,17 @@ pub struct PlannerConfig {
     /// spot is left); default `true` (the paper's implementation never
     /// re-stacks; `false` restores that).
     pub allow_restacking: bool,
+    /// Where put-downs may go: `"workspace"` (the map's grid, which is the
+    /// searched workspace: the paper's rule), `"table"` (the
+    /// [`PlannerConfig::table_region`]) or `"X0,Y0,X1,Y1"` (a box in world
+    /// xy, m). A region beyond the workspace must be mapped too: `rummage`
+    /// widens the mapping and perception boxes to cover it
+    /// ([`PlaceRegion`]); default `"workspace"`.
+    pub place_region: PlaceRegion,
+    /// The table top the robot may put objects on when `place_region` is
+    /// `"table"`, `[x0, y0, x1, y1]` in world xy (m); default the simulated
+    /// cell's table inset by 2 cm, `[0.64, -0.38, 1.15, 0.53]`.
+    pub table_region: [f64; 4],
     /// Cost, in newly shadowed free columns, of each unseen column a
     /// put-down's shadow would cover (RC variants; an object parked in
     /// front of unseen space keeps it hidden after its occluder moves, and
@@ -195,6 +286,8 @@ impl Default for PlannerConfig {
             max_place_candidates: 64,
             shadow_pool: 2048,
             allow_restacking: true,
+            place_region: PlaceRegion::Workspace,
+            table_region: [0.64, -0.38, 1.15, 0.53],
             unseen_shadow_weight: 2.0,
             compact_weight: 0.5,
             avoid_current_spot: true,
@@ -252,6 +345,16 @@ impl Level {
 }
 
 impl PlannerConfig {
+    /// The box put-downs must stay inside (`[x0, y0, x1, y1]`, world xy),
+    /// `None` for the map's grid (`place_region = "workspace"`).
+    pub fn place_bounds(&self) -> Option<[f64; 4]> {
+        match self.place_region {
+            PlaceRegion::Workspace => None,
+            PlaceRegion::Table => Some(self.table_region),
+            PlaceRegion::Rect(r) => Some(r),
+        }
+    }
+
     /// The discretisation at escalation level `index`.
     pub fn level(&self, index: u32) -> Level {
         let r = &self.refinement;
@@ -280,6 +383,25 @@ impl PlannerConfig {
 
 #[cfg(test)]
 mod tests {
+    use super::PlaceRegion;
+
+    #[test]
+    fn place_regions_parse_and_print_back() {
+        for (text, want) in [
+            ("workspace", PlaceRegion::Workspace),
+            ("table", PlaceRegion::Table),
+            ("0.6,-0.5,1.1,0.5", PlaceRegion::Rect([0.6, -0.5, 1.1, 0.5])),
+        ] {
+            let r: PlaceRegion = text.parse().unwrap();
+            assert_eq!(r, want);
+            assert_eq!(r.to_string().parse::<PlaceRegion>().unwrap(), r);
+        }
+        for bad in ["tabel", "1,2,3", "1,0,0.5,1", "0,0,1,nan", "0,0,1,1,2"] {
+            let e = bad.parse::<PlaceRegion>().unwrap_err().to_string();
+            assert!(e.contains(bad), "{e}");
+        }
+    }
+
     use super::*;
 
     #[test]

@@ -57,7 +57,7 @@ mod mock;
 mod tests;
 
 pub use cell::{CameraModel, Cell, CellError, Observation};
-pub use config::{Level, PlannerConfig, Refinement};
+pub use config::{Level, PlaceRegion, PlaceRegionError, PlannerConfig, Refinement};
 pub use graph::{BuiltGraph, VIRTUAL_TARGET};
 pub use rank::RankMode;
 pub use runner::{run, TaskOutcome};

@@ -168,6 +168,7 @@ mod tests {
             compact_weight: 0.0,
             restack_last: false,
             tight_padding: None,
+            region: None,
         }
     }
 

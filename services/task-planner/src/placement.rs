@@ -62,6 +62,9 @@ pub struct PlacementParams {
     /// spots leave less room for a later grasp of a neighbour, but on a
     /// crowded table they are often the only ones. `None`: no fallback.
     pub tight_padding: Option<u32>,
+    /// The box `[x0, y0, x1, y1]` (world xy, m) every put-down's padded
+    /// footprint stays inside, as its columns' centres; `None`: the grid.
+    pub region: Option<[f64; 4]>,
 }
 
 /// A top-down region a new spot keeps clear of: the points within
@@ -272,12 +275,33 @@ pub fn table_placements(
     p: &PlacementParams,
 ) -> Vec<([u32; 2], u32)> {
     let stride = p.stride.max(1);
+    let restricted = p.region.map(|r| outside_blocked(mask, grid, r));
+    let mask = restricted.as_ref().unwrap_or(mask);
     let mut out = Vec::new();
     for s in 0..p.yaw_steps.max(1) {
         let kernel = Mask2::footprint(shape, yaw_of(s, p.yaw_steps), grid.resolution, p.padding);
         for (i, j) in mask.free_placements(&kernel) {
             if i % stride == 0 && j % stride == 0 {
                 out.push(([i, j], s));
+            }
+        }
+    }
+    out
+}
+
+/// Whether the centre of column `(i, j)` lies in `region` (`[x0, y0, x1, y1]`).
+fn column_in(grid: &GridSpec, i: u32, j: u32, region: [f64; 4]) -> bool {
+    let [x, y] = column_xy(grid, i, j);
+    (region[0]..=region[2]).contains(&x) && (region[1]..=region[3]).contains(&y)
+}
+
+/// `mask` with every column whose centre lies outside `region` blocked.
+fn outside_blocked(mask: &Mask2, grid: &GridSpec, region: [f64; 4]) -> Mask2 {
+    let mut out = mask.clone();
+    for j in 0..mask.height {
+        for i in 0..mask.width {
+            if !column_in(grid, i, j, region) {
+                out.set(i, j, true);
             }
         }
     }
@@ -333,6 +357,9 @@ fn restack_candidates(
             for j in lo[1]..hi[1] {
                 for i in lo[0]..hi[0] {
                     if i % stride != 0 || j % stride != 0 {
+                        continue;
+                    }
+                    if p.region.is_some_and(|r| !column_in(grid, i, j, r)) {
                         continue;
                     }
                     let supported = fp.iter().all(|&(di, dj)| {
@@ -592,6 +619,7 @@ mod tests {
             compact_weight: 0.0,
             restack_last: false,
             tight_padding: None,
+            region: None,
         }
     }
 
@@ -693,6 +721,38 @@ mod tests {
     }
 
     #[test]
+    fn a_place_region_keeps_every_footprint_inside_it() {
+        // An empty, seen-free grid over x ∈ [0.6, 1.0], y ∈ [−0.2, 0.2];
+        // the region is its quarter x < 0.8, y < 0.
+        let g = grid();
+        let states = vec![VoxelState::Free; g.len()];
+        let objects = empty_objects();
+        let lib = ModelLibrary::default();
+        let scene = scene_of(&g, &states, &objects, &lib);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let everywhere = sample(&scene, ObjectId(7), &[], &BOX, &params(), &mut rng);
+        assert!(everywhere.iter().any(|p| p.pose.position[0] > 0.85));
+        let region = [0.6, -0.2, 0.8, 0.0];
+        let p = PlacementParams {
+            region: Some(region),
+            ..params()
+        };
+        let out = sample(&scene, ObjectId(7), &[], &BOX, &p, &mut rng);
+        assert!(!out.is_empty());
+        for pl in &out {
+            let kernel = Mask2::footprint(&BOX, pl.yaw, g.resolution, p.padding);
+            for (di, dj) in offsets(&kernel) {
+                let [x, y] = column_xy(
+                    &g,
+                    (pl.cell[0] as i64 + di) as u32,
+                    (pl.cell[1] as i64 + dj) as u32,
+                );
+                assert!(x <= 0.8 && y <= 0.0, "{x}, {y} of {:?}", pl.cell);
+            }
+        }
+    }
+
+    #[test]
     fn tight_spots_come_after_padded_ones_and_only_when_those_are_few() {
         // A free 11 × 11 hole in a blocked workspace, and a free strip:
         // the box fits the hole only with the tight padding, the strip
@@ -717,6 +777,7 @@ mod tests {
         assert!(!without.is_empty() && !without.iter().any(in_hole));
         let with = run(&PlacementParams {
             tight_padding: Some(2),
+            region: None,
             ..padded
         });
         let key = |p: &Placement| (p.cell, (p.yaw * 1e6).round() as i64);
@@ -741,6 +802,7 @@ mod tests {
         // Enough padded spots: no tight ones.
         let few = run(&PlacementParams {
             tight_padding: Some(2),
+            region: None,
             max_candidates: 5,
             ..padded
         });

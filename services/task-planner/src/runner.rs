@@ -692,6 +692,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             // RAND-ACT keeps the one padding it samples with.
             tight_padding: Some(self.cfg.tight_padding)
                 .filter(|&t| t < self.cfg.footprint_padding && self.algorithm != Algorithm::Random),
+            region: self.cfg.place_bounds(),
         };
         // Centre to centre: the clearance plus the moved object's reach.
         let reach = match shape {

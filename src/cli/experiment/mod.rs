@@ -22,6 +22,7 @@ use crate::cli::algorithm::EvalAlgorithm;
 use anyhow::{Context, Result};
 use clap::Args;
 use results::TrialRow;
+use rummage_task_planner::PlaceRegion;
 use run::{Trial, TrialSettings};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -81,6 +82,10 @@ pub struct ExperimentArgs {
     /// Service configuration (TOML) passed to every trial.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// `rummage up --place-region` of every trial: `workspace`, `table` or
+    /// `X0,Y0,X1,Y1` [default: the configuration's, `workspace`].
+    #[arg(long, value_name = "REGION")]
+    pub place_region: Option<PlaceRegion>,
     /// Kill a trial still running after this long (s) and record it as a
     /// time-out [default: 3 × time limit + 60].
     #[arg(long, value_name = "SECS")]
@@ -105,6 +110,25 @@ struct RunSettings {
     time_limit: f64,
     workers: usize,
     config: Option<PathBuf>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    place_region: Option<String>,
+}
+
+impl RunSettings {
+    /// The settings as command-line flags.
+    fn flags(&self) -> String {
+        let mut s = format!(
+            "--time-limit {} --workers {}",
+            self.time_limit, self.workers
+        );
+        if let Some(c) = &self.config {
+            s += &format!(" --config {}", c.display());
+        }
+        if let Some(r) = &self.place_region {
+            s += &format!(" --place-region {r}");
+        }
+        s
+    }
 }
 
 /// Runs `rummage experiment`.
@@ -161,6 +185,7 @@ pub fn experiment(a: ExperimentArgs) -> Result<ExitCode> {
         time_limit: a.time_limit,
         workers: a.workers,
         config: a.config.clone(),
+        place_region: a.place_region,
         hard_limit: Duration::from_secs_f64(hard_limit),
         logs: a.out.join("logs"),
         reports: a.reports.then(|| a.out.join("reports")),
@@ -218,6 +243,7 @@ fn check_settings(a: &ExperimentArgs) -> Result<()> {
         time_limit: a.time_limit,
         workers: a.workers,
         config: a.config.clone(),
+        place_region: a.place_region.map(|r| r.to_string()),
     };
     match std::fs::read_to_string(&path) {
         Ok(text) => {
@@ -225,15 +251,11 @@ fn check_settings(a: &ExperimentArgs) -> Result<()> {
                 .with_context(|| format!("reading {}", path.display()))?;
             anyhow::ensure!(
                 theirs == mine,
-                "{} was run with --time-limit {} --workers {}{}; this command has --time-limit {} --workers {}{}. \
+                "{} was run with {}; this command has {}. \
                  Use the same settings to resume, another --out, or remove {} to mix them.",
                 a.out.display(),
-                theirs.time_limit,
-                theirs.workers,
-                theirs.config.map(|c| format!(" --config {}", c.display())).unwrap_or_default(),
-                mine.time_limit,
-                mine.workers,
-                mine.config.as_ref().map(|c| format!(" --config {}", c.display())).unwrap_or_default(),
+                theirs.flags(),
+                mine.flags(),
                 path.display()
             );
             Ok(())

@@ -120,6 +120,8 @@ pub struct TrialSettings {
     pub workers: usize,
     /// `--config` passed through.
     pub config: Option<PathBuf>,
+    /// `--place-region` passed through.
+    pub place_region: Option<rummage_task_planner::PlaceRegion>,
     /// A trial still running after this long is killed and recorded as such.
     pub hard_limit: Duration,
     /// Each trial's stderr goes to `{logs}/{trial}.log`.
@@ -351,6 +353,9 @@ async fn spawn_and_wait(
         .arg("--json");
     if let Some(c) = &s.config {
         cmd.arg("--config").arg(c);
+    }
+    if let Some(r) = &s.place_region {
+        cmd.args(["--place-region", &r.to_string()]);
     }
     if let Some(r) = &s.reports {
         cmd.arg("--report").arg(r.join(trial.file_stem()));
