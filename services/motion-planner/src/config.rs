@@ -54,6 +54,12 @@ pub struct PlannerConfig {
     /// workspace with room around it to put objects down). [`PlannerConfig::with_shelf`]
     /// adds the shelf walls and ceiling of the simulator's shelf scenes.
     pub static_boxes: Vec<StaticBox>,
+    /// Clearance (m) the robot and the held object keep from every face of
+    /// a static box but its top: each box grows by this much to the sides
+    /// and downwards (the top stays, objects stand on it). Default 0.005:
+    /// the arm of a plan with none grazed the table's front edge at 0.02 mm
+    /// and the driver's continuous audit refused it.
+    pub static_box_margin: f64,
     /// Pre-grasp offset back along the approach direction (m). Default 0.02 (paper).
     pub pre_grasp_offset: f64,
     /// Extra straight-line approach before the pre-grasp (m): the transit
@@ -202,6 +208,7 @@ impl Default for PlannerConfig {
                 center: [0.895, 0.075, 0.875],
                 size: [0.55, 0.95, 0.05],
             }],
+            static_box_margin: 0.005,
             pre_grasp_offset: 0.02,
             approach_standoff: 0.05,
             home_after_place: true,

@@ -3,7 +3,8 @@
 //! workspace boxes of the configuration.
 //!
 //! # Obstacle rules
-//! - Static boxes come from [`PlannerConfig::static_boxes`].
+//! - Static boxes come from [`PlannerConfig::static_boxes`], grown by
+//!   [`PlannerConfig::static_box_margin`] on every face but the top.
 //! - Every **recognised** object becomes an exact shape (its model at its
 //!   estimated pose), reported by id. Its voxels are *replaced* by that
 //!   shape: every `Occupied(id)` voxel of a recognised object, and every
@@ -268,7 +269,10 @@ impl PlanningScene {
             }
             let h = Vector3::from(b.size) * 0.5;
             let c = Vector3::from(b.center);
-            env.add_box(WorkspaceBox::aabb((c - h).into(), (c + h).into()));
+            let m = cfg.static_box_margin.max(0.0);
+            let lo = c - h - Vector3::new(m, m, m);
+            let hi = c + h + Vector3::new(m, m, 0.0);
+            env.add_box(WorkspaceBox::aabb(lo.into(), hi.into()));
             box_names.push(b.name.clone());
         }
         let mut recognised = Vec::new();
