@@ -421,24 +421,34 @@ fn spawn_task(
         // A new task senses a fresh frame first.
         cell.pending_seq = None;
         let mut seq = 0u64;
+        // The end (a terminal phase) is announced only once the next
+        // retrieval would be accepted: a client that sees it may start one.
+        let mut end: Option<TaskEvent> = None;
         let out = rummage_task_planner::run(
             &mut *cell,
             &req,
             &cfg,
             &mut |s: &PlannerState, msg: &str| {
-                *state.lock().unwrap_or_else(|e| e.into_inner()) = s.clone();
                 seq += 1;
-                let _ = tx.send(TaskEvent {
+                let ev = TaskEvent {
                     task_id: task_id.clone(),
                     seq,
                     phase: s.phase,
                     iteration: s.iteration,
                     message: msg.to_string(),
-                });
+                };
+                if matches!(s.phase, Phase::Succeeded | Phase::Failed) {
+                    end = Some(ev);
+                } else {
+                    *state.lock().unwrap_or_else(|e| e.into_inner()) = s.clone();
+                    let _ = tx.send(ev);
+                }
             },
         );
-        // The runner's last event already announced the end; keep its final state.
-        *state.lock().unwrap_or_else(|e| e.into_inner()) = out.state;
         running.store(false, Ordering::SeqCst);
+        *state.lock().unwrap_or_else(|e| e.into_inner()) = out.state;
+        if let Some(ev) = end {
+            let _ = tx.send(ev);
+        }
     });
 }

@@ -1082,6 +1082,35 @@ mod tests {
     }
 
     #[test]
+    fn static_boxes_grow_by_the_margin_on_every_face_but_the_top() {
+        let cfg = PlannerConfig {
+            static_boxes: vec![crate::config::StaticBox {
+                name: "table".into(),
+                center: [1.0, 0.0, 0.5],
+                size: [0.4, 0.6, 0.2],
+            }],
+            static_box_margin: 0.005,
+            ..PlannerConfig::default()
+        };
+        let objects = PerceivedObjects {
+            version: 1,
+            frame_seq: 1,
+            objects: vec![],
+            discovered: vec![],
+        };
+        let s = PlanningScene::build(&ModelLibrary::default(), &objects, None, &cfg).unwrap();
+        let b = &s.environment().boxes[0];
+        let (c, h) = (b.pose.translation.vector, b.half_extents);
+        let (lo, hi) = (c - h, c + h);
+        let want_lo = [0.795, -0.305, 0.395];
+        let want_hi = [1.205, 0.305, 0.6];
+        for i in 0..3 {
+            assert!((lo[i] - want_lo[i]).abs() < 1e-12, "min {i}: {}", lo[i]);
+            assert!((hi[i] - want_hi[i]).abs() < 1e-12, "max {i}: {}", hi[i]);
+        }
+    }
+
+    #[test]
     fn voxel_groups_are_what_each_voxel_is_attributed_to() {
         let (s, g) = scene();
         let v = s.environment().voxels.as_ref().unwrap();
