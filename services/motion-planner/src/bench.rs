@@ -251,6 +251,7 @@ pub fn bench_motion(
             let goal = PlanGoal::Place {
                 object: o.id,
                 candidates: place_candidates(&p.map.grid, &o.pose),
+                keep_reachable: vec![],
             };
             f.places += 1;
             let t = Instant::now();

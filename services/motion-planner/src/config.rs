@@ -60,6 +60,11 @@ pub struct PlannerConfig {
     /// the arm of a plan with none grazed the table's front edge at 0.02 mm
     /// and the driver's continuous audit refused it.
     pub static_box_margin: f64,
+    /// Clearance (m) a put-down keeps from the arm postures of the grasps
+    /// of [`rummage_msgs::motion::PlanGoal::Place`]'s `keep_reachable`
+    /// objects: a candidate whose object, grown by this, meets one of them
+    /// is tried after the others. Default 0.01.
+    pub keep_reach_margin: f64,
     /// Pre-grasp offset back along the approach direction (m). Default 0.02 (paper).
     pub pre_grasp_offset: f64,
     /// Extra straight-line approach before the pre-grasp (m): the transit
@@ -209,6 +214,7 @@ impl Default for PlannerConfig {
                 size: [0.55, 0.95, 0.05],
             }],
             static_box_margin: 0.005,
+            keep_reach_margin: 0.01,
             pre_grasp_offset: 0.02,
             approach_standoff: 0.05,
             home_after_place: true,

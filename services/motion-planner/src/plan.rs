@@ -49,6 +49,9 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+mod reach;
+mod trace;
+
 /// Budget used when a request gives 0 ms (the paper's MoveIt budget).
 pub const DEFAULT_BUDGET_MS: u32 = 14_000;
 
@@ -95,6 +98,9 @@ pub struct PlanStats {
     pub lift_s: f64,
     /// Time building grasp reports (s).
     pub report_s: f64,
+    /// Time computing the arm postures of the objects a put-down keeps
+    /// reachable and ordering its candidates by them (s).
+    pub reach_s: f64,
 }
 
 /// A motion planner for one robot and configuration (cheap to share:
@@ -514,13 +520,17 @@ impl<'a> Ctx<'a> {
                 let (motion, t2o, report) = self.pick(object)?;
                 self.finish(held, motion, Some(t2o), None, report)
             }
-            PlanGoal::Place { object, candidates } => {
+            PlanGoal::Place {
+                object,
+                candidates,
+                keep_reachable,
+            } => {
                 let h = require_held(object)?;
                 self.open_for(&h);
                 if candidates.is_empty() {
                     return Err(bad("place without candidates"));
                 }
-                let (motion, idx) = self.place(&h, &candidates)?;
+                let (motion, idx) = self.place(&h, &candidates, &keep_reachable)?;
                 self.finish(Some(h), motion, None, Some(idx), None)
             }
             PlanGoal::MoveOutOfView { object } => {
@@ -1846,14 +1856,33 @@ impl<'a> Ctx<'a> {
         &mut self,
         h: &HeldSpec,
         candidates: &[Pose],
+        keep_reachable: &[ObjectId],
     ) -> Result<(PlannedMotion, u32), PlanFailure> {
         let start = self.req.start.clone();
         let held_full = CheckOptions {
             held: Some(h.full()),
             ..Default::default()
         };
+        let order = if keep_reachable.is_empty() {
+            (0..candidates.len()).collect()
+        } else {
+            let t = Instant::now();
+            let postures = self.reach_postures(keep_reachable, h.id);
+            let (order, blocking) = self.reach_ordered(candidates, &h.shape, &postures);
+            tracing::debug!(
+                keep = ?keep_reachable,
+                grasps = postures.grasps(),
+                blocking,
+                ms = t.elapsed().as_secs_f64() * 1e3,
+                "place: candidates in the arm's way to kept grasps tried later"
+            );
+            self.stats.reach_s += t.elapsed().as_secs_f64();
+            order
+        };
+        self.open_for(h);
         let mut tried = 0;
-        for (i, c) in candidates.iter().enumerate() {
+        for i in order {
+            let c = &candidates[i];
             if Instant::now() >= self.deadline {
                 break;
             }
@@ -1895,6 +1924,9 @@ impl<'a> Ctx<'a> {
         let obj_pose = Isometry3::translation(0.0, 0.0, self.p.cfg.release_height) * obj_pose;
         let tool = obj_pose * h.tool_to_object.inverse();
         let Some(qp) = self.place_ik(h, &tool, start) else {
+            if tracing::enabled!(tracing::Level::TRACE) {
+                self.trace_place_ik(h, &tool, start);
+            }
             tracing::debug!(candidate = i, turn, "place: no IK");
             return None;
         };

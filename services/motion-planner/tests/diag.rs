@@ -117,6 +117,7 @@ fn print_place_failures() {
             PlanGoal::Place {
                 object: o.id,
                 candidates: vec![rummage_geom::Pose::from_isometry(&o.pose)],
+                keep_reachable: vec![],
             },
             9,
         );

@@ -80,6 +80,7 @@ fn bad_requests_are_typed() {
         PlanGoal::Place {
             object: obj,
             candidates: vec![Pose::IDENTITY],
+            keep_reachable: vec![],
         },
         1,
     );
@@ -392,6 +393,7 @@ fn pick_place_and_out_of_view_are_checked_and_timed() {
                     Pose::from_xyz_yaw([3.0, 0.0, 1.0], 0.0), // unreachable
                     Pose::from_isometry(&o.pose),
                 ],
+                keep_reachable: vec![],
             },
             9,
         );
@@ -461,6 +463,7 @@ fn unreachable_or_blocked_placements_are_infeasible() {
                 Pose::from_isometry(&other.pose), // inside another object
                 Pose::from_xyz_yaw([0.87, 0.0, 0.80], 0.0), // inside the table
             ],
+            keep_reachable: vec![],
         },
         4,
     );
@@ -557,6 +560,7 @@ fn many_plans_are_all_collision_free() {
                 PlanGoal::Place {
                     object: o.id,
                     candidates: vec![Pose::from_isometry(&o.pose)],
+                    keep_reachable: vec![],
                 },
                 seed,
             );
@@ -746,4 +750,61 @@ fn a_transit_that_runs_out_of_the_quick_budget_gets_the_full_one() {
         }
     }
     assert!(found >= 3, "only {found} picks needed RRT-Connect");
+}
+
+/// A put-down that keeps another object reachable: of two free spots, the
+/// one standing where the arm reaches for the kept object is tried after
+/// the other; without `keep_reachable` the given order wins.
+#[test]
+fn a_put_down_keeps_out_of_the_arms_way_to_a_kept_object() {
+    let mut sim = rummage_sim::generate(&rummage_sim::GenerateOptions {
+        objects: 2,
+        seed: 7,
+        ..Default::default()
+    })
+    .unwrap();
+    for m in &mut sim.models {
+        m.shape = Shape::Box {
+            size: [0.03, 0.03, 0.08],
+        };
+    }
+    let top = 0.9;
+    let at = |x: f64, y: f64| Pose::from_xyz_yaw([x, y, top + 0.04], 0.0);
+    // Held: the first object; kept: the second.
+    sim.objects[0].pose = at(0.80, -0.20);
+    sim.objects[1].pose = at(0.95, 0.10);
+    let (held_id, kept) = (sim.objects[0].id, sim.objects[1].id);
+    let p = problem_from(sim, &PlannerConfig::default());
+    let pl = planner();
+    let pick = planned(pl.plan(&p.scene, &request(PlanGoal::Pick { object: held_id }, 3)));
+    let g = pick.grasp.unwrap();
+    // In the kept object's approach (its grasps come from the robot's
+    // side and from above), and far from it.
+    let in_the_way = at(0.88, 0.10);
+    let aside = at(0.78, 0.25);
+    let place = |keep: Vec<ObjectId>| {
+        let mut r = request(
+            PlanGoal::Place {
+                object: held_id,
+                candidates: vec![in_the_way, aside],
+                keep_reachable: keep,
+            },
+            4,
+        );
+        r.start = pick.trajectory.points.last().unwrap().positions.clone();
+        r.held = Some(HeldObject {
+            object: held_id,
+            tool_to_object: g,
+            shape: None,
+        });
+        planned(pl.plan(&p.scene, &r)).placement_index
+    };
+    assert_eq!(
+        place(vec![]),
+        Some(0),
+        "the spot in the way is free and reachable"
+    );
+    assert_eq!(place(vec![kept]), Some(1));
+    // The held object itself is never kept (it is being moved).
+    assert_eq!(place(vec![held_id]), Some(0));
 }

@@ -162,6 +162,27 @@ pub struct PlannerConfig {
     /// towards [`PlannerConfig::reach_origin_xy`], half as wide: the arm
     /// reaches them through it; `0` turns it off; default `0.25`.
     pub keep_clear_corridor_m: f64,
+    /// Most objects a put-down asks the motion planner to keep reachable
+    /// (`PlanGoal::Place::keep_reachable`: the target and what it depends
+    /// on in the latest graph, nearest first, then the objects whose grasps
+    /// the moved object has blocked): spots in the arm's way to their
+    /// grasps are tried last (RC variants; beyond the paper); `0` turns it
+    /// off; default `8`.
+    pub keep_reachable_max: usize,
+    /// Put-down candidates are spread over the table: at most
+    /// [`PlannerConfig::place_per_cell`] of them per top-down cell of this
+    /// side (m) come before the rest (RC variants with the shadow bias;
+    /// beyond the paper); `0` turns it off; default `0.1`.
+    pub place_spread_m: f64,
+    /// See [`PlannerConfig::place_spread_m`]; default `4`.
+    pub place_per_cell: usize,
+    /// The ring around [`PlannerConfig::reach_origin_xy`] (radii in m)
+    /// where the arm reaches a put-down from above: candidates outside it
+    /// are tried after all others (RC variants; beyond the paper). Default
+    /// `[0.28, 0.66]`, measured for the default robot's right arm (IK of
+    /// a top-down tool 5–20 cm above the table); `[0, ∞)`-like values such
+    /// as `[0.0, 100.0]` turn it off.
+    pub place_reach_m: [f64; 2],
     /// Where the arm comes from, top-down (world xy, m): the default
     /// robot's right shoulder; default `[0.5, 0.0]`.
     pub reach_origin_xy: [f64; 2],
@@ -282,6 +303,10 @@ impl Default for PlannerConfig {
             shadow_temperature: 8.0,
             keep_clear_m: 0.12,
             keep_clear_corridor_m: 0.25,
+            keep_reachable_max: 8,
+            place_spread_m: 0.1,
+            place_per_cell: 4,
+            place_reach_m: [0.28, 0.66],
             reach_origin_xy: [0.5, 0.0],
             max_place_candidates: 64,
             shadow_pool: 2048,

@@ -1355,7 +1355,9 @@ impl GridWorld {
                 let t = self.traj(&r.start, effect, Some(k), None);
                 planned(t, Some(scripted_grasp()), None, Some(g.report(*object, n)))
             }
-            PlanGoal::Place { object, candidates } => {
+            PlanGoal::Place {
+                object, candidates, ..
+            } => {
                 let Some(k) = self.index(*object) else {
                     return PlanOutcome::Failed(PlanFailure::UnknownObject { object: *object });
                 };

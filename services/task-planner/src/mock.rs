@@ -327,7 +327,9 @@ impl MockCell {
                 }
                 planned(t, Some(scripted_grasp()), None, Some(rep))
             }
-            PlanGoal::Place { object, candidates } => {
+            PlanGoal::Place {
+                object, candidates, ..
+            } => {
                 if r.held.map(|h| h.object) != Some(*object) {
                     return PlanOutcome::Failed(PlanFailure::BadRequest {
                         reason: "place without holding the object".into(),

@@ -155,6 +155,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                         let goal = PlanGoal::Place {
                             object: o,
                             candidates: c.candidates.clone(),
+                            keep_reachable: self.keep_reachable_for(o),
                         };
                         c.place = Some(places.len());
                         places.push(self.request(&scene.obs, p.end(), Some(held), goal, seed));

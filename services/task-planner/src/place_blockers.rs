@@ -169,6 +169,9 @@ mod tests {
             restack_last: false,
             tight_padding: None,
             region: None,
+            spread_cell: 0.0,
+            spread_per_cell: 0,
+            reach: None,
         }
     }
 

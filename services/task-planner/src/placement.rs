@@ -24,6 +24,9 @@ use rummage_msgs::map::{VoxelMap, VoxelState};
 use rummage_msgs::objects::{ModelLibrary, PerceivedObjects};
 use rummage_msgs::ObjectId;
 
+mod spread;
+use spread::spread_order;
+
 /// Parameters of one sampling.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlacementParams {
@@ -65,6 +68,22 @@ pub struct PlacementParams {
     /// The box `[x0, y0, x1, y1]` (world xy, m) every put-down's padded
     /// footprint stays inside, as its columns' centres; `None`: the grid.
     pub region: Option<[f64; 4]>,
+    /// Spread (beyond the paper): top-down cells of this side (m) hold at
+    /// most [`PlacementParams::spread_per_cell`] candidates each in the
+    /// returned order; the others follow, each tier (plain, kept clear,
+    /// tight, re-stacking) kept together and in its order. The cheapest
+    /// spots of a cost ordering often crowd one strip (near the camera),
+    /// where a tall object's grasp may be unreachable for every one of
+    /// them; `0` = off (the cost order only).
+    pub spread_cell: f64,
+    /// Candidates per spread cell before the rest (see
+    /// [`PlacementParams::spread_cell`]).
+    pub spread_per_cell: usize,
+    /// Where the arm reaches put-downs: `(origin xy, min, max)`, the ring
+    /// of radii `min`–`max` (m) around `origin`; candidates outside it
+    /// come after every other candidate (beyond the paper; a preference,
+    /// never a filter). `None`: everywhere.
+    pub reach: Option<([f64; 2], f64, f64)>,
 }
 
 /// A top-down region a new spot keeps clear of: the points within
@@ -527,6 +546,11 @@ pub fn sample<R: Rng + ?Sized>(
             } else {
                 key
             };
+            // Out of the arm's reach: after everything else.
+            let key = match p.reach {
+                Some((o, lo, hi)) if !(lo..=hi).contains(&(x - o[0]).hypot(y - o[1])) => key - 1e16,
+                _ => key,
+            };
             let placement = Placement {
                 pose: Pose::from_xyz_yaw([x, y, r.base_z + 0.5 * shape.height()], yaw),
                 cell: r.cell,
@@ -538,8 +562,12 @@ pub fn sample<R: Rng + ?Sized>(
         })
         .collect();
     scored.sort_by(|a, b| b.0.total_cmp(&a.0));
-    scored.truncate(p.max_candidates);
-    scored.into_iter().map(|(_, pl)| pl).collect()
+    let spread = spread_order(&scored, p.spread_cell, p.spread_per_cell);
+    spread
+        .into_iter()
+        .take(p.max_candidates)
+        .map(|i| scored[i].1)
+        .collect()
 }
 
 /// The columns (top-down cells) holding a voxel occupied by `object`.
@@ -620,6 +648,9 @@ mod tests {
             restack_last: false,
             tight_padding: None,
             region: None,
+            spread_cell: 0.0,
+            spread_per_cell: 0,
+            reach: None,
         }
     }
 
@@ -852,6 +883,40 @@ mod tests {
             k
         };
         assert!(key(&a) == key(&b), "the same candidates");
+    }
+
+    #[test]
+    fn spots_out_of_reach_come_after_all_others_and_none_is_dropped() {
+        let g = grid();
+        let states = vec![VoxelState::Free; g.len()];
+        let objects = empty_objects();
+        let lib = ModelLibrary::default();
+        let c = g.center([20, 20, 0]);
+        let scene = scene_of(&g, &states, &objects, &lib);
+        let plain = PlacementParams {
+            temperature: 8.0,
+            max_candidates: 1_000_000,
+            ..params()
+        };
+        // A ring of radii 0.05–0.15 around the grid's centre.
+        let ringed = PlacementParams {
+            reach: Some(([c.x, c.y], 0.05, 0.15)),
+            ..plain
+        };
+        let run = |p: &PlacementParams| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+            sample(&scene, ObjectId(1), &[], &BOX, p, &mut rng)
+        };
+        let (a, b) = (run(&plain), run(&ringed));
+        assert_eq!(a.len(), b.len());
+        let inside = |pl: &Placement| {
+            let r = (pl.pose.position[0] - c.x).hypot(pl.pose.position[1] - c.y);
+            (0.05..=0.15).contains(&r)
+        };
+        let n_in = b.iter().filter(|p| inside(p)).count();
+        assert!(n_in > 0 && n_in < b.len());
+        assert!(b[..n_in].iter().all(inside), "every reachable spot first");
+        assert!(!a[..n_in].iter().all(inside), "without the ring they mix");
     }
 
     #[test]

@@ -12,6 +12,9 @@
 //! sink blocks a stuck object is left out: moving sinks around changes it
 //! without freeing anything; hidden-by edges only say which objects stand
 //! on the table.
+//! A signature seen before (since the last resolution change) is no
+//! change either: an object shuttled between two spots makes the graph
+//! alternate between two signatures, and that is a cycle, not progress.
 //! The pipeline is **stalled** when the signature has not changed for
 //! `window` iterations and every current sink that a path from the target
 //! reaches (every sink, when none does) was moved at least once in that
@@ -36,7 +39,7 @@ use rummage_msgs::ObjectId;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// What the progress check compares between iterations.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub struct Signature {
     nodes: BTreeSet<ObjectId>,
     target_discovered: bool,
@@ -70,6 +73,8 @@ impl Signature {
 #[derive(Clone, Debug, Default)]
 pub struct Progress {
     last: Option<Signature>,
+    /// Every signature observed since the last [`Progress::reset`].
+    seen: std::collections::HashSet<Signature>,
     unchanged: u32,
     moved: BTreeSet<ObjectId>,
     /// Moves to a new spot per object since the signature last changed.
@@ -77,16 +82,21 @@ pub struct Progress {
 }
 
 impl Progress {
-    /// Records the graph of a new iteration; returns true when it differs
-    /// from the previous one (which restarts the count).
+    /// Records the graph of a new iteration; returns true when it is new:
+    /// different from every signature seen since the last
+    /// [`Progress::reset`] (which restarts the count). A signature seen
+    /// before counts as unchanged (a cycle).
     pub fn observe(&mut self, sig: Signature) -> bool {
-        let changed = self.last.as_ref() != Some(&sig);
+        let changed = !self.seen.contains(&sig);
         if changed {
-            self.reset();
-            self.last = Some(sig);
+            self.unchanged = 0;
+            self.moved.clear();
+            self.moves.clear();
+            self.seen.insert(sig.clone());
         } else {
             self.unchanged += 1;
         }
+        self.last = Some(sig);
         changed
     }
 
@@ -130,6 +140,7 @@ impl Progress {
     /// Forgets everything (after a resolution change).
     pub fn reset(&mut self) {
         self.last = None;
+        self.seen.clear();
         self.unchanged = 0;
         self.moved.clear();
         self.moves.clear();
@@ -210,6 +221,40 @@ mod tests {
         assert_eq!(Signature::of(&e, false), Signature::of(&f, false));
         let g = mutual(Some(edge(1, 3, Relation::Below, 1.0)));
         assert_ne!(Signature::of(&e, false), Signature::of(&g, false));
+    }
+
+    #[test]
+    fn a_graph_alternating_between_two_signatures_is_a_cycle_not_progress() {
+        let a = Signature::of(
+            &graph(vec![edge(1, 2, Relation::GraspBlockedBy, 0.5)]),
+            false,
+        );
+        let b = Signature::of(
+            &graph(vec![
+                edge(1, 2, Relation::GraspBlockedBy, 0.5),
+                edge(3, 4, Relation::GraspBlockedBy, 0.5),
+            ]),
+            false,
+        );
+        let sinks = [ObjectId(4)];
+        let mut p = Progress::default();
+        assert!(p.observe(a.clone()));
+        assert!(p.observe(b.clone()), "a first visit is progress");
+        for i in 0..4 {
+            p.moved(ObjectId(4));
+            assert!(!p.observe(if i % 2 == 0 { a.clone() } else { b.clone() }));
+        }
+        assert!(
+            p.stalled(&sinks, 4),
+            "A, B, A, B: four iterations without progress"
+        );
+        assert_eq!(p.juggled(3), [ObjectId(4)].into());
+        // A third signature is progress again; after a reset, so is A.
+        let c = Signature::of(&graph(vec![]), false);
+        assert!(p.observe(c));
+        assert!(!p.stalled(&sinks, 1));
+        p.reset();
+        assert!(p.observe(a));
     }
 
     #[test]

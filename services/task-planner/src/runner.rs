@@ -191,6 +191,23 @@ fn goal_object(goal: &PlanGoal) -> Option<ObjectId> {
     }
 }
 
+/// `from` and every node a path of `graph` from it reaches, breadth first
+/// (nearest first, ties in edge order).
+pub fn reached_from(graph: &DependencyGraph, from: ObjectId) -> Vec<ObjectId> {
+    let mut out = vec![from];
+    let mut next = 0;
+    while next < out.len() {
+        let at = out[next];
+        next += 1;
+        for e in graph.edges.iter().filter(|e| e.from == at) {
+            if !out.contains(&e.to) {
+                out.push(e.to);
+            }
+        }
+    }
+    out
+}
+
 /// Most spots remembered per object in [`Runner::blocking_spots`].
 const MAX_BLOCKING_SPOTS: usize = 16;
 
@@ -254,6 +271,10 @@ pub(crate) struct Runner<'a, C: Cell + ?Sized> {
     pub blocked_by_it: BTreeMap<ObjectId, BTreeSet<ObjectId>>,
     /// Objects the target is below (its stack), from the latest graph.
     pub on_target: Vec<ObjectId>,
+    /// The target and every object a path from it reaches in the latest
+    /// graph (what must move before it), nearest first; empty while the
+    /// target is undiscovered.
+    pub target_needs: Vec<ObjectId>,
     /// Objects a pick of which the robot refused (their later plans ask
     /// for [`PlanRequest::strict_unseen`]).
     pub refused_picks: BTreeSet<ObjectId>,
@@ -318,6 +339,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             executed: 0,
             blocked_by_it: BTreeMap::new(),
             on_target: Vec::new(),
+            target_needs: Vec::new(),
             blocking_spots: BTreeMap::new(),
             refused_picks: BTreeSet::new(),
             place_failed_at: BTreeMap::new(),
@@ -349,6 +371,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
                 }
             }
         }
+        self.target_needs = target.map_or_else(Vec::new, |t| reached_from(graph, t));
         self.on_target = match target {
             Some(t) => graph
                 .edges
@@ -399,6 +422,27 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
         }
         if let Some(opened) = self.opened_by.get(&object) {
             out.extend(opened.iter().map(|&(at, r)| KeepClear::disc(at, r + reach)));
+        }
+        out
+    }
+
+    /// The objects a put-down of `object` keeps reachable
+    /// ([`PlannerConfig::keep_reachable_max`]): [`Runner::target_needs`],
+    /// then the objects whose grasps `object` has blocked; never `object`
+    /// itself (RC variants only).
+    pub fn keep_reachable_for(&self, object: ObjectId) -> Vec<ObjectId> {
+        if self.algorithm == Algorithm::Random {
+            return Vec::new();
+        }
+        let blocked = self.blocked_by_it.get(&object).into_iter().flatten();
+        let mut out: Vec<ObjectId> = Vec::new();
+        for &id in self.target_needs.iter().chain(blocked) {
+            if out.len() >= self.cfg.keep_reachable_max {
+                break;
+            }
+            if id != object && !out.contains(&id) {
+                out.push(id);
+            }
         }
         out
     }
@@ -693,6 +737,17 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             tight_padding: Some(self.cfg.tight_padding)
                 .filter(|&t| t < self.cfg.footprint_padding && self.algorithm != Algorithm::Random),
             region: self.cfg.place_bounds(),
+            spread_cell: if uniform || self.algorithm == Algorithm::Random {
+                0.0
+            } else {
+                self.cfg.place_spread_m
+            },
+            spread_per_cell: self.cfg.place_per_cell,
+            reach: (self.algorithm != Algorithm::Random).then_some((
+                self.cfg.reach_origin_xy,
+                self.cfg.place_reach_m[0],
+                self.cfg.place_reach_m[1],
+            )),
         };
         // Centre to centre: the clearance plus the moved object's reach.
         let reach = match shape {
@@ -902,6 +957,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             PlanGoal::Place {
                 object: held.object,
                 candidates: candidates.clone(),
+                keep_reachable: vec![],
             },
             seed,
         );
@@ -1067,61 +1123,4 @@ mod demote_tests {
 }
 
 #[cfg(test)]
-mod keep_clear_tests {
-    use super::*;
-    use crate::mock::{MockCell, TABLE_Z};
-    use rummage_msgs::graph::GraphEdge;
-    use rummage_msgs::task::TargetSpec;
-
-    #[test]
-    fn a_moved_blocker_keeps_clear_of_what_it_blocked_its_corridor_and_its_old_spots() {
-        let mut cell = MockCell::new();
-        cell.add(1, 1, 0.95, 0.10, TABLE_Z)
-            .add(2, 1, 0.80, 0.20, TABLE_Z);
-        let request = TaskRequest {
-            target: TargetSpec::Name("target".into()),
-            algorithm: Some(Algorithm::RcHeuristic),
-            seed: Some(1),
-            time_limit_s: None,
-            prior: None,
-        };
-        let cfg = PlannerConfig::default();
-        let mut noop = |_: &rummage_msgs::task::PlannerState, _: &str| {};
-        let mut r = Runner::new(&mut cell, &request, &cfg, Algorithm::RcHeuristic, &mut noop);
-        let scene = r.sense().unwrap();
-        // o1's grasps are blocked by o2.
-        let graph = DependencyGraph {
-            edges: vec![GraphEdge {
-                from: ObjectId(1),
-                to: ObjectId(2),
-                relation: Relation::GraspBlockedBy,
-                weight: 0.5,
-            }],
-            ..Default::default()
-        };
-        r.note_graph(&scene, &graph, None);
-        let reach = 0.02;
-        let zones = r.keep_clear_of(&scene, ObjectId(2), reach);
-        let inside = |x: f64, y: f64| zones.iter().any(|k| k.contains(x, y));
-        let (kc, corridor) = (cfg.keep_clear_m, cfg.keep_clear_corridor_m);
-        // Around o1, and along the way from o1 towards the arm.
-        assert!(inside(0.95, 0.10 + kc + reach - 0.005));
-        let toward = [cfg.reach_origin_xy[0] - 0.95, cfg.reach_origin_xy[1] - 0.10];
-        let d = toward[0].hypot(toward[1]);
-        let along = |t: f64| (0.95 + toward[0] / d * t, 0.10 + toward[1] / d * t);
-        let (x, y) = along(corridor - 0.01);
-        assert!(inside(x, y), "the corridor");
-        let (x, y) = along(corridor + 0.5 * kc + reach + 0.05);
-        assert!(!inside(x, y), "past the corridor");
-        // Around o2's own spot, where it blocked.
-        assert!(inside(0.80 + kc - 0.005, 0.20));
-        // Far from all of it: free.
-        assert!(!inside(0.70, -0.30));
-        // o1 itself keeps clear of nothing it blocked (it blocked nothing).
-        let zones = r.keep_clear_of(&scene, ObjectId(1), reach);
-        assert!(zones.iter().all(|k| !k.contains(0.80, 0.20)));
-        // The random baseline keeps clear of nothing.
-        r.algorithm = Algorithm::Random;
-        assert!(r.keep_clear_of(&scene, ObjectId(2), reach).is_empty());
-    }
-}
+mod keep_tests;

@@ -75,6 +75,14 @@ pub enum PlanGoal {
         object: ObjectId,
         /// Candidate poses of the object, best first.
         candidates: Vec<Pose>,
+        /// Objects whose grasps the put-down should leave reachable (beyond
+        /// the paper): a candidate where the placed object would stand in
+        /// an arm posture of one of their grasps (at the grasp or on its
+        /// approach) is tried after every candidate that stands in none,
+        /// each group in the given order. A preference, never a filter:
+        /// every candidate is still tried. Empty: the given order.
+        #[serde(default)]
+        keep_reachable: Vec<ObjectId>,
     },
     /// Carry the held object out of the camera's view (MoveOrPlaceback).
     MoveOutOfView {
