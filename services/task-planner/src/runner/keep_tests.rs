@@ -5,19 +5,23 @@ use crate::mock::{MockCell, TABLE_Z};
 use rummage_msgs::graph::GraphEdge;
 use rummage_msgs::task::TargetSpec;
 
-#[test]
-fn a_moved_blocker_keeps_clear_of_what_it_blocked_its_corridor_and_its_old_spots() {
-    let mut cell = MockCell::new();
-    cell.add(1, 1, 0.95, 0.10, TABLE_Z)
-        .add(2, 1, 0.80, 0.20, TABLE_Z);
-    let request = TaskRequest {
+/// An rc-heuristic request for the target, seed 1.
+fn rc_request() -> TaskRequest {
+    TaskRequest {
         target: TargetSpec::Name("target".into()),
         algorithm: Some(Algorithm::RcHeuristic),
         seed: Some(1),
         time_limit_s: None,
         prior: None,
-    };
-    let cfg = PlannerConfig::default();
+    }
+}
+
+#[test]
+fn a_moved_blocker_keeps_clear_of_what_it_blocked_its_corridor_and_its_old_spots() {
+    let mut cell = MockCell::new();
+    cell.add(1, 1, 0.95, 0.10, TABLE_Z)
+        .add(2, 1, 0.80, 0.20, TABLE_Z);
+    let (request, cfg) = (rc_request(), PlannerConfig::default());
     let mut noop = |_: &rummage_msgs::task::PlannerState, _: &str| {};
     let mut r = Runner::new(&mut cell, &request, &cfg, Algorithm::RcHeuristic, &mut noop);
     let scene = r.sense().unwrap();
@@ -64,14 +68,7 @@ fn a_put_down_keeps_the_targets_needs_nearest_first_then_what_it_blocked() {
         .add(2, 1, 0.80, 0.20, TABLE_Z)
         .add(3, 1, 0.85, -0.10, TABLE_Z)
         .add(4, 1, 0.75, -0.20, TABLE_Z);
-    let request = TaskRequest {
-        target: TargetSpec::Name("target".into()),
-        algorithm: Some(Algorithm::RcHeuristic),
-        seed: Some(1),
-        time_limit_s: None,
-        prior: None,
-    };
-    let cfg = PlannerConfig::default();
+    let (request, cfg) = (rc_request(), PlannerConfig::default());
     let mut noop = |_: &rummage_msgs::task::PlannerState, _: &str| {};
     let mut r = Runner::new(&mut cell, &request, &cfg, Algorithm::RcHeuristic, &mut noop);
     let scene = r.sense().unwrap();
