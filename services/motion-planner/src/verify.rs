@@ -1,6 +1,8 @@
-//! Dense exact re-check of a planned motion with the robot crate's
-//! independent parry-based checker ([`CollisionModel::exact_check_motion`])
-//! before anything is returned.
+//! Continuous exact re-check of a planned motion with the robot crate's
+//! independent parry-based checker (the swept check,
+//! [`rummage_robot::collision::GripperView::swept_check_motion`], the one
+//! the driver's truth audit uses: every instant of each motion, not
+//! samples) before anything is returned.
 //!
 //! Rules, per segment (straight joint motion between consecutive waypoints):
 //! - The held object follows the gripper events: the request's held object
@@ -23,9 +25,9 @@
 //!   old spot); the other voxels are checked without it.
 //! - The workspace boxes, objects and blocked voxels are prepared for the
 //!   exact checks once, and again only when a gripper event changes which
-//!   objects are held, stale or placed; each segment is walked once against
-//!   all of them (the exact check's bounding boxes and distance field cull
-//!   what a segment cannot reach).
+//!   objects are held, stale or placed; each segment is swept once against
+//!   all of them (the exact check's bounding boxes cull what a segment
+//!   cannot reach).
 
 use crate::scene::{PickEnvironment, PlanningScene};
 use nalgebra::Isometry3;
@@ -158,7 +160,7 @@ pub struct VerifyStats {
     pub segments: u64,
 }
 
-/// Checks `motion` densely and exactly; `Err` names the first collision.
+/// Checks `motion` continuously and exactly; `Err` names the first collision.
 pub fn verify_motion(
     cm: &CollisionModel,
     scene: &PlanningScene,
@@ -308,12 +310,21 @@ pub fn verify_motion(
                 }
             }
         };
-        if let Some((i, res)) = view.exact_check_path_prepared(env, &motion.points[s..=e], &opts) {
-            judge(s + i, res, env.env(), &opts)?;
-            // A contact the grasp's exemption allows ends the run early:
-            // the rest is checked from the next segment on.
-            if s + i + 1 < e {
-                e = s + i + 1;
+        // Continuous: every instant of each motion, as the driver's audit
+        // checks it ([`GripperView::swept_check_motion`]).
+        for k in s..e {
+            let res = view.swept_check_motion_prepared(
+                env,
+                &motion.points[k],
+                &motion.points[k + 1],
+                &opts,
+            );
+            if res != MotionCheck::Free {
+                judge(k, res, env.env(), &opts)?;
+                // A contact the grasp's exemption allows ends the run
+                // early: the rest is checked from the next segment on.
+                e = k + 1;
+                break;
             }
         }
         stats.segments += (e - s) as u64;

@@ -652,6 +652,18 @@ impl<'a> GripperView<'a> {
             .swept_check_motion_shift(env, &prep, q0, q1, opts, self.shift)
     }
 
+    /// [`GripperView::swept_check_motion`] in a prepared environment.
+    pub fn swept_check_motion_prepared(
+        &self,
+        env: &PreparedEnvironment,
+        q0: &[f64],
+        q1: &[f64],
+        opts: &CheckOptions,
+    ) -> MotionCheck {
+        self.cm
+            .swept_check_motion_shift(&env.env, &env.exact, q0, q1, opts, self.shift)
+    }
+
     /// The exact dense check of the motions between consecutive waypoints
     /// of `path`, as [`GripperView::exact_check_motion`] of each in turn
     /// (the same answer) but carrying each body's clearance certificate
