@@ -1879,7 +1879,6 @@ impl<'a> Ctx<'a> {
             self.stats.reach_s += t.elapsed().as_secs_f64();
             order
         };
-        self.open_for(h);
         let mut tried = 0;
         for i in order {
             let c = &candidates[i];
