@@ -7,6 +7,7 @@ use crate::serve::{self, config::Config, run_service, Service};
 use anyhow::{Context, Result};
 use clap::Args;
 use rummage_bus::{Bus, BusConfig, Router, WorkerPool};
+use rummage_msgs::objects::PerceivedObjects;
 use rummage_msgs::robot::DriverStats;
 use rummage_msgs::sensor::RgbdFrame;
 use rummage_msgs::task::{
@@ -48,7 +49,8 @@ pub struct UpArgs {
     /// execution time (about 9.5 s per action with the default timing).
     #[arg(long, default_value_t = 900.0)]
     pub time_limit: f64,
-    /// Write report.json, camera images, dependency graphs and the action log here.
+    /// Write report.json, camera images, dependency graphs (with the perceived
+    /// objects at each) and the action log here.
     #[arg(long)]
     pub report: Option<PathBuf>,
     /// Print the report as one JSON object on the last line.
@@ -288,6 +290,21 @@ async fn drive(
         a.workers
     );
 
+    // The latest perceived objects, written next to each graph of the report.
+    let latest_objects = std::sync::Arc::new(std::sync::Mutex::new(None::<PerceivedObjects>));
+    if a.report.is_some() {
+        let objects = client
+            .subscribe::<PerceivedObjects>(&keys.objects())
+            .await?;
+        let latest = latest_objects.clone();
+        tokio::spawn(async move {
+            while let Some((o, _)) = objects.recv().await {
+                if let Ok(mut l) = latest.lock() {
+                    *l = Some(o);
+                }
+            }
+        });
+    }
     if let Some(dir) = &a.report {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let dir = dir.clone();
@@ -374,6 +391,10 @@ async fn drive(
                     )
                     .await
                 {
+                    let objects = latest_objects.lock().ok().and_then(|l| l.clone());
+                    if let Some(o) = objects.and_then(|o| serde_json::to_string(&o).ok()) {
+                        let _ = std::fs::write(dir.join(format!("objects_{graphs:03}.json")), o);
+                    }
                     let path = dir.join(format!("graph_{graphs:03}.dot"));
                     let _ = std::fs::write(&path, &dot);
                     let _ = std::process::Command::new("dot")

@@ -64,6 +64,11 @@ pub struct PerceptionConfig {
     /// distance (m) of their last position, even when moved; default 0.05
     /// for a model seen several times, unlimited for unique models.
     pub association_distance: f64,
+    /// A detection of another model where a recognised track stands (a
+    /// look-alike) replaces the track's model and pose only when it sees
+    /// at least this much more of the object (visible fraction); default
+    /// 0.2.
+    pub look_alike_margin: f32,
     /// A track is dropped when at least this fraction of its silhouette is
     /// seen through (measured depth beyond the model); default 0.6.
     pub empty_fraction: f64,
@@ -92,6 +97,7 @@ impl Default for PerceptionConfig {
             pose_tolerance: 0.005,
             max_outside_fraction: 0.02,
             association_distance: 0.05,
+            look_alike_margin: 0.2,
             empty_fraction: 0.6,
             invalid_depth_range: Some(1.2),
         }

@@ -6,6 +6,9 @@
 //! - height: the segment's top (98th percentile of point heights) minus the
 //!   model's height must land on a support, the table or the top of another
 //!   segment (in units of 6 mm);
+//! - bottom: the model's bottom may not lie above the points seen on the
+//!   object's side (2nd percentile of their heights, 1 mm slack, in units
+//!   of 3 mm): a look-alike too short for what is seen;
 //! - footprint: the points' minimum-area rectangle may not exceed the
 //!   model's footprint by more than 4 mm (excess in units of 4 mm).
 //!
@@ -24,7 +27,10 @@
 //! height puts it at most [`SUPPORT_SNAP`] above it (or anywhere below it:
 //! the top is partly hidden, say under another object); a bottom higher
 //! than that rests on something unseen, and the top is the measured one,
-//! so the shape never sinks below the points seen on its top.
+//! so the shape never sinks below the points seen on its top. Segments are
+//! recognised lowest first, and a recognised segment offers the ones above
+//! it its model's top as support height instead of its measured top (a
+//! lower bound: what stands on it hides its highest points).
 
 use crate::config::PerceptionConfig;
 use crate::fit::{
@@ -106,9 +112,12 @@ fn nearest_support(bottom: f64, table_z: f64, tops: &[f64]) -> f64 {
 
 /// Scores `model` against a segment whose measured top is `top`; the
 /// height cue compares the bottom the model gives with the table and the
-/// tops of the lower segments `lower_tops` (any of them: a support's top
-/// is mostly hidden under what it carries, so the one under the object
-/// measures low, and a height seen elsewhere is the weaker but fairer cue).
+/// support heights of the lower segments `lower_tops` (any of them: a
+/// support's top is mostly hidden under what it carries, so the one under
+/// the object may measure low, and a height seen elsewhere is the weaker
+/// but fairer cue); the bottom cue penalises a model whose bottom lies
+/// more than 1 mm above the segment's seen bottom (2nd percentile of its
+/// point heights), in units of 3 mm.
 pub fn match_cost(
     seg: &Segment,
     model: &ObjectModel,
@@ -120,6 +129,10 @@ pub fn match_cost(
     let bottom = top - h;
     let support = nearest_support(bottom, table_z, lower_tops);
     let ch = (bottom - support).abs() / 0.006;
+    // Seen points below the model's bottom speak against it (a model too
+    // short for what the camera sees of the object's side).
+    let seen_bottom = percentile(seg.points.iter().map(|p| p.z).collect(), 0.02);
+    let cb = (bottom - seen_bottom - 0.001).max(0.0) / 0.003;
     let cc = colour_cost(seg.colour, model.color);
     let xy: Vec<Vector2<f64>> = seg.points.iter().map(|p| p.xy().coords).collect();
     let cf = match min_area_rect(&xy) {
@@ -133,7 +146,7 @@ pub fn match_cost(
         }
         None => 0.0,
     };
-    cc + ch + cf
+    cc + ch + cb + cf
 }
 
 fn estimate_box(
@@ -306,7 +319,11 @@ fn may_support(lower: Option<&Rect>, upper: Option<&Rect>) -> bool {
     }
 }
 
-/// Recognises every segment of a frame.
+/// Recognises every segment of a frame, lowest measured top first: a
+/// recognised segment offers the segments above it its model top as their
+/// support height. A measured top is a lower bound of the true one (what
+/// stands on an object hides the highest of its points); a recognised
+/// model's top is a tighter one.
 pub fn recognise(
     segments: &[Segment],
     library: &ModelLibrary,
@@ -316,74 +333,106 @@ pub fn recognise(
     let tops: Vec<f64> = segments.iter().map(top_height).collect();
     let footprints: Vec<Option<Rect>> = segments.iter().map(footprint).collect();
     let cam = frame.camera_pose.position;
-    let camera_xy = Vector2::new(cam[0], cam[1]);
+    let ctx = Context {
+        library,
+        frame,
+        cfg,
+        camera_xy: Vector2::new(cam[0], cam[1]),
+    };
+    let mut order: Vec<usize> = (0..segments.len()).collect();
+    order.sort_by(|&a, &b| tops[a].total_cmp(&tops[b]));
+    // Support heights the segments offer: measured tops, model tops once
+    // recognised.
+    let mut support_tops = tops.clone();
+    let mut dets: Vec<Option<Detection>> = vec![None; segments.len()];
+    for &i in &order {
+        let lower = |under_only: bool| -> Vec<f64> {
+            (0..segments.len())
+                .filter(|&j| {
+                    j != i
+                        && tops[j] < tops[i] - 0.01
+                        && (!under_only
+                            || may_support(footprints[j].as_ref(), footprints[i].as_ref()))
+                })
+                .map(|j| support_tops[j])
+                .collect()
+        };
+        let d = recognise_segment(&segments[i], tops[i], &lower(false), &lower(true), &ctx);
+        if let Some(m) = d.model.and_then(|m| library.get(m)) {
+            support_tops[i] = d.pose.position[2] + 0.5 * m.shape.height();
+        }
+        dets[i] = Some(d);
+    }
+    dets.into_iter().flatten().collect()
+}
+
+/// What recognising one segment needs of its frame.
+struct Context<'a> {
+    library: &'a ModelLibrary,
+    frame: &'a RgbdFrame,
+    cfg: &'a PerceptionConfig,
+    camera_xy: Vector2<f64>,
+}
+
+/// Recognises one segment with measured top `top`; `lower_tops` are the
+/// support heights of every lower segment (the height cue of
+/// [`match_cost`]), `under_tops` those of the segments that may carry it.
+fn recognise_segment(
+    seg: &Segment,
+    top: f64,
+    lower_tops: &[f64],
+    under_tops: &[f64],
+    ctx: &Context<'_>,
+) -> Detection {
+    let (library, frame, cfg) = (ctx.library, ctx.frame, ctx.cfg);
     let table_z = cfg.workspace.table_z;
-    segments
+    let partial = Detection {
+        model: None,
+        pose: Pose::from_xyz_yaw(centroid(&seg.points), 0.0),
+        cost: f64::INFINITY,
+        confidence: 0.0,
+        visible_fraction: 0.0,
+        status: ObjectStatus::PartiallySeen,
+        pixels: seg.pixels.clone(),
+        points: seg.points.clone(),
+    };
+    if seg.points.len() < cfg.min_pose_pixels {
+        return partial;
+    }
+    let best = library
+        .models
         .iter()
-        .enumerate()
-        .map(|(i, seg)| {
-            let lower = |under_only: bool| -> Vec<f64> {
-                tops.iter()
-                    .enumerate()
-                    .filter(|(j, t)| {
-                        *j != i
-                            && **t < tops[i] - 0.01
-                            && (!under_only
-                                || may_support(footprints[*j].as_ref(), footprints[i].as_ref()))
-                    })
-                    .map(|(_, t)| *t)
-                    .collect()
-            };
-            let (lower_tops, under_tops) = (lower(false), lower(true));
-            let partial = Detection {
-                model: None,
-                pose: Pose::from_xyz_yaw(centroid(&seg.points), 0.0),
-                cost: f64::INFINITY,
-                confidence: 0.0,
-                visible_fraction: 0.0,
-                status: ObjectStatus::PartiallySeen,
-                pixels: seg.pixels.clone(),
-                points: seg.points.clone(),
-            };
-            if seg.points.len() < cfg.min_pose_pixels {
-                return partial;
-            }
-            let best = library
-                .models
-                .iter()
-                .filter(|m| m.shape.validate().is_ok())
-                .map(|m| (m, match_cost(seg, m, tops[i], table_z, &lower_tops)))
-                .min_by(|a, b| a.1.total_cmp(&b.1));
-            let Some((model, cost)) = best else {
-                return partial;
-            };
-            if cost > cfg.max_match_cost {
-                return partial;
-            }
-            let bottom = tops[i] - model.shape.height();
-            let support = nearest_support(bottom, table_z, &under_tops);
-            let pose = estimate_pose(model, seg, support, support == table_z, tops[i], camera_xy);
-            // A pose that leaves seen points outside the model would let
-            // the planner replace what the camera saw by a shape that
-            // misses it.
-            let outside = outside_fraction(&model.shape, &pose, &seg.points, cfg.pose_tolerance);
-            if outside > cfg.max_outside_fraction {
-                return partial;
-            }
-            let full = render_model(&model.shape, &pose, &frame.intrinsics, &frame.camera_pose);
-            let vf = (seg.pixels.len() as f64 / full.len().max(1) as f64).min(1.0);
-            Detection {
-                model: Some(model.id),
-                pose,
-                cost,
-                confidence: (-cost / 2.0).exp() as f32,
-                visible_fraction: vf as f32,
-                status: ObjectStatus::Recognised,
-                pixels: seg.pixels.clone(),
-                points: seg.points.clone(),
-            }
-        })
-        .collect()
+        .filter(|m| m.shape.validate().is_ok())
+        .map(|m| (m, match_cost(seg, m, top, table_z, lower_tops)))
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    let Some((model, cost)) = best else {
+        return partial;
+    };
+    if cost > cfg.max_match_cost {
+        return partial;
+    }
+    let bottom = top - model.shape.height();
+    let support = nearest_support(bottom, table_z, under_tops);
+    let pose = estimate_pose(model, seg, support, support == table_z, top, ctx.camera_xy);
+    // A pose that leaves seen points outside the model would let
+    // the planner replace what the camera saw by a shape that
+    // misses it.
+    let outside = outside_fraction(&model.shape, &pose, &seg.points, cfg.pose_tolerance);
+    if outside > cfg.max_outside_fraction {
+        return partial;
+    }
+    let full = render_model(&model.shape, &pose, &frame.intrinsics, &frame.camera_pose);
+    let vf = (seg.pixels.len() as f64 / full.len().max(1) as f64).min(1.0);
+    Detection {
+        model: Some(model.id),
+        pose,
+        cost,
+        confidence: (-cost / 2.0).exp() as f32,
+        visible_fraction: vf as f32,
+        status: ObjectStatus::Recognised,
+        pixels: seg.pixels.clone(),
+        points: seg.points.clone(),
+    }
 }
 
 #[cfg(test)]

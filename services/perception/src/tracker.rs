@@ -1,5 +1,11 @@
 //! The belief across frames: stable ids, association, discovery, removal.
 //!
+//! - A recognised detection whose place a recognised track of another
+//!   model holds (one centre inside the other's model, within
+//!   `association_distance`) is that object taken for a look-alike: it is
+//!   associated with the track, which keeps its model and pose unless the
+//!   new view sees `look_alike_margin` more of the object than its views
+//!   so far.
 //! - Recognised detections are associated with tracks of the same model:
 //!   the nearest within `association_distance`, or, when the frame has a
 //!   single detection of that model, the nearest at any distance (the
@@ -160,6 +166,46 @@ impl Tracker {
         )
     }
 
+    /// The untaken track nearest `at` for which `pick` holds.
+    fn nearest_track(
+        &self,
+        taken: &[bool],
+        at: [f64; 3],
+        pick: impl Fn(&PerceivedObject) -> bool,
+    ) -> Option<usize> {
+        (0..self.tracks.len())
+            .filter(|&t| !taken[t] && pick(&self.tracks[t]))
+            .min_by(|&a, &b| {
+                dist(position(&self.tracks[a]), at).total_cmp(&dist(position(&self.tracks[b]), at))
+            })
+    }
+
+    /// True when the recognised `track` and the recognised detection `det`
+    /// share their place: each centre within `association_distance` of
+    /// the other and one inside the other's model.
+    fn overlaps(
+        track: &PerceivedObject,
+        det: &Detection,
+        library: &ModelLibrary,
+        cfg: &PerceptionConfig,
+    ) -> bool {
+        if track.status != ObjectStatus::Recognised || det.status != ObjectStatus::Recognised {
+            return false;
+        }
+        if dist(track.pose.position, det.pose.position) > cfg.association_distance {
+            return false;
+        }
+        let inside =
+            |model: Option<rummage_msgs::ModelId>, pose: &rummage_geom::Pose, p: [f64; 3]| {
+                model.and_then(|id| library.get(id)).is_some_and(|m| {
+                    let q = pose.to_isometry().inverse() * Point3::new(p[0], p[1], p[2]);
+                    m.shape.contains_local(&q)
+                })
+            };
+        inside(track.model, &track.pose, det.pose.position)
+            || inside(det.model, &det.pose, track.pose.position)
+    }
+
     /// True when the points of the partially seen `track` lie on the
     /// surface of the recognised detection `det`: the same object, seen
     /// whole now.
@@ -239,7 +285,25 @@ impl Tracker {
             .filter(|&i| detections[i].status == ObjectStatus::Recognised)
             .collect();
         order.sort_by(|&a, &b| detections[a].cost.total_cmp(&detections[b].cost));
+        // A detection of another model where a recognised track stands is
+        // that object, taken for a look-alike (two solids cannot share
+        // their place): it keeps its track.
+        let mut look_alike = vec![false; detections.len()];
         for &i in &order {
+            let d = &detections[i];
+            let t = self.nearest_track(&taken, d.pose.position, |tr| {
+                tr.model != d.model && Self::overlaps(tr, d, library, cfg)
+            });
+            if let Some(t) = t {
+                assigned[i] = Some(t);
+                taken[t] = true;
+                look_alike[i] = true;
+            }
+        }
+        for &i in &order {
+            if assigned[i].is_some() {
+                continue;
+            }
             let d = &detections[i];
             let same_model = detections.iter().filter(|e| e.model == d.model).count();
             let best = self
@@ -266,12 +330,9 @@ impl Tracker {
                 continue;
             }
             let d = &detections[i];
-            let t = (0..self.tracks.len())
-                .filter(|&t| !taken[t] && Self::partial_is(&self.tracks[t], d, library))
-                .min_by(|&a, &b| {
-                    dist(position(&self.tracks[a]), d.pose.position)
-                        .total_cmp(&dist(position(&self.tracks[b]), d.pose.position))
-                });
+            let t = self.nearest_track(&taken, d.pose.position, |tr| {
+                Self::partial_is(tr, d, library)
+            });
             if let Some(t) = t {
                 assigned[i] = Some(t);
                 taken[t] = true;
@@ -284,20 +345,13 @@ impl Tracker {
                 continue;
             }
             let c = d.pose.position;
-            let t = (0..self.tracks.len())
-                .filter(|&t| !taken[t])
-                .filter(|&t| {
-                    let tr = &self.tracks[t];
-                    if tr.status == ObjectStatus::Recognised {
-                        Self::on_surface(tr, d, library)
-                    } else {
-                        dist(position(tr), c) <= cfg.association_distance
-                    }
-                })
-                .min_by(|&a, &b| {
-                    dist(position(&self.tracks[a]), c)
-                        .total_cmp(&dist(position(&self.tracks[b]), c))
-                });
+            let t = self.nearest_track(&taken, c, |tr| {
+                if tr.status == ObjectStatus::Recognised {
+                    Self::on_surface(tr, d, library)
+                } else {
+                    dist(position(tr), c) <= cfg.association_distance
+                }
+            });
             if let Some(t) = t {
                 assigned[i] = Some(t);
                 taken[t] = true;
@@ -310,7 +364,15 @@ impl Tracker {
             let tr = &mut self.tracks[t];
             ids[i] = tr.id;
             tr.last_seen_seq = seq;
-            if d.status == ObjectStatus::Recognised || tr.status == ObjectStatus::PartiallySeen {
+            // A look-alike view replaces the track's model only when it
+            // sees clearly more of the object than its views so far.
+            let keep_model =
+                look_alike[i] && d.visible_fraction < tr.visible_fraction + cfg.look_alike_margin;
+            if keep_model {
+                tr.visible_fraction = tr.visible_fraction.max(d.visible_fraction);
+            } else if d.status == ObjectStatus::Recognised
+                || tr.status == ObjectStatus::PartiallySeen
+            {
                 tr.model = d.model;
                 tr.pose = d.pose;
                 tr.status = d.status;

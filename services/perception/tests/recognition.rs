@@ -108,11 +108,52 @@ fn recognised_objects_keep_the_height_their_top_shows() {
     );
     assert!(f.well_seen > 300, "{f:?}");
     assert!(
-        worst.0 <= 7.0,
+        worst.0 <= 1.0,
         "height error {:.2} mm in {}",
         worst.0,
         worst.1
     );
     // 362 of 396 here; 353 when the sunk poses are demoted instead.
     assert!(f.recognition_rate >= 0.9, "{f:?}");
+}
+
+#[test]
+fn an_object_on_a_recognised_support_is_told_from_a_shorter_look_alike() {
+    // Generated scene 5005 (20 objects): object 18 stands on a wall; a
+    // model of its colour is 6 mm shorter and would float above the wall
+    // at the top the camera sees. Another object's top elsewhere is at
+    // that height, so only the wall's recognised top tells them apart.
+    let s = generate(&GenerateOptions {
+        objects: 20,
+        seed: 5005,
+        ..Default::default()
+    })
+    .unwrap();
+    let on_wall = s.object(rummage_msgs::ObjectId(18)).unwrap();
+    let lib = s.library();
+    let colour = lib.get(on_wall.model).unwrap().color;
+    assert!(
+        lib.models.iter().filter(|m| m.color == colour).count() > 1,
+        "the scene no longer has the look-alike"
+    );
+    let world = World::new(s.clone());
+    let frame = world
+        .render(320, 320, &[])
+        .to_frame(&s.camera, 1, 0, true, true);
+    let mut p = Perception::new(PerceptionConfig::default(), lib).unwrap();
+    let out = p.process(&frame, None).unwrap();
+    let at = on_wall.pose.position;
+    let d = |o: &rummage_msgs::objects::PerceivedObject| {
+        (0..3)
+            .map(|k| (o.pose.position[k] - at[k]).powi(2))
+            .sum::<f64>()
+    };
+    let seen = out
+        .objects
+        .objects
+        .iter()
+        .min_by(|a, b| d(a).total_cmp(&d(b)))
+        .unwrap();
+    assert_eq!(seen.model, Some(on_wall.model), "{seen:?}");
+    assert!((seen.pose.position[2] - at[2]).abs() < 0.001, "{seen:?}");
 }

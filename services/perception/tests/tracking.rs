@@ -338,3 +338,49 @@ fn an_object_put_down_out_of_sight_stays_where_the_robot_put_it() {
     }
     assert!(tried >= 3, "only {tried} hidden spots found");
 }
+
+#[test]
+fn a_look_alike_detection_where_a_track_stands_is_that_track() {
+    use rummage_geom::Pose;
+    use rummage_perception::recognise::Detection;
+    use rummage_perception::Tracker;
+    let s = generate(&GenerateOptions {
+        objects: 6,
+        seed: 1,
+        ..Default::default()
+    })
+    .unwrap();
+    let world = World::new(s.clone());
+    let lib = s.library();
+    let f = frame(&world, 1, true);
+    let cfg = PerceptionConfig::default();
+    let (a, b, c) = (lib.models[1].id, lib.models[2].id, lib.models[3].id);
+    let det = |model, x: f64, visible_fraction| Detection {
+        model: Some(model),
+        pose: Pose::from_xyz_yaw([x, 0.0, 0.95], 0.0),
+        cost: 0.1,
+        confidence: 0.9,
+        visible_fraction,
+        status: ObjectStatus::Recognised,
+        pixels: vec![],
+        points: vec![],
+    };
+    let mut t = Tracker::new();
+    let (first, ids) = t.update(&[det(a, 0.8, 0.8)], &f, &lib, &cfg);
+    assert_eq!(first.discovered, ids);
+    // The same place, taken for another model, seen less: the same object.
+    let (o, again) = t.update(&[det(b, 0.802, 0.7)], &f, &lib, &cfg);
+    assert_eq!(again, ids);
+    assert!(o.discovered.is_empty(), "{:?}", o.discovered);
+    assert_eq!(o.objects.len(), 1);
+    assert_eq!(o.objects[0].model, Some(a), "the better view's model stays");
+    // Seen clearly more of it: the new view's model replaces the old one.
+    let (o, again) = t.update(&[det(b, 0.802, 1.0)], &f, &lib, &cfg);
+    assert_eq!(again, ids);
+    assert_eq!(o.objects[0].model, Some(b));
+    // Another model 30 cm away is another object.
+    let (o, other) = t.update(&[det(b, 0.802, 1.0), det(c, 0.5, 1.0)], &f, &lib, &cfg);
+    assert_eq!(other[0], ids[0]);
+    assert_ne!(other[1], ids[0]);
+    assert_eq!(o.discovered, vec![other[1]]);
+}

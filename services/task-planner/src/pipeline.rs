@@ -38,7 +38,7 @@ use crate::cell::Cell;
 use crate::graph::{self, ContactParams, GraphInput};
 use crate::log::{pose_text, ActionKind};
 use crate::placement::PlacementParams;
-use crate::progress::{Progress, Signature};
+use crate::progress::{Explore, Progress, Signature};
 use crate::rank::{has_value, sample_order, RankMode};
 use crate::runner::{demote, Exec, Halt, Held, PickPlan, RetrieveResult, Runner, Scene};
 use crate::seeds::{self, Purpose};
@@ -551,9 +551,9 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
         RankMode::Heuristic
     };
     let mut progress = Progress::default();
-    // The graph at a stall at the finest resolution: while it stays the
-    // same, sinks are sampled uniformly.
-    let mut explore: Option<Signature> = None;
+    // After a stall at the finest resolution, sinks are sampled uniformly
+    // while the graph stays among the signatures seen up to it.
+    let mut explore = Explore::default();
     loop {
         r.next_iteration()?;
         let scene = r.sense()?;
@@ -598,9 +598,7 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
         }
         r.tracker.set_graph(built.graph.clone());
         let sig = Signature::of(&built.graph, built.target_object.is_some());
-        if explore.as_ref().is_some_and(|at| *at != sig) {
-            explore = None;
-        }
+        explore.observe(&sig);
         progress.observe(sig);
         r.note_graph(&scene, &built.graph, built.target_object);
         let mut sinks = built.sinks.clone();
@@ -645,14 +643,15 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
                     r.cfg.stall_iterations,
                 );
                 fail_or_escalate(r, reason)?;
-            } else if explore.is_none() {
+            } else if !explore.active() {
                 // A stall is no proof of infeasibility: at the finest
                 // resolution, try every pickable object alike and go on.
                 r.tracker.event(
                     "no progress at the finest resolution: sampling every pickable \
-                     object uniformly until the dependency graph changes",
+                     object uniformly until the dependency graph differs from every \
+                     graph seen so far",
                 );
-                explore = progress.last().cloned();
+                explore.start(&progress);
             }
             progress.reset();
             continue;
@@ -661,7 +660,7 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
         // stuck at this resolution. Refine first (finer grasps may free it);
         // objects that reveal and free nothing move only at the finest.
         if mode == RankMode::Heuristic
-            && explore.is_none()
+            && !explore.active()
             && r.cfg.value_first
             && valuable.is_empty()
             && !sinks.is_empty()
@@ -676,7 +675,7 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             continue;
         }
         let mut rng = seeds::rng(r.seed, Purpose::SinkOrder, r.iteration, 0, 0);
-        let mode_now = if explore.is_some() {
+        let mode_now = if explore.active() {
             RankMode::Uniform
         } else {
             mode
@@ -694,17 +693,14 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
                 r.cfg.juggle_moves
             ));
         }
-        let order = demote(order, |o| juggled.contains(o));
-        // An object whose move reveals and frees nothing goes after every
-        // one that does (heuristic ranks only; beyond the paper: its
-        // `rank³ + 0.001` gives such a sink more weight than one of rank
-        // 0.05, which does hide something). Nothing is dropped.
-        let order = if mode_now == RankMode::Heuristic && r.cfg.value_first && !valuable.is_empty()
-        {
-            demote(order, |o| !valuable.contains(o))
-        } else {
-            order
-        };
+        // Valuable sinks first (heuristic ranks only), juggled ones last.
+        let value_applies =
+            mode_now == RankMode::Heuristic && r.cfg.value_first && !valuable.is_empty();
+        let order = crate::progress::value_then_juggled(
+            order,
+            value_applies.then_some(&valuable[..]),
+            &juggled,
+        );
         r.why_not.clear();
         let (moved, unmovable) = r.try_move_one(&scene, &order, 0, false)?;
         progress.could_not_move(unmovable);

@@ -24,7 +24,8 @@
 //! then refines the resolution (finer grasps and placements may break the
 //! deadlock). A stall is no proof of infeasibility, so it never ends the
 //! task: at the finest resolution the pipeline samples every sink
-//! uniformly until the graph changes, and goes on.
+//! uniformly until the graph reaches a signature not seen up to the stall
+//! ([`Explore`]), and goes on.
 //!
 //! A **juggle** is the one loop the stall check cannot see: the paper's
 //! own caveat, an object moved back and forth between spots where it
@@ -32,11 +33,12 @@
 //! the best-ranked sink it is chosen every time, so the other sinks never
 //! move and the stall never comes. [`Progress::juggled`] names the sinks
 //! moved at least `limit` times since the signature last changed; the
-//! pipeline tries them after every other sink (nothing is dropped).
+//! pipeline tries them after every other sink, also after those whose
+//! move reveals and frees nothing (nothing is dropped).
 
 use rummage_msgs::graph::{DependencyGraph, Relation};
 use rummage_msgs::ObjectId;
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, HashSet};
 
 /// What the progress check compares between iterations.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
@@ -74,7 +76,7 @@ impl Signature {
 pub struct Progress {
     last: Option<Signature>,
     /// Every signature observed since the last [`Progress::reset`].
-    seen: std::collections::HashSet<Signature>,
+    seen: HashSet<Signature>,
     unchanged: u32,
     moved: BTreeSet<ObjectId>,
     /// Moves to a new spot per object since the signature last changed.
@@ -144,6 +146,53 @@ impl Progress {
         self.unchanged = 0;
         self.moved.clear();
         self.moves.clear();
+    }
+}
+
+/// The order TryMoveOne tries the sinks in, from the sampled `order`:
+/// with `valuable`, an object whose move reveals and frees nothing goes
+/// after every one that does (beyond the paper: its `rank³ + 0.001` gives
+/// such a sink more weight than one of rank 0.05, which does hide
+/// something); a `juggled` object goes after both, its moves having shown
+/// that they change nothing. Each part keeps its order; nothing is dropped.
+pub fn value_then_juggled(
+    order: Vec<ObjectId>,
+    valuable: Option<&[ObjectId]>,
+    juggled: &BTreeSet<ObjectId>,
+) -> Vec<ObjectId> {
+    let order = match valuable {
+        Some(v) => crate::runner::demote(order, |o| !v.contains(o)),
+        None => order,
+    };
+    crate::runner::demote(order, |o| juggled.contains(o))
+}
+
+/// Uniform exploration after a stall at the finest resolution: it lasts
+/// while the graph stays among the signatures seen up to the stall (an
+/// object shuttled between spots makes it alternate between them) and
+/// ends at the first signature not among them.
+#[derive(Clone, Debug, Default)]
+pub struct Explore {
+    seen: Option<HashSet<Signature>>,
+}
+
+impl Explore {
+    /// Starts exploring from the signatures `progress` has seen.
+    pub fn start(&mut self, progress: &Progress) {
+        self.seen = Some(progress.seen.clone());
+    }
+
+    /// Records the graph of a new iteration: a signature not seen up to
+    /// the stall ends the exploration.
+    pub fn observe(&mut self, sig: &Signature) {
+        if self.seen.as_ref().is_some_and(|seen| !seen.contains(sig)) {
+            self.seen = None;
+        }
+    }
+
+    /// True while exploring.
+    pub fn active(&self) -> bool {
+        self.seen.is_some()
     }
 }
 
@@ -255,6 +304,51 @@ mod tests {
         assert!(!p.stalled(&sinks, 1));
         p.reset();
         assert!(p.observe(a));
+    }
+
+    #[test]
+    fn a_juggled_sink_goes_after_those_that_reveal_nothing() {
+        let o = |i: u32| ObjectId(i);
+        let order = vec![o(1), o(2), o(3), o(4)];
+        let valuable = [o(3), o(4)];
+        let juggled: BTreeSet<ObjectId> = [o(3)].into();
+        assert_eq!(
+            value_then_juggled(order.clone(), Some(&valuable), &juggled),
+            [o(4), o(1), o(2), o(3)]
+        );
+        assert_eq!(
+            value_then_juggled(order.clone(), None, &juggled),
+            [o(1), o(2), o(4), o(3)]
+        );
+        assert_eq!(
+            value_then_juggled(order.clone(), Some(&valuable), &BTreeSet::new()),
+            [o(3), o(4), o(1), o(2)]
+        );
+    }
+
+    #[test]
+    fn exploration_lasts_through_the_signatures_seen_up_to_the_stall() {
+        let sig = |edges| Signature::of(&graph(edges), false);
+        let a = sig(vec![edge(1, 2, Relation::GraspBlockedBy, 0.5)]);
+        let b = sig(vec![
+            edge(1, 2, Relation::GraspBlockedBy, 0.5),
+            edge(3, 4, Relation::GraspBlockedBy, 0.5),
+        ]);
+        let mut p = Progress::default();
+        p.observe(a.clone());
+        p.observe(b.clone());
+        let mut e = Explore::default();
+        assert!(!e.active());
+        e.start(&p);
+        p.reset();
+        // Shuttling back and forth between A and B changes nothing...
+        for s in [&a, &b, &a, &b] {
+            e.observe(s);
+            assert!(e.active());
+        }
+        // ...a graph not seen before the stall does.
+        e.observe(&sig(vec![]));
+        assert!(!e.active());
     }
 
     #[test]
