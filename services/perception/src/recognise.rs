@@ -248,6 +248,15 @@ fn estimate_cylinder(
 /// (the height cue's unit: a depth-noise-sized gap).
 pub const SUPPORT_SNAP: f64 = 0.006;
 
+/// Height difference (m) above which two look-alike models tell a different
+/// height.
+pub const LOOK_ALIKE_HEIGHT: f64 = 0.002;
+
+/// Match-cost margin within which a look-alike of another height leaves a
+/// recognised object's height in doubt (one unit: 6 mm of height or 8 %
+/// of brightness).
+pub const LOOK_ALIKE_COST: f64 = 1.0;
+
 /// Height of the centre of an upright object of height `h` whose measured
 /// top is `top` and whose nearest support height is `support`.
 ///
@@ -323,7 +332,9 @@ fn may_support(lower: Option<&Rect>, upper: Option<&Rect>) -> bool {
 /// recognised segment offers the segments above it its model top as their
 /// support height. A measured top is a lower bound of the true one (what
 /// stands on an object hides the highest of its points); a recognised
-/// model's top is a tighter one.
+/// model's top is a tighter one, unless a look-alike of another height
+/// matches nearly as well (a wrong model's top would lift everything on
+/// it).
 pub fn recognise(
     segments: &[Segment],
     library: &ModelLibrary,
@@ -357,8 +368,13 @@ pub fn recognise(
                 .map(|j| support_tops[j])
                 .collect()
         };
-        let d = recognise_segment(&segments[i], tops[i], &lower(false), &lower(true), &ctx);
-        if let Some(m) = d.model.and_then(|m| library.get(m)) {
+        let (d, height_certain) =
+            recognise_segment(&segments[i], tops[i], &lower(false), &lower(true), &ctx);
+        if let Some(m) = d
+            .model
+            .and_then(|m| library.get(m))
+            .filter(|_| height_certain)
+        {
             support_tops[i] = d.pose.position[2] + 0.5 * m.shape.height();
         }
         dets[i] = Some(d);
@@ -377,13 +393,16 @@ struct Context<'a> {
 /// Recognises one segment with measured top `top`; `lower_tops` are the
 /// support heights of every lower segment (the height cue of
 /// [`match_cost`]), `under_tops` those of the segments that may carry it.
+/// Also returns whether the recognised height is certain: no other model
+/// more than [`LOOK_ALIKE_HEIGHT`] taller or shorter costs within
+/// [`LOOK_ALIKE_COST`] of the best.
 fn recognise_segment(
     seg: &Segment,
     top: f64,
     lower_tops: &[f64],
     under_tops: &[f64],
     ctx: &Context<'_>,
-) -> Detection {
+) -> (Detection, bool) {
     let (library, frame, cfg) = (ctx.library, ctx.frame, ctx.cfg);
     let table_z = cfg.workspace.table_z;
     let partial = Detection {
@@ -397,20 +416,29 @@ fn recognise_segment(
         points: seg.points.clone(),
     };
     if seg.points.len() < cfg.min_pose_pixels {
-        return partial;
+        return (partial, false);
     }
-    let best = library
+    let costs: Vec<(&ObjectModel, f64)> = library
         .models
         .iter()
         .filter(|m| m.shape.validate().is_ok())
         .map(|m| (m, match_cost(seg, m, top, table_z, lower_tops)))
-        .min_by(|a, b| a.1.total_cmp(&b.1));
+        .collect();
+    let best = costs.iter().min_by(|a, b| a.1.total_cmp(&b.1)).copied();
     let Some((model, cost)) = best else {
-        return partial;
+        return (partial, false);
     };
     if cost > cfg.max_match_cost {
-        return partial;
+        return (partial, false);
     }
+    // A model of another height that matches nearly as well (a look-alike:
+    // the same colour, or greys that shading cannot tell apart) leaves the
+    // object's height in doubt.
+    let height_certain = !costs.iter().any(|(m, c)| {
+        m.id != model.id
+            && (m.shape.height() - model.shape.height()).abs() > LOOK_ALIKE_HEIGHT
+            && *c <= cost + LOOK_ALIKE_COST
+    });
     let bottom = top - model.shape.height();
     let support = nearest_support(bottom, table_z, under_tops);
     let pose = estimate_pose(model, seg, support, support == table_z, top, ctx.camera_xy);
@@ -419,11 +447,11 @@ fn recognise_segment(
     // misses it.
     let outside = outside_fraction(&model.shape, &pose, &seg.points, cfg.pose_tolerance);
     if outside > cfg.max_outside_fraction {
-        return partial;
+        return (partial, false);
     }
     let full = render_model(&model.shape, &pose, &frame.intrinsics, &frame.camera_pose);
     let vf = (seg.pixels.len() as f64 / full.len().max(1) as f64).min(1.0);
-    Detection {
+    let d = Detection {
         model: Some(model.id),
         pose,
         cost,
@@ -432,7 +460,8 @@ fn recognise_segment(
         status: ObjectStatus::Recognised,
         pixels: seg.pixels.clone(),
         points: seg.points.clone(),
-    }
+    };
+    (d, height_certain)
 }
 
 #[cfg(test)]

@@ -117,32 +117,30 @@ fn recognised_objects_keep_the_height_their_top_shows() {
     assert!(f.recognition_rate >= 0.9, "{f:?}");
 }
 
-#[test]
-fn an_object_on_a_recognised_support_is_told_from_a_shorter_look_alike() {
-    // Generated scene 5005 (20 objects): object 18 stands on a wall; a
-    // model of its colour is 6 mm shorter and would float above the wall
-    // at the top the camera sees. Another object's top elsewhere is at
-    // that height, so only the wall's recognised top tells them apart.
+/// The truth of object `id` of generated scene `seed` (20 objects) and the
+/// perceived object nearest it in the first frame.
+fn perceived_at(
+    seed: u64,
+    id: u32,
+) -> (
+    rummage_sim::ObjectInstance,
+    rummage_msgs::objects::PerceivedObject,
+    rummage_msgs::objects::ModelLibrary,
+) {
     let s = generate(&GenerateOptions {
         objects: 20,
-        seed: 5005,
+        seed,
         ..Default::default()
     })
     .unwrap();
-    let on_wall = s.object(rummage_msgs::ObjectId(18)).unwrap();
-    let lib = s.library();
-    let colour = lib.get(on_wall.model).unwrap().color;
-    assert!(
-        lib.models.iter().filter(|m| m.color == colour).count() > 1,
-        "the scene no longer has the look-alike"
-    );
+    let truth = s.object(rummage_msgs::ObjectId(id)).unwrap().clone();
     let world = World::new(s.clone());
     let frame = world
         .render(320, 320, &[])
         .to_frame(&s.camera, 1, 0, true, true);
-    let mut p = Perception::new(PerceptionConfig::default(), lib).unwrap();
+    let mut p = Perception::new(PerceptionConfig::default(), s.library()).unwrap();
     let out = p.process(&frame, None).unwrap();
-    let at = on_wall.pose.position;
+    let at = truth.pose.position;
     let d = |o: &rummage_msgs::objects::PerceivedObject| {
         (0..3)
             .map(|k| (o.pose.position[k] - at[k]).powi(2))
@@ -151,9 +149,40 @@ fn an_object_on_a_recognised_support_is_told_from_a_shorter_look_alike() {
     let seen = out
         .objects
         .objects
-        .iter()
+        .into_iter()
         .min_by(|a, b| d(a).total_cmp(&d(b)))
         .unwrap();
-    assert_eq!(seen.model, Some(on_wall.model), "{seen:?}");
-    assert!((seen.pose.position[2] - at[2]).abs() < 0.001, "{seen:?}");
+    (truth, seen, s.library())
+}
+
+#[test]
+fn an_object_on_a_recognised_support_is_told_from_a_shorter_look_alike() {
+    // Scene 5005: object 18 stands on a wall; a model of its colour is
+    // 6 mm shorter and would float above the wall at the top the camera
+    // sees, its bottom level with a neighbouring wall's top. The points
+    // seen on the object's side tell them apart.
+    let (truth, seen, lib) = perceived_at(5005, 18);
+    let colour = lib.get(truth.model).unwrap().color;
+    assert!(
+        lib.models.iter().filter(|m| m.color == colour).count() > 1,
+        "the scene no longer has the look-alike"
+    );
+    assert_eq!(seen.model, Some(truth.model), "{seen:?}");
+    assert!(
+        (seen.pose.position[2] - truth.pose.position[2]).abs() < 0.001,
+        "{seen:?}"
+    );
+}
+
+#[test]
+fn a_support_of_doubtful_height_does_not_lift_what_stands_on_it() {
+    // Scene 5018: object 12 (light grey) stands on object 7 (dark grey),
+    // which shading cannot tell from 12's 6.6 mm taller model. Taking
+    // that model's top as 12's support would lift 12 by 6.6 mm.
+    let (truth, seen, _) = perceived_at(5018, 12);
+    assert_eq!(seen.model, Some(truth.model), "{seen:?}");
+    assert!(
+        (seen.pose.position[2] - truth.pose.position[2]).abs() < 0.001,
+        "{seen:?}"
+    );
 }
