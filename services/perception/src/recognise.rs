@@ -73,9 +73,28 @@ fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
-/// Top height of a segment (98th percentile of its points' z).
-pub fn top_height(seg: &Segment) -> f64 {
-    percentile(seg.points.iter().map(|p| p.z).collect(), 0.98)
+/// What recognition measures of a segment once, for every model it scores.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Measured {
+    /// Top height: the 98th percentile of its points' z.
+    pub top: f64,
+    /// Seen bottom: the 2nd percentile of its points' z.
+    pub seen_bottom: f64,
+    /// Minimum-area rectangle of its points seen from above.
+    pub footprint: Option<Rect>,
+}
+
+impl Measured {
+    /// Measures `seg`.
+    pub fn of(seg: &Segment) -> Self {
+        let z: Vec<f64> = seg.points.iter().map(|p| p.z).collect();
+        let xy: Vec<Vector2<f64>> = seg.points.iter().map(|p| p.xy().coords).collect();
+        Measured {
+            top: percentile(z.clone(), 0.98),
+            seen_bottom: percentile(z, 0.02),
+            footprint: min_area_rect(&xy),
+        }
+    }
 }
 
 fn colour_cost(obs: Option<[f64; 3]>, model: [u8; 3]) -> f64 {
@@ -110,7 +129,7 @@ fn nearest_support(bottom: f64, table_z: f64, tops: &[f64]) -> f64 {
     best
 }
 
-/// Scores `model` against a segment whose measured top is `top`; the
+/// Scores `model` against a segment measured as `m` (its top `m.top`); the
 /// height cue compares the bottom the model gives with the table and the
 /// support heights of the lower segments `lower_tops` (any of them: a
 /// support's top is mostly hidden under what it carries, so the one under
@@ -120,28 +139,26 @@ fn nearest_support(bottom: f64, table_z: f64, tops: &[f64]) -> f64 {
 /// point heights), in units of 3 mm.
 pub fn match_cost(
     seg: &Segment,
+    m: &Measured,
     model: &ObjectModel,
-    top: f64,
     table_z: f64,
     lower_tops: &[f64],
 ) -> f64 {
     let h = model.shape.height();
-    let bottom = top - h;
+    let bottom = m.top - h;
     let support = nearest_support(bottom, table_z, lower_tops);
     let ch = (bottom - support).abs() / 0.006;
     // Seen points below the model's bottom speak against it (a model too
     // short for what the camera sees of the object's side).
-    let seen_bottom = percentile(seg.points.iter().map(|p| p.z).collect(), 0.02);
-    let cb = (bottom - seen_bottom - 0.001).max(0.0) / 0.003;
+    let cb = (bottom - m.seen_bottom - 0.001).max(0.0) / 0.003;
     let cc = colour_cost(seg.colour, model.color);
-    let xy: Vec<Vector2<f64>> = seg.points.iter().map(|p| p.xy().coords).collect();
-    let cf = match min_area_rect(&xy) {
+    let cf = match &m.footprint {
         Some(r) => {
             let (ea, eb) = (r.a[1] - r.a[0], r.b[1] - r.b[0]);
             let obs = [ea.max(eb), ea.min(eb)];
-            let m = footprint_dims(&model.shape);
+            let dims = footprint_dims(&model.shape);
             (0..2)
-                .map(|i| (obs[i] - m[i] - 0.004).max(0.0) / 0.004)
+                .map(|i| (obs[i] - dims[i] - 0.004).max(0.0) / 0.004)
                 .sum::<f64>()
         }
         None => 0.0,
@@ -312,12 +329,6 @@ fn centroid(points: &[Point3<f64>]) -> [f64; 3] {
 /// footprint estimate's error.
 pub const SUPPORT_REACH: f64 = 0.01;
 
-/// The minimum-area rectangle of a segment's points seen from above.
-fn footprint(seg: &Segment) -> Option<Rect> {
-    let xy: Vec<Vector2<f64>> = seg.points.iter().map(|p| p.xy().coords).collect();
-    min_area_rect(&xy)
-}
-
 /// Whether a segment with seen footprint `lower` can hold one with seen
 /// footprint `upper`: only what lies under an object carries it, so the
 /// top of an object elsewhere is no support height.
@@ -341,8 +352,8 @@ pub fn recognise(
     frame: &RgbdFrame,
     cfg: &PerceptionConfig,
 ) -> Vec<Detection> {
-    let tops: Vec<f64> = segments.iter().map(top_height).collect();
-    let footprints: Vec<Option<Rect>> = segments.iter().map(footprint).collect();
+    let measured: Vec<Measured> = segments.iter().map(Measured::of).collect();
+    let tops: Vec<f64> = measured.iter().map(|m| m.top).collect();
     let cam = frame.camera_pose.position;
     let ctx = Context {
         library,
@@ -363,13 +374,21 @@ pub fn recognise(
                     j != i
                         && tops[j] < tops[i] - 0.01
                         && (!under_only
-                            || may_support(footprints[j].as_ref(), footprints[i].as_ref()))
+                            || may_support(
+                                measured[j].footprint.as_ref(),
+                                measured[i].footprint.as_ref(),
+                            ))
                 })
                 .map(|j| support_tops[j])
                 .collect()
         };
-        let (d, height_certain) =
-            recognise_segment(&segments[i], tops[i], &lower(false), &lower(true), &ctx);
+        let (d, height_certain) = recognise_segment(
+            &segments[i],
+            &measured[i],
+            &lower(false),
+            &lower(true),
+            &ctx,
+        );
         if let Some(m) = d
             .model
             .and_then(|m| library.get(m))
@@ -390,7 +409,7 @@ struct Context<'a> {
     camera_xy: Vector2<f64>,
 }
 
-/// Recognises one segment with measured top `top`; `lower_tops` are the
+/// Recognises one segment, measured as `measured`; `lower_tops` are the
 /// support heights of every lower segment (the height cue of
 /// [`match_cost`]), `under_tops` those of the segments that may carry it.
 /// Also returns whether the recognised height is certain: no other model
@@ -398,12 +417,13 @@ struct Context<'a> {
 /// [`LOOK_ALIKE_COST`] of the best.
 fn recognise_segment(
     seg: &Segment,
-    top: f64,
+    measured: &Measured,
     lower_tops: &[f64],
     under_tops: &[f64],
     ctx: &Context<'_>,
 ) -> (Detection, bool) {
     let (library, frame, cfg) = (ctx.library, ctx.frame, ctx.cfg);
+    let top = measured.top;
     let table_z = cfg.workspace.table_z;
     let partial = Detection {
         model: None,
@@ -422,7 +442,7 @@ fn recognise_segment(
         .models
         .iter()
         .filter(|m| m.shape.validate().is_ok())
-        .map(|m| (m, match_cost(seg, m, top, table_z, lower_tops)))
+        .map(|m| (m, match_cost(seg, measured, m, table_z, lower_tops)))
         .collect();
     let best = costs.iter().min_by(|a, b| a.1.total_cmp(&b.1)).copied();
     let Some((model, cost)) = best else {
