@@ -14,8 +14,10 @@ use rummage_msgs::motion::{PlanFailure, PlanOutcome, PlanReply, PlanRequest};
 use rummage_msgs::objects::{ModelLibrary, PerceivedObjects};
 use rummage_msgs::robot::{DriverStats, ExecuteReply, ExecuteRequest, Release};
 use rummage_perception::{Perception, PerceptionConfig};
+use rummage_robot::collision::{CollisionConfig, CollisionModel};
 use rummage_robot::RobotModel;
-use rummage_robot_driver::{Driver, RobotBackend, SimBackend};
+use rummage_robot_driver::{Driver, MapCheck, RobotBackend, SimBackend};
+use rummage_scene::SceneRules;
 use rummage_sim::Scene;
 use rummage_task_planner::cell::{CameraModel, Cell, CellError, Observation};
 use std::sync::Arc;
@@ -37,6 +39,9 @@ pub struct InProcessConfig {
     pub motion: Option<MotionConfig>,
     /// Planning "workers": requests of one batch are planned on this many threads.
     pub workers: usize,
+    /// Obstacle rules of the driver's map pre-flight; `None`: the motion
+    /// planner's.
+    pub map_rules: Option<SceneRules>,
 }
 
 /// Sense → perceive → map → plan → execute, all in this process.
@@ -60,11 +65,21 @@ impl InProcessCell {
     /// A cell around `scene` with the default robot.
     pub fn new(scene: Scene, cfg: InProcessConfig) -> anyhow::Result<Self> {
         let library = scene.library();
-        let backend = SimBackend::new(scene, RobotModel::default_sda10f());
+        let robot = RobotModel::default_sda10f();
+        let backend = SimBackend::new(scene, robot.clone());
         let motion = cfg.motion.clone().unwrap_or_else(default_motion_config);
         let workers = cfg.workers.max(1);
+        let rules = cfg
+            .map_rules
+            .clone()
+            .unwrap_or_else(|| motion.scene_rules());
+        let map_check = MapCheck::new(
+            rules,
+            CollisionModel::new(robot, CollisionConfig::default()),
+            library.clone(),
+        );
         Ok(InProcessCell {
-            driver: Driver::new(backend),
+            driver: Driver::new(backend, map_check),
             perception: Perception::new(cfg.perception.clone(), library.clone())?,
             map: OcclusionMap::new(cfg.mapping.clone(), library.clone())?,
             planner: Planner::new(motion.clone()),
@@ -117,8 +132,18 @@ impl Cell for InProcessCell {
             .update(&out.labelled)
             .map_err(|e| CellError::Sense(e.to_string()))?;
         let map = self.map.to_message();
-        let scene = PlanningScene::build(&self.library, &out.objects, Some(&map), &self.motion)
-            .map_err(|e| CellError::Sense(format!("planning scene: {e}")))?;
+        let scene = PlanningScene::build(
+            &self.library,
+            &out.objects,
+            Some(&map),
+            &self.motion.scene_rules(),
+        )
+        .map_err(|e| CellError::Sense(format!("planning scene: {e}")))?;
+        // The driver's map pre-flight gets the same messages a service
+        // driver subscribes to.
+        let check = self.driver.map_check_mut();
+        check.observe_objects(out.objects.clone());
+        check.observe_map(map.clone());
         self.latest = Some((out.objects.clone(), map.clone(), Arc::new(scene)));
         Ok(Observation {
             library: self.library.clone(),

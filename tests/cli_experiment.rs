@@ -5,7 +5,7 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-const COLUMNS: &str = "scene,objects,seed,algorithm,success,failure,timed_out,actions,planning_s,execution_s,wall_s,collisions,refusals,moves,objects_moved,max_moves_one_object";
+const COLUMNS: &str = "scene,objects,seed,algorithm,success,failure,timed_out,actions,planning_s,execution_s,wall_s,collisions,refusals,moves,objects_moved,max_moves_one_object,map_refusals";
 
 fn experiment(dir: &Path, extra: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_rummage"))
@@ -60,7 +60,7 @@ fn experiment_writes_results_summary_and_plots_and_resumes() {
     );
     for r in &rows {
         // No commas in these failure reasons, so a plain split is exact.
-        assert_eq!(r.len(), 16, "{csv}");
+        assert_eq!(r.len(), 17, "{csv}");
         assert_eq!(&r[..3], ["n3_s0", "3", "0"], "{csv}");
         assert!(["true", "false"].contains(&r[4]), "{csv}");
         // Every trial ran to a report (no crash, no kill): numbers present.
@@ -75,6 +75,8 @@ fn experiment_writes_results_summary_and_plots_and_resumes() {
         let objects_moved: u64 = r[14].parse().expect("objects_moved");
         let max_one: u64 = r[15].parse().expect("max_moves_one_object");
         assert!(objects_moved <= moves && max_one <= moves, "{csv}");
+        // The map pre-flight refused nothing the planner planned.
+        assert_eq!(r[16], "0", "map_refusals: {csv}\n{stderr}");
         assert!(
             moves <= r[7].parse::<u64>().unwrap(),
             "moves ≤ actions: {csv}"

@@ -87,6 +87,7 @@ fn check(ok: bool, v: &serde_json::Value, stderr: &str) {
         "wall_s",
         "collisions",
         "refusals",
+        "map_refusals",
         "failure",
     ] {
         assert!(v.get(k).is_some(), "report lacks `{k}`: {v}");
@@ -95,6 +96,7 @@ fn check(ok: bool, v: &serde_json::Value, stderr: &str) {
     assert_eq!(v["algorithm"], "rc-heuristic");
     assert_eq!(v["collisions"], 0, "{stderr}");
     assert_eq!(v["refusals"], 0, "{stderr}");
+    assert_eq!(v["map_refusals"], 0, "{stderr}");
     // This scene's target is hidden: it takes several picks and places
     // before the retrieval (the time limit counts simulated execution).
     assert_eq!(v["success"], true, "not retrieved: {v}\n{stderr}");

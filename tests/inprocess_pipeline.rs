@@ -255,7 +255,13 @@ fn grasp_contact_diagnostic() {
     let (seeds, objects) = diag_scenes(0, 8);
     for seed in seeds {
         let (cell, obs) = sensed(objects, seed);
-        let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
+        let ps = PlanningScene::build(
+            &obs.library,
+            &obs.objects,
+            Some(&obs.map),
+            &mcfg.scene_rules(),
+        )
+        .unwrap();
         let env = ps.environment();
         let mut truth = Environment::new();
         for b in &env.boxes {
@@ -410,7 +416,13 @@ fn pick_diagnostic() {
     let (planner, mcfg) = diag_planner();
     for seed in seeds {
         let (_cell, obs) = sensed(objects, seed);
-        let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
+        let ps = PlanningScene::build(
+            &obs.library,
+            &obs.objects,
+            Some(&obs.map),
+            &mcfg.scene_rules(),
+        )
+        .unwrap();
         let states = obs.map.expand().unwrap();
         let g = obs.map.grid;
         let unknown: Vec<usize> = (0..states.len())
@@ -475,7 +487,13 @@ fn carry_diagnostic() {
     let (planner, mcfg) = diag_planner();
     for seed in seeds {
         let (_cell, obs) = sensed(objects, seed);
-        let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
+        let ps = PlanningScene::build(
+            &obs.library,
+            &obs.objects,
+            Some(&obs.map),
+            &mcfg.scene_rules(),
+        )
+        .unwrap();
         for o in ps.objects() {
             let req = |start: Vec<f64>, held, goal| PlanRequest {
                 request_id: o.id.0 as u64,
@@ -666,8 +684,13 @@ fn base_diagnostic() {
         let (mut objs, mut feasible, mut total, mut with_ik, mut env, mut blocked) =
             (0, 0, 0, 0, 0, 0);
         for obs in &scenes {
-            let ps =
-                PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
+            let ps = PlanningScene::build(
+                &obs.library,
+                &obs.objects,
+                Some(&obs.map),
+                &mcfg.scene_rules(),
+            )
+            .unwrap();
             for o in ps.objects() {
                 objs += 1;
                 if let Some(r) = grasp_check(&planner, &ps, obs, o.id) {
@@ -728,7 +751,13 @@ fn final_state_diagnostic() {
             );
         }
         print_diag_voxels(&obs);
-        let ps = PlanningScene::build(&obs.library, &obs.objects, Some(&obs.map), &mcfg).unwrap();
+        let ps = PlanningScene::build(
+            &obs.library,
+            &obs.objects,
+            Some(&obs.map),
+            &mcfg.scene_rules(),
+        )
+        .unwrap();
         for o in ps.objects() {
             eprintln!(
                 "object {} (model {:?}, shell {} voxels) at {:.3?}: {:?}",

@@ -4,8 +4,11 @@
 use rummage::serve::perception::robot_mask;
 use rummage_msgs::robot::{ExecuteOutcome, ExecuteRequest, JointTrajectory, TrajectoryPoint};
 use rummage_msgs::sensor::LABEL_ROBOT;
+use rummage_robot::collision::CollisionModel;
 use rummage_robot::RobotModel;
-use rummage_robot_driver::{Driver, RobotBackend, SimBackend};
+use rummage_robot_driver::{Driver, MapCheck, RobotBackend, SimBackend};
+use rummage_scene::synthetic::paper_grid;
+use rummage_scene::SceneRules;
 use rummage_sim::{generate, GenerateOptions};
 
 #[test]
@@ -17,7 +20,12 @@ fn mask_matches_the_robots_pixels() {
     })
     .unwrap();
     let robot = RobotModel::default_sda10f();
-    let mut d = Driver::new(SimBackend::new(scene, RobotModel::default_sda10f()));
+    let check = MapCheck::new(
+        SceneRules::default(),
+        CollisionModel::new(robot.clone(), Default::default()),
+        scene.library(),
+    );
+    let mut d = Driver::new(SimBackend::new(scene, robot.clone()), check);
     // Move the arm into the camera's view: the first of a few joint-space
     // moves from home that the driver accepts and that shows enough robot.
     let js = d.backend().joint_state();
@@ -44,10 +52,16 @@ fn mask_matches_the_robots_pixels() {
                 events: vec![],
             };
             let id = format!("m{j1}{j2}");
+            // A map that agrees with the truth, for the map pre-flight.
+            let version = d.map_check().map_version().unwrap_or(0) + 1;
+            let (objects, map) = d.backend().perfect_view(paper_grid(), version);
+            d.map_check_mut().observe_objects(objects);
+            d.map_check_mut().observe_map(map);
             let r = d.execute(&ExecuteRequest {
                 action_id: id.clone(),
                 description: id,
                 trajectory: t,
+                map_version: 0,
             });
             if r.outcome != ExecuteOutcome::Executed {
                 continue;

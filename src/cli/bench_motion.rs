@@ -277,7 +277,14 @@ pub fn parallel_bench(a: &ParallelBenchArgs) -> Result<ParallelFigures> {
         let planner = Planner::new(crate::inprocess::default_motion_config());
         let local = problems
             .iter()
-            .map(|p| PlanningScene::build(&p.library, &p.objects, Some(&p.map), planner.config()))
+            .map(|p| {
+                PlanningScene::build(
+                    &p.library,
+                    &p.objects,
+                    Some(&p.map),
+                    &planner.config().scene_rules(),
+                )
+            })
             .collect::<Result<Vec<_>, _>>()
             .context("building the benchmark scenes")?;
         let (mut local1, mut local2, mut local_speedups) = (vec![], vec![], vec![]);
@@ -807,8 +814,13 @@ mod tests {
     fn two_local_threads_answer_every_request_of_the_batch_as_one_does() {
         let p = &sensed_problems(5, 1).unwrap()[0];
         let planner = Planner::new(crate::inprocess::default_motion_config());
-        let scene =
-            PlanningScene::build(&p.library, &p.objects, Some(&p.map), planner.config()).unwrap();
+        let scene = PlanningScene::build(
+            &p.library,
+            &p.objects,
+            Some(&p.map),
+            &planner.config().scene_rules(),
+        )
+        .unwrap();
         let reqs = batch_requests(p, 0, scene.map_version(), scene.objects_version());
         assert_eq!(reqs.len(), 2 * p.objects.objects.len());
         let (_, one) = local_batch(&planner, &scene, &reqs, 1);

@@ -104,6 +104,9 @@ pub struct Report {
     pub collisions: u64,
     /// Trajectories the driver refused.
     pub refusals: u64,
+    /// Of those, the ones its map pre-flight refused (the motion meets
+    /// space the map does not show free).
+    pub map_refusals: u64,
     /// Failure reason, if any.
     pub failure: Option<String>,
     /// Timed out.
@@ -448,6 +451,7 @@ async fn drive(
         wall_s,
         collisions: stats.collisions,
         refusals: stats.refusals,
+        map_refusals: stats.map_refusals,
         failure: if success {
             None
         } else {
@@ -486,7 +490,7 @@ async fn drive(
     }
     if verbose {
         eprintln!(
-            "rummage up: {} after {} actions ({} relocations of {} objects), {:.2} s wall ({:.2} s planning, {:.2} s execution), {} trajectories refused before moving ({} of them as colliding with the true world){}",
+            "rummage up: {} after {} actions ({} relocations of {} objects), {:.2} s wall ({:.2} s planning, {:.2} s execution), {} trajectories refused before moving ({} by the map pre-flight, {} as colliding with the true world){}",
             if report.success { "target retrieved" } else { "target NOT retrieved" },
             report.actions,
             report.moves,
@@ -495,6 +499,7 @@ async fn drive(
             report.planning_s,
             report.execution_s,
             report.refusals,
+            report.map_refusals,
             report.collisions,
             report.failure.as_ref().map(|f| format!(": {f}")).unwrap_or_default()
         );

@@ -1,6 +1,9 @@
 //! The robot-driver service shell (simulator backend).
 //!
-//! Answers `robot/execute` (validated, idempotent by action id), publishes
+//! Answers `robot/execute` (validated, checked against the latest map
+//! and perceived objects it subscribes to, idempotent by action id): an
+//! execute request waits up to `map_wait_ms` for the map version it
+//! names, and is refused without it. Publishes
 //! `robot/joint_state` at 10 Hz, and joint state and a camera frame after
 //! every action and on `sensor/<camera>/capture`, answers `models` with the scene's model
 //! library (the robot's prior knowledge) and `robot/stats` with its
@@ -9,10 +12,14 @@
 use super::Shutdown;
 use anyhow::{Context, Result};
 use rummage_bus::Bus;
+use rummage_msgs::map::VoxelMap;
+use rummage_msgs::objects::PerceivedObjects;
 use rummage_msgs::robot::{ExecuteOutcome, ExecuteReply, ExecuteRequest};
 use rummage_msgs::sensor::CaptureRequest;
+use rummage_robot::collision::{CollisionConfig, CollisionModel};
 use rummage_robot::RobotModel;
-use rummage_robot_driver::{Driver, RobotBackend, SimBackend};
+use rummage_robot_driver::{Driver, MapCheck, RobotBackend, SimBackend};
+use rummage_scene::SceneRules;
 use rummage_sim::{generate, GenerateOptions, Scene};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -34,6 +41,13 @@ pub struct DriverService {
     pub time_scale: f64,
     /// Include the instance segmentation in published frames (the paper's assumption).
     pub segmentation: bool,
+    /// Obstacle rules of the map pre-flight; absent: the motion planner's
+    /// (`[motion_planner.planner]`), so the cell has one statement of what
+    /// the arm may enter.
+    pub map_rules: Option<SceneRules>,
+    /// How long an execute request waits for the map version it names
+    /// (ms) before it is refused.
+    pub map_wait_ms: u64,
 }
 
 impl Default for DriverService {
@@ -44,6 +58,8 @@ impl Default for DriverService {
             seed: 0,
             time_scale: 0.0,
             segmentation: true,
+            map_rules: None,
+            map_wait_ms: 5000,
         }
     }
 }
@@ -63,14 +79,45 @@ impl DriverService {
 }
 
 /// Runs the robot driver over the simulator.
-pub async fn run(bus: Bus, cfg: DriverService, scene: Scene, mut shutdown: Shutdown) -> Result<()> {
+/// `rules` are the map pre-flight's obstacle rules.
+pub async fn run(
+    bus: Bus,
+    cfg: DriverService,
+    scene: Scene,
+    rules: SceneRules,
+    mut shutdown: Shutdown,
+) -> Result<()> {
     let keys = bus.keys().clone();
     let library = scene.library();
     let camera = scene.camera.name.clone();
-    let driver = Arc::new(Mutex::new(Driver::new(SimBackend::new(
-        scene,
-        RobotModel::default_sda10f(),
-    ))));
+    let robot = RobotModel::default_sda10f();
+    let map_check = MapCheck::new(
+        rules,
+        CollisionModel::new(robot.clone(), CollisionConfig::default()),
+        library.clone(),
+    );
+    let driver = Arc::new(Mutex::new(Driver::new(
+        SimBackend::new(scene, robot),
+        map_check,
+    )));
+    // The map pre-flight's inputs.
+    let objs = bus.subscribe::<PerceivedObjects>(&keys.objects()).await?;
+    let maps = bus.subscribe::<VoxelMap>(&keys.map_voxels()).await?;
+    let d = driver.clone();
+    tokio::spawn(async move {
+        while let Some((o, _)) = objs.recv().await {
+            lock(&d).map_check_mut().observe_objects(o);
+        }
+    });
+    let (map_seen, map_rx) = tokio::sync::watch::channel(0u64);
+    let d = driver.clone();
+    tokio::spawn(async move {
+        while let Some((m, _)) = maps.recv().await {
+            let version = m.version;
+            lock(&d).map_check_mut().observe_map(m);
+            map_seen.send_modify(|s| *s = (*s).max(version));
+        }
+    });
 
     let q_models = bus.queryable(&keys.models()).await?;
     tokio::spawn(async move {
@@ -156,12 +203,21 @@ pub async fn run(bus: Bus, cfg: DriverService, scene: Scene, mut shutdown: Shutd
                 continue;
             }
         };
-        let mut reply: ExecuteReply = tokio::task::block_in_place(|| {
-            driver
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .execute(&req)
-        });
+        // The map pre-flight checks against the map the motion was
+        // planned against: wait for it (mapping published it to both).
+        let mut rx = map_rx.clone();
+        let wait = Duration::from_millis(cfg.map_wait_ms);
+        let wanted = req.map_version;
+        if tokio::time::timeout(wait, rx.wait_for(|v| *v >= wanted))
+            .await
+            .is_err()
+        {
+            tracing::warn!(
+                map = wanted,
+                "the map the motion was planned against has not arrived"
+            );
+        }
+        let mut reply: ExecuteReply = tokio::task::block_in_place(|| lock(&driver).execute(&req));
         if reply.outcome == ExecuteOutcome::Executed && cfg.time_scale > 0.0 {
             tokio::time::sleep(Duration::from_secs_f64(reply.execution_s * cfg.time_scale)).await;
         }
@@ -177,6 +233,11 @@ pub async fn run(bus: Bus, cfg: DriverService, scene: Scene, mut shutdown: Shutd
         }
     }
     Ok(())
+}
+
+/// The driver, whatever a panicking holder left.
+fn lock(d: &Mutex<Driver<SimBackend>>) -> std::sync::MutexGuard<'_, Driver<SimBackend>> {
+    d.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Captures a frame from the backend (blocking on the driver lock).

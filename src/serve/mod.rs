@@ -156,7 +156,12 @@ pub async fn run_service(
         Service::TaskPlanner => task::run(bus, cfg.task_planner, shutdown).await,
         Service::RobotDriver => {
             let scene = cfg.robot_driver.load_scene()?;
-            driver::run(bus, cfg.robot_driver, scene, shutdown).await
+            let rules = cfg
+                .robot_driver
+                .map_rules
+                .clone()
+                .unwrap_or_else(|| cfg.motion_planner.planner.scene_rules());
+            driver::run(bus, cfg.robot_driver, scene, rules, shutdown).await
         }
     }
 }

@@ -415,7 +415,7 @@ fn scene_for(
         (g.cell(key), pair)
     };
     cell.get_or_init(|| {
-        PlanningScene::build(library, &inputs.1, Some(&inputs.0), cfg)
+        PlanningScene::build(library, &inputs.1, Some(&inputs.0), &cfg.scene_rules())
             .map(Arc::new)
             .map_err(|e| PlanFailure::BadRequest {
                 reason: format!("cannot build the planning scene: {e}"),

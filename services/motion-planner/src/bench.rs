@@ -153,14 +153,18 @@ pub fn bench_motion(
     };
     for (pi, p) in problems.iter().enumerate() {
         let t = Instant::now();
-        let scene =
-            match PlanningScene::build(&p.library, &p.objects, Some(&p.map), planner.config()) {
-                Ok(s) => s,
-                Err(e) => {
-                    tracing::warn!("bench problem {pi}: {e}");
-                    continue;
-                }
-            };
+        let scene = match PlanningScene::build(
+            &p.library,
+            &p.objects,
+            Some(&p.map),
+            &planner.config().scene_rules(),
+        ) {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::warn!("bench problem {pi}: {e}");
+                continue;
+            }
+        };
         build_ms.push(t.elapsed().as_secs_f64() * 1e3);
         let req = |goal, start: &[f64], held, s: u64| PlanRequest {
             request_id: s,

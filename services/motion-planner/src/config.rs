@@ -2,17 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
-/// A static axis-aligned workspace box (table top, shelf wall).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StaticBox {
-    /// Name, for messages.
-    pub name: String,
-    /// Centre in the world (m).
-    pub center: [f64; 3],
-    /// Full side lengths (m).
-    pub size: [f64; 3],
-}
+use rummage_scene::SceneRules;
+pub use rummage_scene::StaticBox;
 
 /// RRT-Connect settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -207,13 +198,11 @@ pub struct PlannerConfig {
 
 impl Default for PlannerConfig {
     fn default() -> Self {
+        // The obstacle rules' settings default as the shared rules do.
+        let rules = SceneRules::default();
         PlannerConfig {
-            static_boxes: vec![StaticBox {
-                name: "table".into(),
-                center: [0.895, 0.075, 0.875],
-                size: [0.55, 0.95, 0.05],
-            }],
-            static_box_margin: 0.005,
+            static_boxes: rules.static_boxes,
+            static_box_margin: rules.static_box_margin,
             keep_reach_margin: 0.01,
             pre_grasp_offset: 0.02,
             approach_standoff: 0.05,
@@ -222,15 +211,15 @@ impl Default for PlannerConfig {
             ik_retries: 3,
             place_ik_alternatives: 16,
             pitched_grasp_steps: 0,
-            robot_space_margin: 0.01,
+            robot_space_margin: rules.robot_space_margin,
             pre_place_offset: 0.08,
             lift_height: 0.12,
             grasp_depth: 0.02,
-            shadow_margin: 0.003,
-            own_shadow_reach: 0.04,
-            own_shadow_gripper: false,
+            shadow_margin: rules.shadow_margin,
+            own_shadow_reach: rules.own_shadow_reach,
+            own_shadow_gripper: rules.own_shadow_gripper,
             gripper_width: rummage_robot::sda10f::GRIPPER_USABLE_WIDTH,
-            support_clearance: 0.02,
+            support_clearance: rules.support_clearance,
             place_clearance: 0.002,
             release_height: 0.001,
             hover_height: 0.15,
@@ -263,34 +252,21 @@ impl PlannerConfig {
     /// right, back, 0.02 m thick, 0.30 m tall) and ceiling.
     pub fn with_shelf() -> Self {
         let mut c = PlannerConfig::default();
-        let (t, z0, h) = (0.02, 0.90, 0.30);
-        let wall = |name: &str, center: [f64; 3], size: [f64; 3]| StaticBox {
-            name: name.into(),
-            center,
-            size,
-        };
-        c.static_boxes.extend([
-            wall(
-                "left_wall",
-                [0.87, 0.35 + t / 2.0, z0 + h / 2.0],
-                [0.44, t, h],
-            ),
-            wall(
-                "right_wall",
-                [0.87, -0.35 - t / 2.0, z0 + h / 2.0],
-                [0.44, t, h],
-            ),
-            wall(
-                "back_wall",
-                [1.07 + t / 2.0, 0.0, z0 + h / 2.0],
-                [t, 0.74, h],
-            ),
-            wall(
-                "ceiling",
-                [0.87, 0.0, z0 + h + 0.1 + t / 2.0],
-                [0.44, 0.74, t],
-            ),
-        ]);
+        c.static_boxes.extend(SceneRules::shelf_boxes());
         c
+    }
+
+    /// The obstacle rules of this configuration's planning scenes and
+    /// final check ([`rummage_scene`]).
+    pub fn scene_rules(&self) -> SceneRules {
+        SceneRules {
+            static_boxes: self.static_boxes.clone(),
+            static_box_margin: self.static_box_margin,
+            shadow_margin: self.shadow_margin,
+            own_shadow_reach: self.own_shadow_reach,
+            own_shadow_gripper: self.own_shadow_gripper,
+            robot_space_margin: self.robot_space_margin,
+            support_clearance: self.support_clearance,
+        }
     }
 }

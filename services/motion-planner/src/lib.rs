@@ -1,9 +1,11 @@
 //! rummage motion planner: the pure library behind the motion-planner
 //! service (no transport).
 //!
-//! - [`scene::PlanningScene`] builds the planner's world from messages only
-//!   (model library, perceived objects, voxel map) plus the static boxes of
-//!   [`config::PlannerConfig`]; see its module docs for the obstacle rules.
+//! - [`scene::PlanningScene`] (from [`rummage_scene`], shared with the
+//!   robot driver's map pre-flight) builds the planner's world from
+//!   messages only (model library, perceived objects, voxel map) plus the
+//!   static boxes of [`config::PlannerConfig`]; see its module docs for
+//!   the obstacle rules.
 //! - [`grasps`] enumerates top-down and side parallel-jaw grasps.
 //! - [`plan::Planner`] answers `PlanRequest`s: grasp checks with per-object
 //!   blocking reports, picks, places, move-out-of-view, home and retrieve,
@@ -21,15 +23,17 @@ pub mod config;
 pub mod grasps;
 pub mod plan;
 pub mod rrt;
-pub mod scene;
 pub mod shortcut;
-pub mod synthetic;
 pub mod timing;
-pub mod verify;
 
 pub use bench::{bench_motion, MotionFigures, MotionProblem, PhaseTimes};
 pub use config::{PlannerConfig, RrtConfig, StaticBox};
 pub use grasps::{enumerate_grasps, Grasp, GraspGeometry, GraspKind};
 pub use plan::{default_collision_model, PlanStats, Planner};
-pub use scene::{Blocker, PlanningScene, SceneError, SceneObject};
-pub use verify::{verify_motion, HeldSpec, PlannedMotion, SegmentMode};
+/// The planning scene and the final check live in the shared crate the
+/// driver's map pre-flight uses too.
+pub use rummage_scene::{scene, synthetic, verify};
+pub use rummage_scene::{
+    verify_motion, Blocker, HeldSpec, PlannedMotion, PlanningScene, SceneError, SceneObject,
+    SceneRules, SegmentMode,
+};

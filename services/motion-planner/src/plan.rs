@@ -257,43 +257,20 @@ impl Planner {
     /// The scene without the blocked voxels the robot (and the held
     /// object) occupies at the request's start, grown by
     /// [`PlannerConfig::robot_space_margin`], when there are any; see
-    /// [`PlanningScene::without_space_of`].
+    /// [`rummage_scene::clear_robot_space`].
     fn without_robot_space(
         &self,
         scene: &PlanningScene,
         req: &PlanRequest,
     ) -> Option<PlanningScene> {
-        let m = self.cm.model();
-        let vox = scene.voxel_environment()?;
-        if req.start.len() != m.dof() || req.start.iter().any(|v| !v.is_finite()) {
-            return None;
-        }
         let held = req.held.as_ref().and_then(|h| held_spec(scene, h).ok());
-        let view = self.cm.with_opening(
-            held.as_ref()
-                .map(|h| finger_opening_for(&h.shape, &h.tool_to_object)),
-        );
-        let opts = CheckOptions {
-            held: held.as_ref().map(|h| h.full()),
-            ..Default::default()
-        };
-        // The conservative fast check first: free there means free exactly.
-        if view.check_config(vox, &req.start, &opts).is_free()
-            || view.exact_check_config(vox, &req.start, &opts).is_free()
-        {
-            return None;
-        }
-        let mut shapes = view.world_shapes(&req.start);
-        if let Some(h) = &held {
-            let (s, local) = h.shape.to_parry();
-            shapes.push((s, m.tool_pose(&req.start) * h.tool_to_object * local));
-        }
-        let (out, n) = scene.without_space_of(&shapes, self.cfg.robot_space_margin)?;
-        tracing::debug!(
-            voxels = n,
-            "blocked voxels inside the robot at the start cleared"
-        );
-        Some(out)
+        rummage_scene::clear_robot_space(
+            &self.cm,
+            scene,
+            &req.start,
+            held.as_ref(),
+            self.cfg.robot_space_margin,
+        )
     }
 }
 

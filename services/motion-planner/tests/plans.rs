@@ -156,7 +156,7 @@ fn enclosed_object_reports_its_neighbours() {
         &lib,
         &perceived_objects(&objs, 1),
         Some(&voxel_map(&objs, paper_grid(), PAPER_CAMERA, 1, 1)),
-        &PlannerConfig::default(),
+        &PlannerConfig::default().scene_rules(),
     )
     .unwrap();
     let pl = planner();
@@ -264,7 +264,7 @@ fn a_grasp_whose_lift_is_blocked_counts_as_blocked_by_what_blocks_the_lift() {
             &lib,
             &perceived_objects(&objs, 1),
             Some(&voxel_map(&objs, paper_grid(), PAPER_CAMERA, 1, 1)),
-            &cfg,
+            &cfg.scene_rules(),
         )
         .unwrap();
         let pl = rummage_motion_planner::Planner::with_collision_model(cm(), cfg);

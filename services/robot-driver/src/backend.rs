@@ -25,6 +25,25 @@ pub struct JointLimits {
     pub jerk: Vec<f64>,
 }
 
+impl JointLimits {
+    /// The limits of `model`'s active joints: positions and velocities
+    /// from its description, acceleration and jerk from its dynamic limits.
+    pub fn of(model: &rummage_robot::RobotModel) -> Self {
+        JointLimits {
+            names: model
+                .active_joint_names()
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            lower: model.lower_limits().to_vec(),
+            upper: model.upper_limits().to_vec(),
+            velocity: model.velocity_limits().to_vec(),
+            acceleration: model.dynamic_limits().acceleration.clone(),
+            jerk: model.dynamic_limits().jerk.clone(),
+        }
+    }
+}
+
 /// Why a backend refused or failed a trajectory.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BackendError {

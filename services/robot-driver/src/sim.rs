@@ -25,7 +25,9 @@ use crate::backend::{BackendError, JointLimits, RobotBackend};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use parry3d_f64::query::intersection_test;
 use parry3d_f64::shape::Segment;
-use rummage_geom::Pose;
+use rummage_geom::{GridSpec, Pose};
+use rummage_msgs::map::VoxelMap;
+use rummage_msgs::objects::PerceivedObjects;
 use rummage_msgs::robot::{GripperAction, JointState, JointTrajectory, Release};
 use rummage_msgs::sensor::RgbdFrame;
 use rummage_msgs::ObjectId;
@@ -33,6 +35,7 @@ use rummage_robot::collision::{CheckOptions, CollisionModel, ExemptScope, Exempt
 use rummage_robot::environment::{EnvObject, Environment, HeldObject, WorkspaceBox};
 use rummage_robot::sda10f::{finger_opening_for, width_between_fingers};
 use rummage_robot::RobotModel;
+use rummage_scene::synthetic::{self, TruthObject};
 use rummage_sim::{Renderable, Scene, World};
 
 /// Largest distance (m) a released object may move to settle onto its
@@ -91,6 +94,36 @@ impl SimBackend {
 
     fn model(&self) -> &RobotModel {
         self.collision.model()
+    }
+
+    /// What a perfect perception and mapping of the true world would
+    /// publish, numbered `version`: every object recognised at its true
+    /// pose and the voxel map of `grid` seen from the scene's camera
+    /// ([`rummage_scene::synthetic`]), the held object left out (the task
+    /// planner looks with it out of the camera's view). For tests of the
+    /// map pre-flight that need a map to agree with the truth.
+    pub fn perfect_view(&self, grid: GridSpec, version: u64) -> (PerceivedObjects, VoxelMap) {
+        let scene = self.world.scene();
+        let held = self.world.held().map(|h| h.0);
+        let truth: Vec<TruthObject> = self
+            .world
+            .objects()
+            .filter(|(id, _, _)| Some(*id) != held)
+            .filter_map(|(id, shape, pose)| {
+                let model = scene.objects.iter().find(|o| o.id == id)?.model;
+                Some(TruthObject {
+                    id,
+                    model,
+                    shape,
+                    pose: Pose::from_isometry(&pose),
+                })
+            })
+            .collect();
+        let eye = scene.camera.pose.position;
+        (
+            synthetic::perceived_objects(&truth, version),
+            synthetic::voxel_map(&truth, grid, eye, version, version),
+        )
     }
 
     /// The robot's links as renderables for the camera (the held object is a world object).
@@ -399,19 +432,7 @@ fn shrunk(shape: rummage_geom::Shape, by: f64) -> rummage_geom::Shape {
 
 impl RobotBackend for SimBackend {
     fn limits(&self) -> JointLimits {
-        let m = self.model();
-        JointLimits {
-            names: m
-                .active_joint_names()
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
-            lower: m.lower_limits().to_vec(),
-            upper: m.upper_limits().to_vec(),
-            velocity: m.velocity_limits().to_vec(),
-            acceleration: m.dynamic_limits().acceleration.clone(),
-            jerk: m.dynamic_limits().jerk.clone(),
-        }
+        JointLimits::of(self.model())
     }
 
     fn joint_state(&self) -> JointState {

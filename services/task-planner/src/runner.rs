@@ -309,6 +309,9 @@ pub(crate) struct Runner<'a, C: Cell + ?Sized> {
     /// same, MoveOrPlaceback lifts it after every other sink.
     pub looked: BTreeMap<ObjectId, u64>,
     request_seq: u64,
+    /// Map version of the latest plan request (what the next execution
+    /// was planned against).
+    planned_on: u64,
 }
 
 impl<'a, C: Cell + ?Sized> Runner<'a, C> {
@@ -351,6 +354,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             why_not: BTreeMap::new(),
             looked: BTreeMap::new(),
             request_seq: 0,
+            planned_on: 0,
         }
     }
 
@@ -578,6 +582,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
         seed: u64,
     ) -> PlanRequest {
         self.request_seq += 1;
+        self.planned_on = obs.map.version;
         PlanRequest {
             request_id: self.request_seq,
             map_version: obs.map.version,
@@ -873,6 +878,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             action_id: action_id(&self.task_id, self.iteration, index, kind, object),
             description,
             trajectory,
+            map_version: self.planned_on,
         };
         let mut attempt = 0;
         let reply = loop {

@@ -102,13 +102,19 @@ impl JointTrajectory {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(test, derive(proptest_derive::Arbitrary))]
 pub struct ExecuteRequest {
-    /// Unique id: a repeated request with the same id returns the first
-    /// result and never moves twice.
+    /// Unique id (at most 256 bytes): a repeated request with the same id
+    /// returns the first result and never moves twice (the driver
+    /// remembers its most recent 4096 ids).
     pub action_id: String,
     /// Human-readable description ("pick o4", "place o4 at …").
     pub description: String,
     /// The motion.
     pub trajectory: JointTrajectory,
+    /// Version of the voxel map the motion was planned against; the
+    /// driver's map pre-flight checks it against that map (0: the latest
+    /// the driver has).
+    #[serde(default)]
+    pub map_version: u64,
 }
 
 /// Result of an execute request.
@@ -151,8 +157,13 @@ pub struct ExecuteReply {
 pub struct DriverStats {
     /// Actions executed.
     pub executed: u64,
-    /// Actions refused before moving.
+    /// Actions refused before moving (any reason, the map pre-flight's
+    /// refusals included).
     pub refusals: u64,
+    /// Of the refusals, those of the map pre-flight (the motion meets space
+    /// the driver's latest map does not show free, or there is no map).
+    #[serde(default)]
+    pub map_refusals: u64,
     /// Ground-truth collisions detected (simulator backend).
     pub collisions: u64,
     /// Total (simulated) execution time, seconds.

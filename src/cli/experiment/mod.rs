@@ -615,6 +615,7 @@ mod tests {
             moves: Some(3),
             objects_moved: Some(2),
             max_moves_one_object: Some(2),
+            map_refusals: Some(0),
         };
         assert_eq!(
             progress_line(12, 300, &r, None),

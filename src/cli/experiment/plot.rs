@@ -382,6 +382,7 @@ mod tests {
             moves: Some(3),
             objects_moved: Some(2),
             max_moves_one_object: Some(2),
+            map_refusals: Some(0),
         };
         let rows = vec![
             row(6, "rc-heuristic", true),

@@ -8,7 +8,7 @@ use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 /// The columns of `results.csv`, in order.
-pub const COLUMNS: [&str; 16] = [
+pub const COLUMNS: [&str; 17] = [
     "scene",
     "objects",
     "seed",
@@ -25,12 +25,23 @@ pub const COLUMNS: [&str; 16] = [
     "moves",
     "objects_moved",
     "max_moves_one_object",
+    "map_refusals",
 ];
 
 /// The columns of a `results.csv` written before the move counts: the
 /// first 13 of [`COLUMNS`]. Such a file is still read (its rows have no
 /// move counts) and is rewritten with every column when a run appends to it.
 pub const OLD_COLUMNS: usize = 13;
+/// The columns of one written before the map pre-flight's count: the
+/// first 16, read and rewritten likewise.
+pub const PRE_MAP_COLUMNS: usize = 16;
+
+/// Whether `headers` are an older prefix of [`COLUMNS`].
+fn old_header<'a>(headers: impl Iterator<Item = &'a str> + Clone) -> bool {
+    [OLD_COLUMNS, PRE_MAP_COLUMNS]
+        .iter()
+        .any(|&n| headers.clone().eq(COLUMNS[..n].iter().copied()))
+}
 
 /// Prefix of the failure reason of a trial whose `rummage up` ended without
 /// a report (it crashed, or failed to start the system).
@@ -80,6 +91,9 @@ pub struct TrialRow {
     /// The most relocations of any one object.
     #[serde(default)]
     pub max_moves_one_object: Option<u64>,
+    /// Of the refusals, the driver's map pre-flight's.
+    #[serde(default)]
+    pub map_refusals: Option<u64>,
 }
 
 impl TrialRow {
@@ -102,16 +116,15 @@ impl TrialRow {
 /// Rows that do not parse (e.g. a line cut short when the process was killed
 /// mid-write) are skipped with a warning, so their trials run again. When a
 /// trial appears more than once (it was rerun with `--retry-errors`), the
-/// last row wins. A file with the older 13 columns ([`OLD_COLUMNS`]) reads
-/// with empty move counts.
+/// last row wins. A file with the older 13 or 16 columns ([`OLD_COLUMNS`],
+/// [`PRE_MAP_COLUMNS`]) reads with the later counts empty.
 pub fn read(path: &Path) -> Result<Vec<TrialRow>> {
     Ok(dedup_last(read_all(path)?))
 }
 
 /// Whether a header is the current one or the one before the move counts.
 fn known_header(headers: &csv::StringRecord) -> bool {
-    headers.iter().eq(COLUMNS.iter().copied())
-        || headers.iter().eq(COLUMNS[..OLD_COLUMNS].iter().copied())
+    headers.iter().eq(COLUMNS.iter().copied()) || old_header(headers.iter())
 }
 
 /// Every readable row of `results.csv`, in file order, repeats kept.
@@ -172,7 +185,7 @@ fn upgrade_old_file(path: &Path) -> Result<bool> {
         std::io::BufRead::read_line(&mut std::io::BufReader::new(file), &mut line)?;
         line
     };
-    if first.trim_end() != COLUMNS[..OLD_COLUMNS].join(",") {
+    if !old_header(first.trim_end().split(',')) {
         return Ok(false);
     }
     let rows = read_all(path)?;
@@ -288,6 +301,7 @@ mod tests {
             moves: Some(4),
             objects_moved: Some(3),
             max_moves_one_object: Some(2),
+            map_refusals: Some(0),
         }
     }
 
@@ -322,11 +336,11 @@ mod tests {
         }
         let text = std::fs::read_to_string(&path).unwrap();
         assert!(text.starts_with(
-            "scene,objects,seed,algorithm,success,failure,timed_out,actions,planning_s,execution_s,wall_s,collisions,refusals,moves,objects_moved,max_moves_one_object\n"
+            "scene,objects,seed,algorithm,success,failure,timed_out,actions,planning_s,execution_s,wall_s,collisions,refusals,moves,objects_moved,max_moves_one_object,map_refusals\n"
         ));
         assert!(text.contains(",true,,false,7,"), "{text}");
-        assert!(text.contains(",0,1,4,3,2\n"), "{text}");
-        assert!(text.contains(",0.5,0,1,,,\n"), "{text}");
+        assert!(text.contains(",0,1,4,3,2,0\n"), "{text}");
+        assert!(text.contains(",0.5,0,1,,,,0\n"), "{text}");
         assert_eq!(read(&path).unwrap(), rows);
         // Appending again adds no second header.
         Appender::open(&path).unwrap().append(&rows[0]).unwrap();
@@ -385,6 +399,7 @@ mod tests {
         first.moves = None;
         first.objects_moved = None;
         first.max_moves_one_object = None;
+        first.map_refusals = None;
         assert_eq!(old[0], first);
         assert!(old[1].timed_out && old[1].moves.is_none());
 

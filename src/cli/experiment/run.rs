@@ -149,6 +149,9 @@ struct UpReport {
     objects_moved: Option<u64>,
     #[serde(default)]
     max_moves_one_object: Option<u64>,
+    /// Absent from the reports of a `rummage up` without a map pre-flight.
+    #[serde(default)]
+    map_refusals: Option<u64>,
 }
 
 /// How a trial's process ended.
@@ -202,6 +205,7 @@ pub fn row_from_outcome(
         moves: None,
         objects_moved: None,
         max_moves_one_object: None,
+        map_refusals: None,
     };
     let report = stdout
         .lines()
@@ -239,6 +243,7 @@ pub fn row_from_outcome(
             row.moves = r.moves;
             row.objects_moved = r.objects_moved;
             row.max_moves_one_object = r.max_moves_one_object;
+            row.map_refusals = r.map_refusals;
         }
         (Ended::Exited { status, .. }, None) => {
             row.failure = Some(format!("{CRASHED} {status}, no report{tail}"));

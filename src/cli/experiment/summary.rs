@@ -50,6 +50,8 @@ pub struct Safety {
     pub collisions: u64,
     /// Refused trajectories.
     pub refusals: u64,
+    /// Of those, the map pre-flight's.
+    pub map_refusals: u64,
     /// Trials without a report.
     pub errors: usize,
 }
@@ -262,6 +264,7 @@ pub fn summarize(rows: &[TrialRow]) -> Summary {
         safety.trials += 1;
         safety.collisions += r.collisions.unwrap_or(0);
         safety.refusals += r.refusals.unwrap_or(0);
+        safety.map_refusals += r.map_refusals.unwrap_or(0);
         safety.errors += usize::from(r.is_error());
         if r.is_error() {
             s.errors.push(r.clone());
@@ -482,26 +485,27 @@ pub fn to_markdown(s: &Summary, commands: &[String]) -> String {
     let _ = writeln!(out, "## Safety\n");
     let _ = writeln!(
         out,
-        "| algorithm | trials | collisions | refusals | trials without a report |"
+        "| algorithm | trials | collisions | refusals | of them by the map pre-flight | trials without a report |"
     );
-    let _ = writeln!(out, "|---|---:|---:|---:|---:|");
+    let _ = writeln!(out, "|---|---:|---:|---:|---:|---:|");
     let mut all = Safety::default();
     for a in &s.algorithms {
         let x = s.safety.get(a).cloned().unwrap_or_default();
         let _ = writeln!(
             out,
-            "| {a} | {} | {} | {} | {} |",
-            x.trials, x.collisions, x.refusals, x.errors
+            "| {a} | {} | {} | {} | {} | {} |",
+            x.trials, x.collisions, x.refusals, x.map_refusals, x.errors
         );
         all.trials += x.trials;
         all.collisions += x.collisions;
         all.refusals += x.refusals;
+        all.map_refusals += x.map_refusals;
         all.errors += x.errors;
     }
     let _ = writeln!(
         out,
-        "| **all** | {} | {} | {} | {} |",
-        all.trials, all.collisions, all.refusals, all.errors
+        "| **all** | {} | {} | {} | {} | {} |",
+        all.trials, all.collisions, all.refusals, all.map_refusals, all.errors
     );
 
     if !s.errors.is_empty() {
@@ -572,6 +576,7 @@ mod tests {
             moves: Some(actions / 2),
             objects_moved: Some(1),
             max_moves_one_object: Some(actions / 4),
+            map_refusals: Some(0),
         }
     }
 
@@ -623,6 +628,7 @@ mod tests {
                 trials: 4,
                 collisions: 0,
                 refusals: 2,
+                map_refusals: 0,
                 errors: 1
             }
         );
@@ -663,8 +669,8 @@ mod tests {
         assert!(md.contains("| 6 | 1/2 | 4.0 | 10.0 |"), "{md}");
         assert!(md.contains("| 6 | 1/2 | 2.00 s | 1.00 s |"), "{md}");
         assert!(md.contains("| 8 | 0/2 | – | – |"), "{md}");
-        assert!(md.contains("| random | 4 | 0 | 2 | 1 |"), "{md}");
-        assert!(md.contains("| **all** | 8 | 0 | 3 | 1 |"), "{md}");
+        assert!(md.contains("| random | 4 | 0 | 2 | 0 | 1 |"), "{md}");
+        assert!(md.contains("| **all** | 8 | 0 | 3 | 0 | 1 |"), "{md}");
         assert!(md.contains("- n8_s1 random: crashed:"), "{md}");
         assert!(
             md.contains("```sh\nrummage experiment --out x\n```"),

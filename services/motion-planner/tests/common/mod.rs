@@ -54,7 +54,7 @@ pub fn problem_from(sim: Scene, cfg: &PlannerConfig) -> Problem {
     let library = sim.library();
     let objects = perceived_objects(&truth, 1);
     let map = voxel_map(&truth, paper_grid(), PAPER_CAMERA, 1, 1);
-    let scene = PlanningScene::build(&library, &objects, Some(&map), cfg).unwrap();
+    let scene = PlanningScene::build(&library, &objects, Some(&map), &cfg.scene_rules()).unwrap();
     Problem {
         sim,
         truth,

@@ -9,21 +9,18 @@ const X: ObjectId = ObjectId(7);
 /// the mapping's kind of conservative outline: every voxel within
 /// 2.5 cm of it is "occluded by X".
 fn scene() -> (PlanningScene, GridSpec) {
-    scene_with(PlannerConfig {
+    scene_with(SceneRules {
         static_boxes: vec![],
         ..Default::default()
     })
 }
 
-fn scene_with(cfg: PlannerConfig) -> (PlanningScene, GridSpec) {
+fn scene_with(cfg: SceneRules) -> (PlanningScene, GridSpec) {
     scene_with_objects(cfg, vec![])
 }
 
 /// [`scene_with`] where perception also reports `extra` objects.
-fn scene_with_objects(
-    cfg: PlannerConfig,
-    extra: Vec<PerceivedObject>,
-) -> (PlanningScene, GridSpec) {
+fn scene_with_objects(cfg: SceneRules, extra: Vec<PerceivedObject>) -> (PlanningScene, GridSpec) {
     let grid = GridSpec::covering([0.6, -0.2, 0.9], [1.0, 0.2, 1.2], 0.01).unwrap();
     let shape = Shape::Box {
         size: [0.04, 0.04, 0.08],
@@ -61,7 +58,7 @@ fn box_scene(
     (grid, states, camera_eye): (GridSpec, &[VoxelState], Option<[f64; 3]>),
     (shape, pose): (Shape, Pose),
     extra: Vec<PerceivedObject>,
-    cfg: &PlannerConfig,
+    cfg: &SceneRules,
 ) -> PlanningScene {
     let map = VoxelMap {
         version: 1,
@@ -105,14 +102,14 @@ fn box_scene(
 
 #[test]
 fn static_boxes_grow_by_the_margin_on_every_face_but_the_top() {
-    let cfg = PlannerConfig {
-        static_boxes: vec![crate::config::StaticBox {
+    let cfg = SceneRules {
+        static_boxes: vec![crate::rules::StaticBox {
             name: "table".into(),
             center: [1.0, 0.0, 0.5],
             size: [0.4, 0.6, 0.2],
         }],
         static_box_margin: 0.005,
-        ..PlannerConfig::default()
+        ..SceneRules::default()
     };
     let objects = PerceivedObjects {
         version: 1,
@@ -181,7 +178,7 @@ fn outline_beside_a_visible_face_is_seen_free_and_the_shadow_is_not() {
     let back = g.center(g.locate(&Point3::new(0.8, 0.035, 0.925)).unwrap());
     assert!(blocked_at(&s, back.into()), "{back}");
     // With the replacement off, the outline stays an obstacle.
-    let (off, _) = scene_with(PlannerConfig {
+    let (off, _) = scene_with(SceneRules {
         shadow_margin: -1.0,
         static_boxes: vec![],
         ..Default::default()
@@ -192,7 +189,7 @@ fn outline_beside_a_visible_face_is_seen_free_and_the_shadow_is_not() {
 
 #[test]
 fn a_voxel_holding_a_partially_seen_objects_points_stays_blocked() {
-    let cfg = PlannerConfig {
+    let cfg = SceneRules {
         static_boxes: vec![],
         ..Default::default()
     };
@@ -223,7 +220,7 @@ fn a_voxel_holding_a_partially_seen_objects_points_stays_blocked() {
 /// shape, which does not cover the neighbour).
 #[test]
 fn a_rim_voxel_holding_a_partially_seen_neighbours_points_stays_blocked() {
-    let cfg = PlannerConfig {
+    let cfg = SceneRules {
         static_boxes: vec![],
         ..Default::default()
     };
@@ -275,7 +272,7 @@ fn standing_box(bottom: f64) -> (PlanningScene, GridSpec) {
             }
         })
         .collect();
-    let cfg = PlannerConfig {
+    let cfg = SceneRules {
         static_boxes: vec![],
         ..Default::default()
     };

@@ -3,8 +3,8 @@
 //! workspace boxes of the configuration.
 //!
 //! # Obstacle rules
-//! - Static boxes come from [`PlannerConfig::static_boxes`], grown by
-//!   [`PlannerConfig::static_box_margin`] on every face but the top.
+//! - Static boxes come from [`SceneRules::static_boxes`], grown by
+//!   [`SceneRules::static_box_margin`] on every face but the top.
 //! - Every **recognised** object becomes an exact shape (its model at its
 //!   estimated pose), reported by id. Its voxels are *replaced* by that
 //!   shape: every `Occupied(id)` voxel of a recognised object, and every
@@ -34,12 +34,12 @@
 //!   unblocked (unless it holds a partially seen object's points) if
 //!   none of a 4 × 4 × 4 lattice of its points (2.5 mm apart,
 //!   corners included) lies in the shadow that `X`, grown by
-//!   [`PlannerConfig::shadow_margin`], casts from the camera. The voxel is
+//!   [`SceneRules::shadow_margin`], casts from the camera. The voxel is
 //!   then provably seen free, up to the margin: every point of it is in
 //!   front of the measured surface along its ray or inside the grown `X`.
 //!   Voxels behind `X` (its true shadow) stay blocked.
 //! - **Own-shadow shell.** The blocked voxels hidden by a recognised object
-//!   `X` alone and within [`PlannerConfig::own_shadow_reach`] of it form
+//!   `X` alone and within [`SceneRules::own_shadow_reach`] of it form
 //!   `X`'s shell: the strip of its own shadow the far finger of a grasp of
 //!   `X` must pass through (a camera that is not straight overhead cannot
 //!   see it). [`PlanningScene::pick_environment`] turns the shell into
@@ -53,7 +53,7 @@
 //!   way); the driver's pre-flight check against the true world refuses a
 //!   finger that would touch a hidden object there.
 
-use crate::config::PlannerConfig;
+use crate::rules::SceneRules;
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::query::{intersection_test, Ray};
 use parry3d_f64::shape::Cuboid;
@@ -210,7 +210,7 @@ pub struct PickEnvironment {
     pub shell_id: u32,
     /// The links that may enter the shell at the grasp:
     /// [`ExemptScope::Fingers`], or [`ExemptScope::Gripper`] with
-    /// [`PlannerConfig::own_shadow_gripper`].
+    /// [`SceneRules::own_shadow_gripper`].
     pub scope: ExemptScope,
 }
 
@@ -255,7 +255,7 @@ impl PlanningScene {
         library: &ModelLibrary,
         objects: &PerceivedObjects,
         map: Option<&VoxelMap>,
-        cfg: &PlannerConfig,
+        cfg: &SceneRules,
     ) -> Result<PlanningScene, SceneError> {
         let mut env = Environment::new();
         let mut box_names = Vec::new();
@@ -712,8 +712,7 @@ impl PlanningScene {
     }
 
     /// `Err(StaleMap)` unless the request names exactly this scene's map and
-    /// objects versions (for the service shell; [`crate::Planner::plan`] does
-    /// not check versions).
+    /// objects versions (for the motion planner's service shell).
     pub fn check_versions(
         &self,
         map_version: u64,
