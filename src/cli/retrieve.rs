@@ -4,6 +4,7 @@ use super::prior::PriorArgs;
 use crate::serve;
 use anyhow::{Context, Result};
 use clap::Args;
+use rummage_bus::presence::{names, Presence};
 use rummage_bus::{Bus, BusConfig};
 use rummage_msgs::task::{
     Algorithm, Phase, PlannerState, TargetSpec, TaskEvent, TaskReply, TaskRequest,
@@ -17,7 +18,7 @@ pub struct RetrieveArgs {
     /// The target: a model name (e.g. `target`) or `#<model id>`.
     pub target: String,
     /// Router endpoint.
-    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    #[arg(long, default_value = rummage_bus::DEFAULT_ENDPOINT)]
     pub connect: String,
     /// Work-cell name.
     #[arg(long, default_value = rummage_msgs::keys::DEFAULT_CELL)]
@@ -34,9 +35,26 @@ pub struct RetrieveArgs {
     /// Print the final planner state as one JSON object on the last line.
     #[arg(long)]
     pub json: bool,
+    /// Give up waiting after this many seconds (default: wait until the
+    /// task ends or the task planner is lost).
+    #[arg(long)]
+    pub timeout: Option<f64>,
     /// Where the target probably is (`--near`, `--region`, `--behind`).
     #[command(flatten)]
     pub prior: PriorArgs,
+}
+
+/// How long the task planner may be gone before its task counts as lost
+/// (a supervisor's restart takes about a second, but the restarted
+/// planner has no record of the task either way).
+const LOST_AFTER: Duration = Duration::from_secs(3);
+
+/// Sleeps until `deadline`, or forever without one.
+async fn sleep_until(deadline: Option<tokio::time::Instant>) {
+    match deadline {
+        Some(d) => tokio::time::sleep_until(d).await,
+        None => std::future::pending().await,
+    }
 }
 
 /// Runs `rummage retrieve`.
@@ -74,10 +92,35 @@ pub fn retrieve(a: RetrieveArgs) -> Result<ExitCode> {
         };
         eprintln!("task {task_id} started");
         let start = Instant::now();
-        loop {
-            let Ok(sample) = events.recv_async().await else {
-                break;
+        let presence = Presence::watch(&bus).await?;
+        let mut changed = presence.subscribe();
+        let deadline = a
+            .timeout
+            .map(|s| tokio::time::Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+        let mut gone_since: Option<Instant> = None;
+        let mut tick = tokio::time::interval(Duration::from_millis(500));
+        let state = loop {
+            let sample = tokio::select! {
+                s = events.recv_async() => match s { Ok(s) => Some(s), Err(_) => None },
+                _ = changed.changed() => None,
+                _ = tick.tick() => None,
+                _ = sleep_until(deadline) => {
+                    bus.close().await.ok();
+                    anyhow::bail!(
+                        "task {task_id}: no end after {:.0} s (--timeout)",
+                        start.elapsed().as_secs_f64()
+                    );
+                }
             };
+            // A task planner gone for LOST_AFTER has lost the task (a
+            // restarted one starts idle).
+            if presence.missing(&[names::TASK_PLANNER]).is_empty() {
+                gone_since = None;
+            } else if gone_since.get_or_insert_with(Instant::now).elapsed() > LOST_AFTER {
+                bus.close().await.ok();
+                anyhow::bail!("task {task_id}: the task planner went away; the task is lost");
+            }
+            let Some(sample) = sample else { continue };
             let Ok(ev) = serde_json::from_slice::<TaskEvent>(&sample.payload().to_bytes()) else {
                 continue;
             };
@@ -90,13 +133,22 @@ pub fn retrieve(a: RetrieveArgs) -> Result<ExitCode> {
                 format!("{:?}", ev.phase),
                 ev.message
             );
-            if matches!(ev.phase, Phase::Succeeded | Phase::Failed) {
-                break;
+            if !matches!(ev.phase, Phase::Succeeded | Phase::Failed) {
+                continue;
             }
-        }
-        let state: PlannerState = bus
-            .query_json(&keys.planner_state(), Duration::from_secs(5))
-            .await?;
+            // An end is believed only when the planner's own state says so
+            // (anyone can publish an event).
+            let state: PlannerState = bus
+                .query_json(&keys.planner_state(), Duration::from_secs(5))
+                .await?;
+            if state.task_id.as_deref() == Some(task_id.as_str()) && state.phase == ev.phase {
+                break state;
+            }
+            tracing::warn!(
+                phase = ?ev.phase,
+                "an end event the planner's state does not confirm: ignored"
+            );
+        };
         if a.json {
             println!("{}", serde_json::to_string(&state)?);
         }

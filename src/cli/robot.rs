@@ -42,7 +42,11 @@ pub fn run(cmd: RobotCommand) -> Result<ExitCode> {
             }
             let report = rummage_robot::inspect::inspect_file(&a.file, &opts, a.tip.as_deref())
                 .with_context(|| format!("loading {}", a.file.display()))?;
-            print!("{report}");
+            let text = report.to_string();
+            print!("{text}");
+            if !text.ends_with('\n') {
+                println!();
+            }
             if a.json {
                 println!("{}", serde_json::to_string(&report)?);
             }

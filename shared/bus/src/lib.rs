@@ -24,7 +24,7 @@ pub mod presence;
 mod router;
 
 pub use bus::{BatchItem, BatchReplies, Bus, Incoming, Queryable, Subscriber};
-pub use config::{free_local_endpoint, BusConfig};
+pub use config::{free_local_endpoint, BusConfig, DEFAULT_ENDPOINT};
 pub use pool::{PoolError, WorkerPool};
 pub use presence::Presence;
 pub use router::Router;

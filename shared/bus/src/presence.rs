@@ -89,6 +89,11 @@ impl Presence {
         Ok(p)
     }
 
+    /// A receiver that wakes whenever a service comes or goes.
+    pub fn subscribe(&self) -> watch::Receiver<u64> {
+        self.changed.subscribe()
+    }
+
     /// The services up now, by name.
     pub fn alive(&self) -> BTreeSet<String> {
         self.alive.lock().unwrap_or_else(|e| e.into_inner()).clone()
