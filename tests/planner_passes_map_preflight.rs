@@ -17,6 +17,7 @@ use rummage_sim::{generate, GenerateOptions};
 #[test]
 fn planned_picks_pass_the_drivers_map_preflight() {
     let mut planned = 0;
+    let mut own_shadow = 0;
     for seed in [1u64, 3] {
         let sim = generate(&GenerateOptions {
             objects: 8,
@@ -67,7 +68,11 @@ fn planned_picks_pass_the_drivers_map_preflight() {
             check.observe_objects(objects.clone());
             check.observe_map(map.clone());
             let t = &s.trajectory;
-            if let Err(e) = check.check(t, 1) {
+            let cleared = check.check(t, 1);
+            if let Ok(c) = &cleared {
+                own_shadow += usize::from(c.own_shadow_segments > 0);
+            }
+            if let Err(e) = cleared {
                 let at = t
                     .events
                     .iter()
@@ -91,4 +96,8 @@ fn planned_picks_pass_the_drivers_map_preflight() {
         }
     }
     assert!(planned >= 8, "only {planned} picks planned");
+    // The far finger of a grasp passes behind the object, where the
+    // camera sees nothing: the clearance says which picks need that.
+    assert!(own_shadow > 0, "no pick relied on the own-shadow allowance");
+    eprintln!("{own_shadow} of {planned} picks rely on the own-shadow allowance");
 }

@@ -107,6 +107,8 @@ pub struct Report {
     /// Of those, the ones its map pre-flight refused (the motion meets
     /// space the map does not show free).
     pub map_refusals: u64,
+    /// Executed trajectories cleared only by the own-shadow allowance.
+    pub own_shadow_trajectories: u64,
     /// Failure reason, if any.
     pub failure: Option<String>,
     /// Timed out.
@@ -452,6 +454,7 @@ async fn drive(
         collisions: stats.collisions,
         refusals: stats.refusals,
         map_refusals: stats.map_refusals,
+        own_shadow_trajectories: stats.own_shadow_trajectories,
         failure: if success {
             None
         } else {
@@ -490,7 +493,7 @@ async fn drive(
     }
     if verbose {
         eprintln!(
-            "rummage up: {} after {} actions ({} relocations of {} objects), {:.2} s wall ({:.2} s planning, {:.2} s execution), {} trajectories refused before moving ({} by the map pre-flight, {} as colliding with the true world){}",
+            "rummage up: {} after {} actions ({} relocations of {} objects), {:.2} s wall ({:.2} s planning, {:.2} s execution), {} trajectories refused before moving ({} by the map pre-flight, {} as colliding with the true world), {} executed on the uncertified own-shadow allowance{}",
             if report.success { "target retrieved" } else { "target NOT retrieved" },
             report.actions,
             report.moves,
@@ -501,6 +504,7 @@ async fn drive(
             report.refusals,
             report.map_refusals,
             report.collisions,
+            report.own_shadow_trajectories,
             report.failure.as_ref().map(|f| format!(": {f}")).unwrap_or_default()
         );
     }

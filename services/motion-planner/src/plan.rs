@@ -88,6 +88,9 @@ pub struct PlanStats {
     pub verify_s: f64,
     /// Segments verified.
     pub verify_segments: u64,
+    /// Of those, the segments cleared only by the own-shadow allowance
+    /// ([`crate::verify::VerifyStats::own_shadow_segments`]).
+    pub own_shadow_segments: u64,
     /// Wall time of the whole request (s).
     pub total_s: f64,
     /// Time preparing the request's environments (the robot's own space
@@ -780,7 +783,10 @@ impl<'a> Ctx<'a> {
             );
             self.stats.verify_s += t.elapsed().as_secs_f64();
             match r {
-                Ok(s) => self.stats.verify_segments += s.segments,
+                Ok(s) => {
+                    self.stats.verify_segments += s.segments;
+                    self.stats.own_shadow_segments += s.own_shadow_segments;
+                }
                 Err(e) => return Err(no_path(format!("final exact check failed: {e}"))),
             }
         }

@@ -130,9 +130,12 @@ impl<B: RobotBackend> Driver<B> {
                 Ok(dt) => {
                     self.map.executed(&clearance, &req.trajectory);
                     self.stats.executed += 1;
+                    if clearance.own_shadow_segments > 0 {
+                        self.stats.own_shadow_trajectories += 1;
+                    }
                     self.stats.execution_s += dt;
                     let retraced = clearance.cleared_by == ClearedBy::Retrace;
-                    tracing::info!(action = %req.action_id, what = %req.description, seconds = dt, retraced, "executed");
+                    tracing::info!(action = %req.action_id, what = %req.description, seconds = dt, retraced, own_shadow_segments = clearance.own_shadow_segments, "executed");
                     (ExecuteOutcome::Executed, dt)
                 }
                 Err(e) => {

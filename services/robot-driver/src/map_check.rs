@@ -114,6 +114,10 @@ pub struct MapClearance {
     pub map_version: u64,
     /// Segments checked against the map (0 for a retrace).
     pub segments: u64,
+    /// Of those, the ones cleared only by the own-shadow allowance (a
+    /// picking finger in unseen space behind the picked object; the
+    /// allowance is not certified by the map).
+    pub own_shadow_segments: u64,
     /// The rule that cleared the trajectory.
     pub cleared_by: ClearedBy,
     /// What the gripper holds once the trajectory has run.
@@ -235,6 +239,7 @@ impl MapCheck {
             return Ok(MapClearance {
                 map_version: self.map_version().unwrap_or(0),
                 segments: 0,
+                own_shadow_segments: 0,
                 cleared_by: ClearedBy::Retrace,
                 held_after: None,
             });
@@ -300,6 +305,7 @@ impl MapCheck {
         Ok(MapClearance {
             map_version: scene.map_version(),
             segments: stats.segments,
+            own_shadow_segments: stats.own_shadow_segments,
             cleared_by: ClearedBy::Map,
             held_after,
         })

@@ -164,6 +164,11 @@ pub struct DriverStats {
     /// the driver's latest map does not show free, or there is no map).
     #[serde(default)]
     pub map_refusals: u64,
+    /// Executed trajectories that the map pre-flight cleared only by the
+    /// own-shadow allowance (a picking finger in unseen space behind the
+    /// picked object, which the map does not certify).
+    #[serde(default)]
+    pub own_shadow_trajectories: u64,
     /// Ground-truth collisions detected (simulator backend).
     pub collisions: u64,
     /// Total (simulated) execution time, seconds.

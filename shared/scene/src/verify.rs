@@ -158,6 +158,11 @@ impl HeldSpec {
 pub struct VerifyStats {
     /// Segments checked.
     pub segments: u64,
+    /// Segments cleared only by the own-shadow allowance: with the
+    /// picked object's shell as an obstacle for every link they would
+    /// collide (the one place the motion enters space the map has not
+    /// seen free).
+    pub own_shadow_segments: u64,
 }
 
 /// Checks `motion` continuously and exactly; `Err` names the first collision.
@@ -312,19 +317,32 @@ pub fn verify_motion(
         };
         // Continuous: every instant of each motion, as the driver's audit
         // checks it ([`GripperView::swept_check_motion`]).
+        // The same check with the shell an obstacle counts the segments
+        // that need it (the grasped object exempt for the fingers
+        // throughout, so that only the shell can make a difference).
+        let strict = shell_exempt(&opts, pick).map(|mut o| {
+            if let Some(obj) = grasp_end {
+                o.exemptions.push(Exemption {
+                    object: obj.0,
+                    scope: ExemptScope::Fingers,
+                });
+            }
+            o
+        });
         for k in s..e {
-            let res = view.swept_check_motion_prepared(
-                env,
-                &motion.points[k],
-                &motion.points[k + 1],
-                &opts,
-            );
+            let (q0, q1) = (&motion.points[k], &motion.points[k + 1]);
+            let res = view.swept_check_motion_prepared(env, q0, q1, &opts);
             if res != MotionCheck::Free {
                 judge(k, res, env.env(), &opts)?;
                 // A contact the grasp's exemption allows ends the run
                 // early: the rest is checked from the next segment on.
                 e = k + 1;
                 break;
+            }
+            if let Some(strict) = &strict {
+                if view.swept_check_motion_prepared(env, q0, q1, strict) != MotionCheck::Free {
+                    stats.own_shadow_segments += 1;
+                }
             }
         }
         stats.segments += (e - s) as u64;
@@ -335,6 +353,18 @@ pub fn verify_motion(
         s = e;
     }
     Ok(stats)
+}
+
+/// `opts` without the exemption that lets links into the picked object's
+/// own-shadow shell, when it has one (`None`: nothing to take away).
+fn shell_exempt(opts: &CheckOptions, pick: Option<&PickEnvironment>) -> Option<CheckOptions> {
+    let shell = pick?.shell_id;
+    if !opts.exemptions.iter().any(|x| x.object == shell) {
+        return None;
+    }
+    let mut strict = opts.clone();
+    strict.exemptions.retain(|x| x.object != shell);
+    Some(strict)
 }
 
 /// The workspace boxes, the scene's objects but the `stale` ones, the
