@@ -101,7 +101,7 @@ pub fn retrieve(a: RetrieveArgs) -> Result<ExitCode> {
         let mut tick = tokio::time::interval(Duration::from_millis(500));
         let state = loop {
             let sample = tokio::select! {
-                s = events.recv_async() => match s { Ok(s) => Some(s), Err(_) => None },
+                s = events.recv_async() => s.ok(),
                 _ = changed.changed() => None,
                 _ = tick.tick() => None,
                 _ = sleep_until(deadline) => {
