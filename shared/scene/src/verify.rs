@@ -232,6 +232,12 @@ pub fn verify_motion(
     // cull what a segment cannot reach.
     let mut env_cache: Option<PreparedEnvironment> = None;
     let venv = pick.map(|p| &p.voxels).or(scene.voxel_environment());
+    // The shell's boxes alone, to count the segments that need them.
+    let shell_env = pick.map(|p| {
+        let mut e = Environment::new();
+        e.objects = p.shell.clone();
+        PreparedEnvironment::new(e)
+    });
     // Runs of segments in one mode with no gripper event between them are
     // checked as one path (each body's certificate carried from segment
     // to segment; the same answer as checking them one by one).
@@ -317,18 +323,10 @@ pub fn verify_motion(
         };
         // Continuous: every instant of each motion, as the driver's audit
         // checks it ([`GripperView::swept_check_motion`]).
-        // The same check with the shell an obstacle counts the segments
-        // that need it (the grasped object exempt for the fingers
-        // throughout, so that only the shell can make a difference).
-        let strict = shell_exempt(&opts, pick).map(|mut o| {
-            if let Some(obj) = grasp_end {
-                o.exemptions.push(Exemption {
-                    object: obj.0,
-                    scope: ExemptScope::Fingers,
-                });
-            }
-            o
-        });
+        // A segment that passed with the shell exempt needs the
+        // allowance exactly when it meets the shell without the exemption:
+        // checked against the shell's boxes alone.
+        let strict = shell_exempt(&opts, pick);
         for k in s..e {
             let (q0, q1) = (&motion.points[k], &motion.points[k + 1]);
             let res = view.swept_check_motion_prepared(env, q0, q1, &opts);
@@ -339,8 +337,8 @@ pub fn verify_motion(
                 e = k + 1;
                 break;
             }
-            if let Some(strict) = &strict {
-                if view.swept_check_motion_prepared(env, q0, q1, strict) != MotionCheck::Free {
+            if let (Some(strict), Some(shell)) = (&strict, &shell_env) {
+                if view.swept_check_motion_prepared(shell, q0, q1, strict) != MotionCheck::Free {
                     stats.own_shadow_segments += 1;
                 }
             }
