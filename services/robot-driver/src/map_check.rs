@@ -421,12 +421,13 @@ impl MapCheck {
     }
 
     /// An execution broke off: the world may not be what any map received
-    /// so far shows, and unless the backend still reports an object in
+    /// so far shows, the motions since the grasp no longer retrace to
+    /// where it was, and unless the backend still reports an object in
     /// the gripper (`holding`), nothing is held.
     pub fn disturbed(&mut self, holding: bool) {
+        self.since_grasp = None;
         if !holding {
             self.held = None;
-            self.since_grasp = None;
         }
         self.fresh_from = self.map_version().map_or(0, |v| v + 1);
     }
