@@ -104,6 +104,20 @@ fn diag_planner() -> (
     (rummage_motion_planner::Planner::new(mcfg.clone()), mcfg)
 }
 
+/// The planning scene of an observation, by `cfg`'s obstacle rules.
+fn scene_of(
+    obs: &rummage_task_planner::cell::Observation,
+    cfg: &rummage_motion_planner::PlannerConfig,
+) -> rummage_motion_planner::PlanningScene {
+    rummage_motion_planner::PlanningScene::build(
+        &obs.library,
+        &obs.objects,
+        Some(&obs.map),
+        &cfg.scene_rules(),
+    )
+    .unwrap()
+}
+
 /// A generated scene (or the scene file `DIAG_SCENE`) in an in-process
 /// cell, sensed once.
 fn sensed(objects: usize, seed: u64) -> (InProcessCell, rummage_task_planner::cell::Observation) {
@@ -242,7 +256,7 @@ fn grasp_report_diagnostic() {
 #[test]
 #[ignore]
 fn grasp_contact_diagnostic() {
-    use rummage_motion_planner::{enumerate_grasps, GraspGeometry, PlanningScene};
+    use rummage_motion_planner::{enumerate_grasps, GraspGeometry};
     use rummage_msgs::motion::PlanResolution;
     use rummage_robot::collision::{CheckOptions, ExemptScope, Exemption};
     use rummage_robot::environment::{EnvObject, Environment};
@@ -255,13 +269,7 @@ fn grasp_contact_diagnostic() {
     let (seeds, objects) = diag_scenes(0, 8);
     for seed in seeds {
         let (cell, obs) = sensed(objects, seed);
-        let ps = PlanningScene::build(
-            &obs.library,
-            &obs.objects,
-            Some(&obs.map),
-            &mcfg.scene_rules(),
-        )
-        .unwrap();
+        let ps = scene_of(&obs, &mcfg);
         let env = ps.environment();
         let mut truth = Environment::new();
         for b in &env.boxes {
@@ -410,19 +418,12 @@ fn grasp_contact_diagnostic() {
 #[test]
 #[ignore]
 fn pick_diagnostic() {
-    use rummage_motion_planner::PlanningScene;
     use rummage_msgs::motion::{PlanGoal, PlanOutcome, PlanRequest, PlanResolution};
     let (seeds, objects) = diag_scenes(1, 6);
     let (planner, mcfg) = diag_planner();
     for seed in seeds {
         let (_cell, obs) = sensed(objects, seed);
-        let ps = PlanningScene::build(
-            &obs.library,
-            &obs.objects,
-            Some(&obs.map),
-            &mcfg.scene_rules(),
-        )
-        .unwrap();
+        let ps = scene_of(&obs, &mcfg);
         let states = obs.map.expand().unwrap();
         let g = obs.map.grid;
         let unknown: Vec<usize> = (0..states.len())
@@ -481,19 +482,12 @@ fn pick_diagnostic() {
 #[test]
 #[ignore]
 fn carry_diagnostic() {
-    use rummage_motion_planner::PlanningScene;
     use rummage_msgs::motion::{HeldObject, PlanGoal, PlanOutcome, PlanRequest, PlanResolution};
     let (seeds, objects) = diag_scenes(1, 6);
     let (planner, mcfg) = diag_planner();
     for seed in seeds {
         let (_cell, obs) = sensed(objects, seed);
-        let ps = PlanningScene::build(
-            &obs.library,
-            &obs.objects,
-            Some(&obs.map),
-            &mcfg.scene_rules(),
-        )
-        .unwrap();
+        let ps = scene_of(&obs, &mcfg);
         for o in ps.objects() {
             let req = |start: Vec<f64>, held, goal| PlanRequest {
                 request_id: o.id.0 as u64,
@@ -654,7 +648,6 @@ fn a_lifted_object_that_cannot_be_put_down_goes_back_by_retracing_its_pick() {
 #[test]
 #[ignore]
 fn base_diagnostic() {
-    use rummage_motion_planner::PlanningScene;
     use rummage_robot::{CollisionConfig, CollisionModel, RobotModel};
     let (seeds, objects) = diag_scenes(1, 10);
     let (_, mcfg) = diag_planner();
@@ -684,13 +677,7 @@ fn base_diagnostic() {
         let (mut objs, mut feasible, mut total, mut with_ik, mut env, mut blocked) =
             (0, 0, 0, 0, 0, 0);
         for obs in &scenes {
-            let ps = PlanningScene::build(
-                &obs.library,
-                &obs.objects,
-                Some(&obs.map),
-                &mcfg.scene_rules(),
-            )
-            .unwrap();
+            let ps = scene_of(&obs, &mcfg);
             for o in ps.objects() {
                 objs += 1;
                 if let Some(r) = grasp_check(&planner, &ps, obs, o.id) {
@@ -722,7 +709,6 @@ fn base_diagnostic() {
 #[test]
 #[ignore]
 fn final_state_diagnostic() {
-    use rummage_motion_planner::PlanningScene;
     use rummage_task_planner::cell::Cell;
     let (seeds, objects) = diag_scenes(0, 10);
     let (planner, mcfg) = diag_planner();
@@ -751,13 +737,7 @@ fn final_state_diagnostic() {
             );
         }
         print_diag_voxels(&obs);
-        let ps = PlanningScene::build(
-            &obs.library,
-            &obs.objects,
-            Some(&obs.map),
-            &mcfg.scene_rules(),
-        )
-        .unwrap();
+        let ps = scene_of(&obs, &mcfg);
         for o in ps.objects() {
             eprintln!(
                 "object {} (model {:?}, shell {} voxels) at {:.3?}: {:?}",
