@@ -677,7 +677,7 @@ fn base_diagnostic() {
         let (mut objs, mut feasible, mut total, mut with_ik, mut env, mut blocked) =
             (0, 0, 0, 0, 0, 0);
         for obs in &scenes {
-            let ps = scene_of(&obs, &mcfg);
+            let ps = scene_of(obs, &mcfg);
             for o in ps.objects() {
                 objs += 1;
                 if let Some(r) = grasp_check(&planner, &ps, obs, o.id) {
