@@ -284,7 +284,6 @@ async fn drive(
         .declare_subscriber(keys.task_events())
         .await
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let frames = client.subscribe::<RgbdFrame>(&keys.rgbd_any()).await?;
     let pool = WorkerPool::new(client, Duration::from_secs(30)).await?;
     let live = pool
         .wait_for(a.workers.max(1), Duration::from_secs(60))
@@ -313,6 +312,12 @@ async fn drive(
     if let Some(dir) = &a.report {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let dir = dir.clone();
+        // Subscribed only when read: a subscriber nobody reads fills its
+        // queue, then blocks its session's transport, and the router
+        // closes it (the launcher then heard no more events and waited
+        // for its deadline; random-baseline runs, which sense often,
+        // reached that after about 250 frames).
+        let frames = client.subscribe::<RgbdFrame>(&keys.rgbd_any()).await?;
         tokio::spawn(async move {
             while let Some((f, _)) = frames.recv().await {
                 if let Some(rgb) = &f.color {
@@ -430,7 +435,12 @@ async fn drive(
             .count()
     });
     let failure = if timed_out {
-        Some("time limit".to_string())
+        // The planner ends a task at its time limit itself; this is the
+        // launcher's own deadline, a minute later: no end was heard.
+        Some(format!(
+            "no end from the task planner within the time limit + 60 s ({:.0} s)",
+            a.time_limit + 60.0
+        ))
     } else {
         state.as_ref().and_then(|s| s.failure.clone())
     };

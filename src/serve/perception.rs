@@ -46,7 +46,8 @@ pub async fn run(bus: Bus, cfg: PerceptionService, mut shutdown: Shutdown) -> Re
 
     // ROS 2 frames are converted and fed into the same channel as native ones.
     let (tx, mut rx) = tokio::sync::mpsc::channel::<RgbdFrame>(4);
-    let native = bus.subscribe::<RgbdFrame>(&keys.rgbd_any()).await?;
+    // Frames are big and perception wants the newest: a short queue.
+    let native = bus.subscribe_with::<RgbdFrame>(&keys.rgbd_any(), 2).await?;
     let tx_native = tx.clone();
     tokio::spawn(async move {
         while let Some((frame, _)) = native.recv_latest().await {
@@ -136,29 +137,20 @@ async fn spawn_ros2_input(
     r: super::config::Ros2Input,
     tx: tokio::sync::mpsc::Sender<RgbdFrame>,
 ) -> Result<()> {
-    let s = bus.session();
-    let depth = s
-        .declare_subscriber(r.depth_key.clone())
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let info = s
-        .declare_subscriber(r.info_key.clone())
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    // A camera streams faster than perception reads: each queue keeps
+    // only the newest images (never blocking the session).
+    let depth = bus.subscribe_raw(&r.depth_key, 1).await?;
+    let info = bus.subscribe_raw(&r.info_key, 1).await?;
     let color = match &r.color_key {
-        Some(k) => Some(
-            s.declare_subscriber(k.clone())
-                .await
-                .map_err(|e| anyhow::anyhow!("{e}"))?,
-        ),
+        Some(k) => Some(bus.subscribe_raw(k, 1).await?),
         None => None,
     };
     let last_info: Arc<Mutex<Option<CameraInfo>>> = Arc::default();
     let last_color: Arc<Mutex<Option<Image>>> = Arc::default();
     let li = last_info.clone();
     tokio::spawn(async move {
-        while let Ok(sample) = info.recv_async().await {
-            match CameraInfo::from_cdr(&sample.payload().to_bytes()) {
+        while let Some((payload, _)) = info.recv().await {
+            match CameraInfo::from_cdr(&payload) {
                 Ok(ci) => *li.lock().unwrap_or_else(|e| e.into_inner()) = Some(ci),
                 Err(e) => tracing::warn!(error = %e, "dropping malformed CameraInfo"),
             }
@@ -167,8 +159,8 @@ async fn spawn_ros2_input(
     if let Some(color) = color {
         let lc = last_color.clone();
         tokio::spawn(async move {
-            while let Ok(sample) = color.recv_async().await {
-                match Image::from_cdr(&sample.payload().to_bytes()) {
+            while let Some((payload, _)) = color.recv().await {
+                match Image::from_cdr(&payload) {
                     Ok(img) => *lc.lock().unwrap_or_else(|e| e.into_inner()) = Some(img),
                     Err(e) => tracing::warn!(error = %e, "dropping malformed colour Image"),
                 }
@@ -177,8 +169,8 @@ async fn spawn_ros2_input(
     }
     tokio::spawn(async move {
         let mut seq = 0u64;
-        while let Ok(sample) = depth.recv_async().await {
-            let img = match Image::from_cdr(&sample.payload().to_bytes()) {
+        while let Some((payload, _)) = depth.recv().await {
+            let img = match Image::from_cdr(&payload) {
                 Ok(i) => i,
                 Err(e) => {
                     tracing::warn!(error = %e, "dropping malformed depth Image");

@@ -1,6 +1,6 @@
 //! Typed publish / subscribe / query over one Zenoh session.
 
-use crate::{BusConfig, BusError, Keys};
+use crate::{mailbox, BusConfig, BusError, Keys};
 use rummage_msgs::codec::{self, Message, JSON_ENCODING};
 use rummage_msgs::CodecError;
 use serde::de::DeserializeOwned;
@@ -11,6 +11,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use zenoh::bytes::Encoding;
 use zenoh::qos::CongestionControl;
+use zenoh::sample::Sample;
 
 /// One reply of a batch query ([`Bus::query_batch`]).
 #[derive(Debug)]
@@ -72,7 +73,12 @@ pub struct Bus {
     session: zenoh::Session,
     keys: Keys,
     malformed: Arc<AtomicU64>,
+    overflowed: Arc<AtomicU64>,
 }
+
+/// Messages a subscriber queues before it drops its oldest
+/// ([`Bus::subscribe`]; Zenoh's own default FIFO is as long, but blocks).
+pub const DEFAULT_QUEUE: usize = 256;
 
 fn binary_encoding<M: Message>() -> Encoding {
     Encoding::APPLICATION_OCTET_STREAM.with_schema(M::SCHEMA)
@@ -83,10 +89,13 @@ impl Bus {
     pub async fn open(cfg: &BusConfig) -> Result<Bus, BusError> {
         let keys = Keys::new(&cfg.cell)?;
         let session = zenoh::open(cfg.client_config()?).await?;
+        // Zenoh's transport messages name sessions by id only.
+        tracing::debug!(zid = %session.zid(), cell = %cfg.cell, "zenoh session open");
         Ok(Bus {
             session,
             keys,
             malformed: Arc::new(AtomicU64::new(0)),
+            overflowed: Arc::new(AtomicU64::new(0)),
         })
     }
 
@@ -97,6 +106,7 @@ impl Bus {
             session,
             keys: Keys::new(cell)?,
             malformed: Arc::new(AtomicU64::new(0)),
+            overflowed: Arc::new(AtomicU64::new(0)),
         })
     }
 
@@ -113,6 +123,11 @@ impl Bus {
     /// Malformed messages received so far (decoded with an error, then dropped).
     pub fn malformed(&self) -> u64 {
         self.malformed.load(Ordering::Relaxed)
+    }
+
+    /// Messages dropped so far because a subscriber's queue was full.
+    pub fn overflowed(&self) -> u64 {
+        self.overflowed.load(Ordering::Relaxed)
     }
 
     fn count_malformed(&self, key: &str, e: &dyn std::fmt::Display) {
@@ -154,12 +169,63 @@ impl Bus {
 
     /// Subscribes to binary messages of type `M` on `key` (may contain wildcards).
     pub async fn subscribe<M: Message>(&self, key: &str) -> Result<Subscriber<M>, BusError> {
-        let inner = self.session.declare_subscriber(key.to_string()).await?;
+        self.subscribe_with(key, DEFAULT_QUEUE).await
+    }
+
+    /// Subscribes with a queue of `capacity` messages: when the reader
+    /// falls behind, the oldest queued message is dropped and counted
+    /// ([`Bus::overflowed`]), so a slow reader never blocks the session
+    /// (latest-value semantics; a capacity of 1 keeps only the newest).
+    pub async fn subscribe_with<M: Message>(
+        &self,
+        key: &str,
+        capacity: usize,
+    ) -> Result<Subscriber<M>, BusError> {
+        let (inner, queue) = self.declare_mailbox(key, capacity).await?;
         Ok(Subscriber {
-            inner,
+            _inner: inner,
+            queue,
             bus: self.clone(),
             _m: PhantomData,
         })
+    }
+
+    /// Subscribes to raw samples (payloads of foreign formats, such as
+    /// ROS 2's CDR) with the same non-blocking queue as
+    /// [`Bus::subscribe_with`].
+    pub async fn subscribe_raw(
+        &self,
+        key: &str,
+        capacity: usize,
+    ) -> Result<RawSubscriber, BusError> {
+        let (inner, queue) = self.declare_mailbox(key, capacity).await?;
+        Ok(RawSubscriber {
+            _inner: inner,
+            queue,
+        })
+    }
+
+    async fn declare_mailbox(
+        &self,
+        key: &str,
+        capacity: usize,
+    ) -> Result<(zenoh::pubsub::Subscriber<()>, mailbox::Mailbox<Sample>), BusError> {
+        let total = self.overflowed.clone();
+        let k = key.to_string();
+        let (tx, rx) = mailbox::mailbox(capacity, move |n| {
+            let all = total.fetch_add(1, Ordering::Relaxed) + 1;
+            // Once, then every 100th: a reader behind drops many in a row.
+            if n == 1 || n % 100 == 0 {
+                tracing::warn!(key = %k, dropped = n, dropped_total = all,
+                    "subscriber behind: dropping its oldest queued message");
+            }
+        });
+        let inner = self
+            .session
+            .declare_subscriber(key.to_string())
+            .callback(move |sample| tx.push(sample))
+            .await?;
+        Ok((inner, rx))
     }
 
     /// Sends a binary query and decodes the first reply.
@@ -283,7 +349,9 @@ impl Bus {
 
 /// A typed subscriber: malformed messages are counted, logged and skipped.
 pub struct Subscriber<M> {
-    inner: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    /// Kept for its lifetime: dropping it undeclares the subscription.
+    _inner: zenoh::pubsub::Subscriber<()>,
+    queue: mailbox::Mailbox<Sample>,
     bus: Bus,
     _m: PhantomData<M>,
 }
@@ -292,7 +360,7 @@ impl<M: Message> Subscriber<M> {
     /// The next well-formed message and its key; `None` when the session closed.
     pub async fn recv(&self) -> Option<(M, String)> {
         loop {
-            let sample = self.inner.recv_async().await.ok()?;
+            let sample = self.queue.recv().await?;
             let key = sample.key_expr().as_str().to_string();
             match codec::decode::<M>(&sample.payload().to_bytes()) {
                 Ok(m) => return Some((m, key)),
@@ -304,7 +372,7 @@ impl<M: Message> Subscriber<M> {
     /// Like [`Subscriber::recv`] but keeps only the newest message already queued.
     pub async fn recv_latest(&self) -> Option<(M, String)> {
         let mut latest = self.recv().await?;
-        while let Ok(Some(sample)) = self.inner.try_recv() {
+        while let Some(sample) = self.queue.try_recv() {
             let key = sample.key_expr().as_str().to_string();
             match codec::decode::<M>(&sample.payload().to_bytes()) {
                 Ok(m) => latest = (m, key),
@@ -312,6 +380,34 @@ impl<M: Message> Subscriber<M> {
             }
         }
         Some(latest)
+    }
+
+    /// Messages this subscriber dropped because its queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.queue.dropped()
+    }
+}
+
+/// A raw subscriber ([`Bus::subscribe_raw`]).
+pub struct RawSubscriber {
+    /// Kept for its lifetime: dropping it undeclares the subscription.
+    _inner: zenoh::pubsub::Subscriber<()>,
+    queue: mailbox::Mailbox<Sample>,
+}
+
+impl RawSubscriber {
+    /// The next sample's payload and key; `None` when the session closed.
+    pub async fn recv(&self) -> Option<(Vec<u8>, String)> {
+        let sample = self.queue.recv().await?;
+        Some((
+            sample.payload().to_bytes().into_owned(),
+            sample.key_expr().as_str().to_string(),
+        ))
+    }
+
+    /// Samples dropped because the queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.queue.dropped()
     }
 }
 

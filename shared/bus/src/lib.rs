@@ -19,11 +19,14 @@
 
 mod bus;
 mod config;
+mod mailbox;
 pub mod pool;
 pub mod presence;
 mod router;
 
-pub use bus::{BatchItem, BatchReplies, Bus, Incoming, Queryable, Subscriber};
+pub use bus::{
+    BatchItem, BatchReplies, Bus, Incoming, Queryable, RawSubscriber, Subscriber, DEFAULT_QUEUE,
+};
 pub use config::{free_local_endpoint, BusConfig, DEFAULT_ENDPOINT};
 pub use pool::{PoolError, WorkerPool};
 pub use presence::Presence;

@@ -533,3 +533,36 @@ async fn a_service_that_does_not_come_up_is_waited_for_once() {
     );
     drop(back.await.unwrap());
 }
+
+/// A subscriber whose owner stops reading must not block its session:
+/// its queue drops the oldest messages (counted) and the session keeps
+/// receiving on its other subscriptions. With Zenoh's blocking FIFO the
+/// reader's transport stalled and the router closed it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_subscriber_nobody_reads_does_not_block_its_session() {
+    let (_router, a, b) = pair("t-unread").await;
+    let flood = b.subscribe::<JointState>("t-unread/flood").await.unwrap();
+    let ping = b.subscribe::<JointState>("t-unread/ping").await.unwrap();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let mut big = js(0);
+    big.names = vec!["x".repeat(64 * 1024)];
+    for n in 0..1500 {
+        big.stamp_ns = n;
+        tokio::time::timeout(Duration::from_secs(10), a.put("t-unread/flood", &big))
+            .await
+            .expect("a put blocked: the unread subscriber stalled the cell")
+            .unwrap();
+    }
+    a.put("t-unread/ping", &js(7)).await.unwrap();
+    let (m, _) = tokio::time::timeout(Duration::from_secs(10), ping.recv())
+        .await
+        .expect("the reader's session stopped receiving")
+        .unwrap();
+    assert_eq!(m, js(7));
+    // Everything beyond the queue was dropped oldest-first: the newest
+    // message is still there.
+    let (last, _) = flood.recv_latest().await.unwrap();
+    assert_eq!(last.stamp_ns, 1499);
+    assert!(flood.dropped() >= 1500 - rummage_bus::DEFAULT_QUEUE as u64);
+    assert_eq!(b.overflowed(), flood.dropped());
+}
