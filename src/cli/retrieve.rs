@@ -7,7 +7,8 @@ use clap::Args;
 use rummage_bus::presence::{names, Presence};
 use rummage_bus::{Bus, BusConfig};
 use rummage_msgs::task::{
-    Algorithm, Phase, PlannerState, TargetSpec, TaskEvent, TaskReply, TaskRequest,
+    Algorithm, CancelReply, CancelRequest, Phase, PlannerState, TargetSpec, TaskEvent, TaskReply,
+    TaskRequest,
 };
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -16,7 +17,16 @@ use std::time::{Duration, Instant};
 #[derive(Args, Debug)]
 pub struct RetrieveArgs {
     /// The target: a model name (e.g. `target`) or `#<model id>`.
-    pub target: String,
+    #[arg(required_unless_present = "cancel")]
+    pub target: Option<String>,
+    /// Cancel the running task instead (it stops after its current
+    /// action and puts down what it holds), then follow it to its end.
+    /// Ctrl-C while following a retrieval does the same.
+    #[arg(long, conflicts_with = "target")]
+    pub cancel: bool,
+    /// With `--cancel`: only if this task is the one running.
+    #[arg(long, requires = "cancel")]
+    pub task_id: Option<String>,
     /// Router endpoint.
     #[arg(long, default_value = rummage_bus::DEFAULT_ENDPOINT)]
     pub connect: String,
@@ -57,6 +67,51 @@ async fn sleep_until(deadline: Option<tokio::time::Instant>) {
     }
 }
 
+/// Submits the retrieval of `target`; the task's id.
+async fn start_task(bus: &Bus, a: &RetrieveArgs, target: &str) -> Result<String> {
+    let target = match target.strip_prefix('#') {
+        Some(id) => TargetSpec::Model(rummage_msgs::ModelId(
+            id.parse().context("`#<model id>` needs a number")?,
+        )),
+        None => TargetSpec::Name(target.to_string()),
+    };
+    let req = TaskRequest {
+        target,
+        algorithm: a.algorithm,
+        seed: a.seed,
+        time_limit_s: a.time_limit,
+        prior: a.prior.prior(),
+    };
+    let reply: TaskReply = bus
+        .query(&bus.keys().task_retrieve(), &req, Duration::from_secs(10))
+        .await
+        .context("asking the task planner")?;
+    match reply {
+        TaskReply::Accepted { task_id } => {
+            eprintln!("task {task_id} started");
+            Ok(task_id)
+        }
+        TaskReply::Refused { reason } => anyhow::bail!("refused: {reason}"),
+    }
+}
+
+/// Asks the task planner to cancel (`task_id`, or whatever runs); the id
+/// of the task that will stop.
+async fn send_cancel(bus: &Bus, task_id: Option<String>) -> Result<String> {
+    let body = serde_json::to_vec(&CancelRequest { task_id })?;
+    let reply: CancelReply = bus
+        .query_json_with(&bus.keys().task_cancel(), body, Duration::from_secs(10))
+        .await
+        .context("asking the task planner to cancel")?;
+    match reply {
+        CancelReply::Cancelling { task_id } => {
+            eprintln!("task {task_id}: cancelling after its current action");
+            Ok(task_id)
+        }
+        CancelReply::Refused { reason } => anyhow::bail!("cancel refused: {reason}"),
+    }
+}
+
 /// Runs `rummage retrieve`.
 pub fn retrieve(a: RetrieveArgs) -> Result<ExitCode> {
     serve::runtime()?.block_on(async move {
@@ -69,28 +124,12 @@ pub fn retrieve(a: RetrieveArgs) -> Result<ExitCode> {
             .declare_subscriber(keys.task_events())
             .await
             .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let target = match a.target.strip_prefix('#') {
-            Some(id) => TargetSpec::Model(rummage_msgs::ModelId(
-                id.parse().context("`#<model id>` needs a number")?,
-            )),
-            None => TargetSpec::Name(a.target.clone()),
+        let task_id = match &a.target {
+            Some(target) => start_task(&bus, &a, target).await?,
+            None => send_cancel(&bus, a.task_id.clone()).await?,
         };
-        let req = TaskRequest {
-            target,
-            algorithm: a.algorithm,
-            seed: a.seed,
-            time_limit_s: a.time_limit,
-            prior: a.prior.prior(),
-        };
-        let reply: TaskReply = bus
-            .query(&keys.task_retrieve(), &req, Duration::from_secs(10))
-            .await
-            .context("asking the task planner")?;
-        let task_id = match reply {
-            TaskReply::Accepted { task_id } => task_id,
-            TaskReply::Refused { reason } => anyhow::bail!("refused: {reason}"),
-        };
-        eprintln!("task {task_id} started");
+        let mut cancel_sent = a.cancel;
+        eprintln!("following task {task_id}");
         let start = Instant::now();
         let presence = Presence::watch(&bus).await?;
         let mut changed = presence.subscribe();
@@ -104,6 +143,17 @@ pub fn retrieve(a: RetrieveArgs) -> Result<ExitCode> {
                 s = events.recv_async() => s.ok(),
                 _ = changed.changed() => None,
                 _ = tick.tick() => None,
+                c = tokio::signal::ctrl_c() => {
+                    c.context("waiting for Ctrl-C")?;
+                    if cancel_sent {
+                        bus.close().await.ok();
+                        anyhow::bail!("task {task_id}: interrupted while it stops");
+                    }
+                    cancel_sent = true;
+                    eprintln!("Ctrl-C: cancelling (again to quit without waiting)");
+                    send_cancel(&bus, Some(task_id.clone())).await?;
+                    None
+                }
                 _ = sleep_until(deadline) => {
                     bus.close().await.ok();
                     anyhow::bail!(
@@ -153,7 +203,12 @@ pub fn retrieve(a: RetrieveArgs) -> Result<ExitCode> {
             println!("{}", serde_json::to_string(&state)?);
         }
         bus.close().await.ok();
-        Ok(if state.phase == Phase::Succeeded {
+        let ok = if a.cancel {
+            state.failure.as_deref() == Some("cancelled")
+        } else {
+            state.phase == Phase::Succeeded
+        };
+        Ok(if ok {
             ExitCode::SUCCESS
         } else {
             ExitCode::FAILURE

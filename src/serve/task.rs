@@ -16,7 +16,8 @@ use rummage_msgs::objects::{ModelLibrary, PerceivedObjects};
 use rummage_msgs::robot::{ExecuteReply, ExecuteRequest, JointState};
 use rummage_msgs::sensor::{CaptureRequest, RgbdFrame};
 use rummage_msgs::task::{
-    Phase, PlannerState, TargetStatus, TaskEvent, TaskReply, TaskRequest, Timings,
+    CancelReply, CancelRequest, Phase, PlannerState, TargetStatus, TaskEvent, TaskReply,
+    TaskRequest, Timings,
 };
 use rummage_task_planner::cell::{CameraModel, Cell, CellError, Observation};
 use rummage_task_planner::config::PlannerConfig;
@@ -292,6 +293,26 @@ fn idle_state(cfg: &PlannerConfig) -> PlannerState {
     }
 }
 
+/// The answer to a cancel request, given whether a task runs and its id.
+fn cancel_reply(
+    req: Result<CancelRequest, String>,
+    running: bool,
+    current: Option<String>,
+) -> CancelReply {
+    let refused = |reason: String| CancelReply::Refused { reason };
+    match (req, running.then_some(current).flatten()) {
+        (Err(e), _) => refused(format!("malformed cancel request: {e}")),
+        (Ok(_), None) => refused("no task is running".into()),
+        (
+            Ok(CancelRequest {
+                task_id: Some(want),
+            }),
+            Some(now),
+        ) if want != now => refused(format!("task {want} is not running (task {now} is)")),
+        (Ok(_), Some(now)) => CancelReply::Cancelling { task_id: now },
+    }
+}
+
 /// Runs the task-planner service.
 pub async fn run(bus: Bus, cfg: TaskService, mut shutdown: Shutdown) -> Result<()> {
     let keys = bus.keys().clone();
@@ -335,6 +356,24 @@ pub async fn run(bus: Bus, cfg: TaskService, mut shutdown: Shutdown) -> Result<(
     let cell = Arc::new(Mutex::new(
         ZenohCell::connect(&bus, library, &cfg, cancel.clone()).await?,
     ));
+    let q_cancel = bus.queryable(&keys.task_cancel()).await?;
+    let (s3, r3, c3) = (state.clone(), running.clone(), cancel.clone());
+    tokio::spawn(async move {
+        while let Some(i) = q_cancel.recv().await {
+            let req: Result<CancelRequest, String> = if i.has_payload() {
+                i.decode_json().map_err(|e| e.to_string())
+            } else {
+                Ok(CancelRequest::default())
+            };
+            let current = s3.lock().unwrap_or_else(|e| e.into_inner()).task_id.clone();
+            let reply = cancel_reply(req, r3.load(Ordering::SeqCst), current);
+            if let CancelReply::Cancelling { task_id } = &reply {
+                tracing::info!(task = %task_id, "cancel requested");
+                c3.store(true, Ordering::SeqCst);
+            }
+            let _ = i.reply_json(&reply).await;
+        }
+    });
     let q_task = bus.queryable(&keys.task_retrieve()).await?;
     let mut task_no = 0u64;
     // Declared last: whoever sees it can rely on the inputs above.
@@ -451,4 +490,41 @@ fn spawn_task(
             let _ = tx.send(ev);
         }
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cancel_replies_name_what_runs() {
+        let req = |id: Option<&str>| {
+            Ok(CancelRequest {
+                task_id: id.map(str::to_string),
+            })
+        };
+        let now = Some("task-1".to_string());
+        assert_eq!(
+            cancel_reply(req(None), true, now.clone()),
+            CancelReply::Cancelling {
+                task_id: "task-1".into()
+            }
+        );
+        assert_eq!(
+            cancel_reply(req(Some("task-1")), true, now.clone()),
+            CancelReply::Cancelling {
+                task_id: "task-1".into()
+            }
+        );
+        let refused = |r: CancelReply| match r {
+            CancelReply::Refused { reason } => reason,
+            other => panic!("not refused: {other:?}"),
+        };
+        assert!(
+            refused(cancel_reply(req(Some("task-2")), true, now.clone()))
+                .contains("task task-2 is not running")
+        );
+        assert!(refused(cancel_reply(req(None), false, now)).contains("no task is running"));
+        assert!(refused(cancel_reply(Err("bad".into()), true, None)).contains("malformed"));
+    }
 }

@@ -66,3 +66,68 @@ def test_retrieve_ignores_a_spoofed_end_and_reports_a_lost_planner(tmp_path):
         if client is not None:
             client.close()
         launcher.stop_all()
+
+
+def _wait_for_an_action(client, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        st = client.planner_state()
+        if st.actions and not st.terminal:
+            return st
+        time.sleep(0.1)
+    raise AssertionError("no action started")
+
+
+def test_ctrl_c_and_retrieve_cancel_stop_the_task_with_the_gripper_empty(tmp_path):
+    port, cell = free_port(), unique_cell("cancel")
+    config = tmp_path / "slow.toml"
+    config.write_text("[robot_driver]\ntime_scale = 1.0\n")
+    launcher = Launcher(tmp_path / "logs")
+    client = None
+    procs = []
+    ep = f"tcp/127.0.0.1:{port}"
+    try:
+        launcher.router(port)
+        launcher.service("robot-driver", port, cell, "--objects", "6", "--seed", "1", "--config", str(config))
+        launcher.service("perception", port, cell)
+        launcher.service("mapping", port, cell)
+        launcher.service("task-planner", port, cell)
+        launcher.service("motion-planner", port, cell, "--worker-id", "w0")
+        client = rummage_client.connect(ep, cell=cell, timeout=5.0)
+        client.wait_ready(timeout=60.0, workers=1)
+        cancel = [rummage_bin(), "retrieve", "--cancel", "--connect", ep, "--cell", cell]
+
+        idle = subprocess.run(cancel, capture_output=True, text=True, timeout=30)
+        assert idle.returncode != 0 and "no task is running" in idle.stderr, idle.stderr
+
+        # Ctrl-C while following a retrieval cancels it and waits for its end.
+        retrieve = subprocess.Popen(
+            [rummage_bin(), "retrieve", "target", "--algorithm", "random", "--connect", ep, "--cell", cell],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )
+        procs.append(retrieve)
+        _wait_for_an_action(client)
+        retrieve.send_signal(signal.SIGINT)
+        _, err = retrieve.communicate(timeout=90)
+        assert retrieve.returncode != 0, err
+        assert "cancelling after its current action" in err, err
+        st = client.planner_state()
+        assert st.phase == "failed" and st.failure == "cancelled", st.failure
+        kinds = [a.kind for a in st.actions if a.outcome == "executed"]
+        assert not kinds or kinds[-1] not in ("pick", "move_out_of_view"), kinds
+
+        # `rummage retrieve --cancel` stops a task another client started.
+        task_id = client.start_retrieval(algorithm="random", seed=2)
+        _wait_for_an_action(client)
+        done = subprocess.run(cancel, capture_output=True, text=True, timeout=90)
+        assert done.returncode == 0, done.stderr
+        assert f"task {task_id}: cancelling" in done.stderr, done.stderr
+        st = client.wait_done(timeout=30.0, task_id=task_id)
+        assert st.failure == "cancelled", st.failure
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+        if client is not None:
+            client.close()
+        launcher.stop_all()

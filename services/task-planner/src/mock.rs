@@ -76,6 +76,8 @@ pub struct MockCell {
     /// Tokens of trajectories the robot refuses.
     refused_tokens: BTreeSet<u64>,
     pub exec_time_s: f64,
+    /// The task is cancelled once this many actions have run.
+    pub cancel_after: Option<usize>,
     /// Direct occlusion each stack member adds besides its regions
     /// (default 10 voxels; 0 = an object that hides nothing).
     pub self_volume: u32,
@@ -124,6 +126,7 @@ impl MockCell {
             place_fail_mod: None,
             workers: 1,
             exec_time_s: 1.0,
+            cancel_after: None,
             self_volume: 10,
             held: None,
             out_of_view: false,
@@ -631,5 +634,9 @@ impl Cell for MockCell {
 
     fn workers(&self) -> usize {
         self.workers
+    }
+
+    fn cancelled(&self) -> bool {
+        self.cancel_after.is_some_and(|n| self.executed.len() >= n)
     }
 }

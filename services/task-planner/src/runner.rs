@@ -69,7 +69,12 @@ pub fn run<C: Cell + ?Sized>(
             Algorithm::Random => crate::random::run_random(&mut runner),
         },
     };
-    let failure = result.err().map(|h| h.0);
+    let mut failure = result.err().map(|h| h.0);
+    if failure.is_some() {
+        if let Some(why) = runner.put_down_before_stopping() {
+            failure = failure.map(|f| format!("{f}; the held object was not put down: {why}"));
+        }
+    }
     runner.tracker.finish(failure.clone());
     let iterations = runner.iteration;
     let resolution_level = runner.level;
@@ -309,6 +314,9 @@ pub(crate) struct Runner<'a, C: Cell + ?Sized> {
     /// same, MoveOrPlaceback lifts it after every other sink.
     pub looked: BTreeMap<ObjectId, u64>,
     request_seq: u64,
+    /// Set while the task puts a held object down before it stops
+    /// ([`Runner::put_down_before_stopping`]): a cancel no longer halts.
+    stopping: bool,
     /// Map version of the latest plan request (what the next execution
     /// was planned against).
     planned_on: u64,
@@ -354,6 +362,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             why_not: BTreeMap::new(),
             looked: BTreeMap::new(),
             request_seq: 0,
+            stopping: false,
             planned_on: 0,
         }
     }
@@ -494,7 +503,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
 
     /// Stops on cancellation, time limit or iteration cap.
     pub fn check_limits(&mut self) -> Result<(), Halt> {
-        if self.cell.cancelled() {
+        if self.cancel_requested() {
             return Err(Halt("cancelled".into()));
         }
         if self.tracker.charged_s() >= self.time_limit_s {
@@ -507,6 +516,25 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
             )));
         }
         Ok(())
+    }
+
+    /// True when the task was cancelled and is not already stopping.
+    fn cancel_requested(&self) -> bool {
+        !self.stopping && self.cell.cancelled()
+    }
+
+    /// When the task stops (cancelled, time limit, a failure) with an
+    /// object in the gripper, puts it down (a new spot or where it came
+    /// from, [`Runner::release_held`]) so the robot is left safe and the
+    /// next task starts with an empty gripper. The reason it could not,
+    /// if it could not.
+    pub fn put_down_before_stopping(&mut self) -> Option<String> {
+        let object = self.held.as_ref()?.object;
+        self.stopping = true;
+        self.tracker
+            .event(&format!("stopping: putting down the held {object} first"));
+        let done = self.sense().and_then(|scene| self.release_held(&scene));
+        done.err().map(|h| h.0)
     }
 
     /// Starts the next outer-loop iteration.
@@ -537,7 +565,7 @@ impl<'a, C: Cell + ?Sized> Runner<'a, C> {
         self.tracker.phase(Phase::Sensing, "sensing");
         let mut attempt = 0;
         let obs = loop {
-            if self.cell.cancelled() {
+            if self.cancel_requested() {
                 return Err(Halt("cancelled".into()));
             }
             match self.cell.sense() {

@@ -480,6 +480,54 @@ fn random_baseline_retrieves_the_hidden_target() {
     }
 }
 
+/// A cancel that arrives while an object is lifted out of view stops the
+/// task only after that object is down again: the robot is left safe.
+#[test]
+fn a_cancel_while_holding_puts_the_object_down_first() {
+    let mut cell = MockCell::new();
+    cell.unknown_space = true;
+    cell.add(1, 2, 0.82, 0.0, TABLE_Z)
+        .add(9, 0, 0.92, 0.0, TABLE_Z);
+    cell.regions.push(Region {
+        by: Some(ObjectId(1)),
+        min: [0.84, -0.09, 0.90],
+        max: [1.07, 0.09, 1.06],
+    });
+    // Cancelled after the pick and the lift out of view.
+    cell.cancel_after = Some(2);
+    let out = go(
+        &mut cell,
+        &request(Algorithm::RcHeuristic, 0),
+        &PlannerConfig::default(),
+    );
+    assert_eq!(out.failure.as_deref(), Some("cancelled"));
+    assert_eq!(cell.held, None, "the robot still holds an object");
+    assert_eq!(cell.retrieved, None);
+    let kinds: Vec<&str> = out
+        .state
+        .actions
+        .iter()
+        .filter(|a| a.outcome == ActionOutcome::Executed)
+        .map(|a| a.kind.as_str())
+        .collect();
+    assert_eq!(kinds, ["pick", "move_out_of_view", "place_back"]);
+}
+
+/// A cancel between actions, with nothing held, stops at once.
+#[test]
+fn a_cancel_with_an_empty_gripper_stops_at_the_next_step() {
+    let mut cell = hidden_scene();
+    cell.cancel_after = Some(2);
+    let out = go(
+        &mut cell,
+        &request(Algorithm::RcHeuristic, 1),
+        &PlannerConfig::default(),
+    );
+    assert_eq!(out.failure.as_deref(), Some("cancelled"));
+    assert_eq!(cell.held, None);
+    assert_eq!(cell.executed.len(), 2, "{:?}", cell.executed);
+}
+
 #[test]
 fn time_limit_stops_the_task() {
     let mut cell = hidden_scene();

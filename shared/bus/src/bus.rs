@@ -261,6 +261,22 @@ impl Bus {
         })
     }
 
+    /// Sends a query with a JSON payload and decodes the first reply as JSON.
+    pub async fn query_json_with<T: DeserializeOwned>(
+        &self,
+        selector: &str,
+        body: Vec<u8>,
+        timeout: Duration,
+    ) -> Result<T, BusError> {
+        let reply = self
+            .query_bytes(selector, Some((body, Encoding::APPLICATION_JSON)), timeout)
+            .await?;
+        codec::from_json(&reply).map_err(|e| BusError::Remote {
+            key: selector.into(),
+            message: e.to_string(),
+        })
+    }
+
     /// Sends a query with no payload and decodes the first reply as a binary message.
     pub async fn query_empty<Rep: Message>(
         &self,

@@ -22,6 +22,7 @@
 //! | `robot/joint_state` | pub/sub | robot driver | [`JointState`](crate::robot::JointState) |
 //! | `robot/stats` | query | robot driver | JSON [`DriverStats`](crate::robot::DriverStats) |
 //! | `task/retrieve` | query | task planner | [`TaskRequest`](crate::task::TaskRequest) → [`TaskReply`](crate::task::TaskReply) (JSON or binary) |
+//! | `task/cancel` | query | task planner | [`CancelRequest`](crate::task::CancelRequest) (JSON, optional) → [`CancelReply`](crate::task::CancelReply) (JSON) |
 //! | `task/events` | pub/sub | task planner | JSON [`TaskEvent`](crate::task::TaskEvent) |
 //! | `planner/state` | query | task planner | JSON [`PlannerState`](crate::task::PlannerState) |
 //! | `planner/graph` | query | task planner | JSON [`DependencyGraph`](crate::graph::DependencyGraph), or DOT with `format=dot` |
@@ -185,6 +186,11 @@ impl Keys {
     /// Retrieval requests (task planner).
     pub fn task_retrieve(&self) -> String {
         self.key("task/retrieve")
+    }
+
+    /// Cancel requests (task planner; JSON).
+    pub fn task_cancel(&self) -> String {
+        self.key("task/cancel")
     }
 
     /// Task progress events.

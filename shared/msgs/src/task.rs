@@ -263,6 +263,33 @@ pub enum TaskReply {
     },
 }
 
+/// A `task/cancel` query's payload (JSON; an empty payload cancels
+/// whatever task is running).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CancelRequest {
+    /// Cancel only this task (refused when another one runs).
+    #[serde(default)]
+    pub task_id: Option<String>,
+}
+
+/// Reply to a [`CancelRequest`] (JSON). The task stops after its current
+/// action, puts down an object it holds, and ends with the failure
+/// `"cancelled"` on `task/events`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CancelReply {
+    /// The running task will stop.
+    Cancelling {
+        /// The task's id.
+        task_id: String,
+    },
+    /// Nothing to cancel.
+    Refused {
+        /// Why (no task running, another task's id).
+        reason: String,
+    },
+}
+
 /// Where the planner is in Algorithm 1.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(test, derive(proptest_derive::Arbitrary))]

@@ -126,6 +126,10 @@ class Keys:
         return self.key("task/retrieve")
 
     @property
+    def task_cancel(self) -> str:
+        return self.key("task/cancel")
+
+    @property
     def task_events(self) -> str:
         return self.key("task/events")
 
@@ -408,6 +412,24 @@ class Client:
             prior=prior,
         )
         return self.wait_done(timeout=max(deadline - time.monotonic(), 0.1), task_id=task_id)
+
+    def cancel(self, task_id: Optional[str] = None, timeout: float = 10.0) -> str:
+        """Cancels the running retrieval (only ``task_id``, if given): it stops
+        after its current action and puts down what it holds, then ends with
+        the failure ``"cancelled"``. Returns the id of the task that stops;
+        raises :class:`RetrievalRefused` when nothing (or another task) runs.
+        Follow it to its end with :meth:`wait_done`."""
+        reply = self.query_json(
+            self.keys.task_cancel,
+            payload=json.dumps({"task_id": task_id}).encode(),
+            encoding=zenoh.Encoding.APPLICATION_JSON,
+            timeout=timeout,
+        )
+        if isinstance(reply, dict) and "cancelling" in reply:
+            return str(reply["cancelling"]["task_id"])
+        if isinstance(reply, dict) and "refused" in reply:
+            raise RetrievalRefused(str(reply["refused"].get("reason", "")))
+        raise RummageError(f"unexpected cancel reply: {reply!r}")
 
     def events(self) -> EventStream:
         """Subscribes to ``task/events``; events are queued from now on."""
