@@ -11,7 +11,9 @@
 //!   half the height), at `grasp_positions` positions along the axis across
 //!   the fingers: the centre, then pairs towards both ends (a long wall can
 //!   be taken near an end, where its far finger does not meet what stands
-//!   behind the wall's middle).
+//!   behind the wall's middle). Then the same grasps again at
+//!   `shallow_grasp_depth` (when set): fingers that stay higher clear
+//!   what stands close beside the object's lower part.
 //! - **Side** grasps: horizontal approach directions in `side_grasp_steps`
 //!   steps over 2π (direction φ points from the gripper towards the object,
 //!   in the object's frame); kept when the width along the closing direction
@@ -78,6 +80,9 @@ pub struct GraspGeometry {
     pub gripper_width: f64,
     /// Depth of the grasp centre past the approached face (m).
     pub grasp_depth: f64,
+    /// Depth of the shallow top-down grasps, after the others (m); `0`
+    /// (or not below `grasp_depth`) = none.
+    pub shallow_grasp_depth: f64,
     /// Pre-grasp offset (m).
     pub pre_grasp_offset: f64,
     /// Lift height (m).
@@ -92,6 +97,7 @@ impl GraspGeometry {
         GraspGeometry {
             gripper_width: c.gripper_width,
             grasp_depth: c.grasp_depth,
+            shallow_grasp_depth: c.shallow_grasp_depth,
             pre_grasp_offset: c.pre_grasp_offset,
             lift_height: c.lift_height,
             pitched_steps: c.pitched_grasp_steps,
@@ -181,23 +187,29 @@ pub fn enumerate_grasps(
             });
         };
     let top_steps = res.top_grasp_steps.min(3600);
-    for k in 0..top_steps {
-        let yaw = PI * k as f64 / top_steps as f64;
-        let c = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
-        let w = width_along(shape, &c);
-        if w > geo.gripper_width {
-            continue;
-        }
-        let depth = geo.grasp_depth.min(h * 0.5);
-        let across = Vector3::z().cross(&c);
-        for s in top_positions(shape, &across, res.grasp_positions) {
-            push(
-                GraspKind::TopDown,
-                across * s + Vector3::new(0.0, 0.0, h * 0.5 - depth),
-                -Vector3::z(),
-                c,
-                w,
-            );
+    let deep = geo.grasp_depth.min(h * 0.5);
+    let mut depths = vec![deep];
+    if geo.shallow_grasp_depth > 0.0 && geo.shallow_grasp_depth < deep {
+        depths.push(geo.shallow_grasp_depth);
+    }
+    for depth in depths {
+        for k in 0..top_steps {
+            let yaw = PI * k as f64 / top_steps as f64;
+            let c = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+            let w = width_along(shape, &c);
+            if w > geo.gripper_width {
+                continue;
+            }
+            let across = Vector3::z().cross(&c);
+            for s in top_positions(shape, &across, res.grasp_positions) {
+                push(
+                    GraspKind::TopDown,
+                    across * s + Vector3::new(0.0, 0.0, h * 0.5 - depth),
+                    -Vector3::z(),
+                    c,
+                    w,
+                );
+            }
         }
     }
     // Horizontal directions (towards the object) whose closing width fits:
@@ -250,11 +262,40 @@ pub fn enumerate_grasps(
 mod tests {
     use super::*;
 
-    /// The default geometry without pitched grasps (counted separately).
+    /// The default geometry without pitched and shallow grasps (counted
+    /// separately).
     fn geo() -> GraspGeometry {
         GraspGeometry {
             pitched_steps: 0,
+            shallow_grasp_depth: 0.0,
             ..GraspGeometry::from_config(&PlannerConfig::default())
+        }
+    }
+
+    #[test]
+    fn shallow_top_grasps_repeat_the_top_grasps_higher_after_them() {
+        let b = Shape::Box {
+            size: [0.03, 0.03, 0.09],
+        };
+        let pose = Isometry3::translation(0.9, 0.0, 0.945);
+        let plain = enumerate_grasps(&b, &pose, &res(4, 0, 1), &geo());
+        let both = enumerate_grasps(
+            &b,
+            &pose,
+            &res(4, 0, 1),
+            &GraspGeometry {
+                shallow_grasp_depth: 0.01,
+                ..geo()
+            },
+        );
+        assert_eq!(both.len(), 2 * plain.len());
+        let top = 0.945 + 0.045;
+        for (i, g) in both.iter().enumerate() {
+            let want = if i < plain.len() { 0.02 } else { 0.01 };
+            assert!(
+                (top - g.grasp.translation.z - want).abs() < 1e-9,
+                "grasp {i}"
+            );
         }
     }
 
