@@ -16,23 +16,30 @@ from procs import Launcher, free_port, rummage_bin, unique_cell
 pytestmark = pytest.mark.system
 
 
+def _start_slow_cell(tmp_path, launcher, port, cell):
+    """Every service as its own process, one worker, with real-time
+    execution (a task lasts long enough to be interfered with); returns the
+    task planner's process and a connected client."""
+    config = tmp_path / "slow.toml"
+    config.write_text("[robot_driver]\ntime_scale = 1.0\n")
+    launcher.router(port)
+    launcher.service("robot-driver", port, cell, "--objects", "6", "--seed", "1", "--config", str(config))
+    launcher.service("perception", port, cell)
+    launcher.service("mapping", port, cell)
+    planner = launcher.service("task-planner", port, cell)
+    launcher.service("motion-planner", port, cell, "--worker-id", "w0")
+    client = rummage_client.connect(f"tcp/127.0.0.1:{port}", cell=cell, timeout=5.0)
+    client.wait_ready(timeout=60.0, workers=1)
+    return planner, client
+
+
 def test_retrieve_ignores_a_spoofed_end_and_reports_a_lost_planner(tmp_path):
     port, cell = free_port(), unique_cell("retrieve")
-    config = tmp_path / "slow.toml"
-    # Real-time execution: the task lasts long enough to be interfered with.
-    config.write_text("[robot_driver]\ntime_scale = 1.0\n")
     launcher = Launcher(tmp_path / "logs")
     client = None
     retrieve = None
     try:
-        launcher.router(port)
-        launcher.service("robot-driver", port, cell, "--objects", "6", "--seed", "1", "--config", str(config))
-        launcher.service("perception", port, cell)
-        launcher.service("mapping", port, cell)
-        planner = launcher.service("task-planner", port, cell)
-        launcher.service("motion-planner", port, cell, "--worker-id", "w0")
-        client = rummage_client.connect(f"tcp/127.0.0.1:{port}", cell=cell, timeout=5.0)
-        client.wait_ready(timeout=60.0, workers=1)
+        planner, client = _start_slow_cell(tmp_path, launcher, port, cell)
         retrieve = subprocess.Popen(
             [rummage_bin(), "retrieve", "target", "--connect", f"tcp/127.0.0.1:{port}", "--cell", cell],
             stdout=subprocess.PIPE,
@@ -80,21 +87,12 @@ def _wait_for_an_action(client, timeout=60.0):
 
 def test_ctrl_c_and_retrieve_cancel_stop_the_task_with_the_gripper_empty(tmp_path):
     port, cell = free_port(), unique_cell("cancel")
-    config = tmp_path / "slow.toml"
-    config.write_text("[robot_driver]\ntime_scale = 1.0\n")
     launcher = Launcher(tmp_path / "logs")
     client = None
     procs = []
     ep = f"tcp/127.0.0.1:{port}"
     try:
-        launcher.router(port)
-        launcher.service("robot-driver", port, cell, "--objects", "6", "--seed", "1", "--config", str(config))
-        launcher.service("perception", port, cell)
-        launcher.service("mapping", port, cell)
-        launcher.service("task-planner", port, cell)
-        launcher.service("motion-planner", port, cell, "--worker-id", "w0")
-        client = rummage_client.connect(ep, cell=cell, timeout=5.0)
-        client.wait_ready(timeout=60.0, workers=1)
+        _, client = _start_slow_cell(tmp_path, launcher, port, cell)
         cancel = [rummage_bin(), "retrieve", "--cancel", "--connect", ep, "--cell", cell]
 
         idle = subprocess.run(cancel, capture_output=True, text=True, timeout=30)

@@ -338,7 +338,7 @@ fn no_free_placement_fails_with_no_object_can_be_placed() {
         &PlannerConfig::default(),
     );
     assert!(!out.success);
-    let f = out.failure.unwrap();
+    let f = out.failure.clone().unwrap();
     assert!(f.starts_with("infeasible up to resolution level 2"), "{f}");
     // The verdict names every object tried and why it failed.
     assert!(
@@ -349,13 +349,7 @@ fn no_free_placement_fails_with_no_object_can_be_placed() {
         "{f}"
     );
     // Each level tried MoveOrPlaceback: pick, lift out of view, put back.
-    let kinds: Vec<&str> = out
-        .state
-        .actions
-        .iter()
-        .filter(|a| a.outcome == ActionOutcome::Executed)
-        .map(|a| a.kind.as_str())
-        .collect();
+    let kinds = executed_kinds(&out);
     assert_eq!(kinds, ["pick", "move_out_of_view", "place_back"].repeat(3));
     // The object ends where it started.
     assert_eq!(cell.objects[0].pose, cell.objects[0].initial);
@@ -406,8 +400,19 @@ fn move_or_placeback_plans_each_sink_in_the_map_left_by_the_one_before() {
     assert!(lifted.contains(&Some(ObjectId(1))) && lifted.contains(&Some(ObjectId(2))));
 }
 
-#[test]
-fn move_or_placeback_discovers_the_target_then_retrieves_it() {
+/// The kinds of the executed actions, in order.
+fn executed_kinds(out: &TaskOutcome) -> Vec<&str> {
+    out.state
+        .actions
+        .iter()
+        .filter(|a| a.outcome == ActionOutcome::Executed)
+        .map(|a| a.kind.as_str())
+        .collect()
+}
+
+/// A wall hides the target, and no space is free to put anything down:
+/// only MoveOrPlaceback's lift and look can find it.
+fn lift_and_look_scene() -> MockCell {
     let mut cell = MockCell::new();
     cell.unknown_space = true;
     cell.add(1, 2, 0.82, 0.0, TABLE_Z)
@@ -417,19 +422,19 @@ fn move_or_placeback_discovers_the_target_then_retrieves_it() {
         min: [0.84, -0.09, 0.90],
         max: [1.07, 0.09, 1.06],
     });
+    cell
+}
+
+#[test]
+fn move_or_placeback_discovers_the_target_then_retrieves_it() {
+    let mut cell = lift_and_look_scene();
     let out = go(
         &mut cell,
         &request(Algorithm::RcHeuristic, 0),
         &PlannerConfig::default(),
     );
     assert!(out.success, "{:?}", out.failure);
-    let kinds: Vec<&str> = out
-        .state
-        .actions
-        .iter()
-        .filter(|a| a.outcome == ActionOutcome::Executed)
-        .map(|a| a.kind.as_str())
-        .collect();
+    let kinds = executed_kinds(&out);
     assert_eq!(
         kinds,
         ["pick", "move_out_of_view", "place_back", "retrieve"]
@@ -484,15 +489,7 @@ fn random_baseline_retrieves_the_hidden_target() {
 /// task only after that object is down again: the robot is left safe.
 #[test]
 fn a_cancel_while_holding_puts_the_object_down_first() {
-    let mut cell = MockCell::new();
-    cell.unknown_space = true;
-    cell.add(1, 2, 0.82, 0.0, TABLE_Z)
-        .add(9, 0, 0.92, 0.0, TABLE_Z);
-    cell.regions.push(Region {
-        by: Some(ObjectId(1)),
-        min: [0.84, -0.09, 0.90],
-        max: [1.07, 0.09, 1.06],
-    });
+    let mut cell = lift_and_look_scene();
     // Cancelled after the pick and the lift out of view.
     cell.cancel_after = Some(2);
     let out = go(
@@ -503,13 +500,7 @@ fn a_cancel_while_holding_puts_the_object_down_first() {
     assert_eq!(out.failure.as_deref(), Some("cancelled"));
     assert_eq!(cell.held, None, "the robot still holds an object");
     assert_eq!(cell.retrieved, None);
-    let kinds: Vec<&str> = out
-        .state
-        .actions
-        .iter()
-        .filter(|a| a.outcome == ActionOutcome::Executed)
-        .map(|a| a.kind.as_str())
-        .collect();
+    let kinds = executed_kinds(&out);
     assert_eq!(kinds, ["pick", "move_out_of_view", "place_back"]);
 }
 

@@ -89,6 +89,16 @@ def client_config(endpoints: Union[str, List[str]], config_file: Optional[str] =
     return cfg
 
 
+def _task_id_of(reply: Any, ok: str, what: str) -> str:
+    """The task id of a ``{ok: {"task_id": …}}`` reply; raises
+    :class:`RetrievalRefused` for ``{"refused": {"reason": …}}``."""
+    if isinstance(reply, dict) and ok in reply:
+        return str(reply[ok]["task_id"])
+    if isinstance(reply, dict) and "refused" in reply:
+        raise RetrievalRefused(str(reply["refused"].get("reason", "")))
+    raise RummageError(f"unexpected {what} reply: {reply!r}")
+
+
 class Keys:
     """Key expressions of one work cell (``rummage_msgs::keys::Keys``)."""
 
@@ -375,11 +385,7 @@ class Client:
             encoding=zenoh.Encoding.APPLICATION_JSON,
             timeout=timeout,
         )
-        if isinstance(reply, dict) and "accepted" in reply:
-            return str(reply["accepted"]["task_id"])
-        if isinstance(reply, dict) and "refused" in reply:
-            raise RetrievalRefused(str(reply["refused"].get("reason", "")))
-        raise RummageError(f"unexpected task reply: {reply!r}")
+        return _task_id_of(reply, "accepted", "task")
 
     def retrieve(
         self,
@@ -425,11 +431,7 @@ class Client:
             encoding=zenoh.Encoding.APPLICATION_JSON,
             timeout=timeout,
         )
-        if isinstance(reply, dict) and "cancelling" in reply:
-            return str(reply["cancelling"]["task_id"])
-        if isinstance(reply, dict) and "refused" in reply:
-            raise RetrievalRefused(str(reply["refused"].get("reason", "")))
-        raise RummageError(f"unexpected cancel reply: {reply!r}")
+        return _task_id_of(reply, "cancelling", "cancel")
 
     def events(self) -> EventStream:
         """Subscribes to ``task/events``; events are queued from now on."""
