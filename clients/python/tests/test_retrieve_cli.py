@@ -85,7 +85,7 @@ def _wait_for_an_action(client, timeout=60.0):
     raise AssertionError("no action started")
 
 
-def test_ctrl_c_and_retrieve_cancel_stop_the_task_with_the_gripper_empty(tmp_path):
+def test_ctrl_c_retrieve_cancel_and_client_cancel_stop_the_task_with_the_gripper_empty(tmp_path):
     port, cell = free_port(), unique_cell("cancel")
     launcher = Launcher(tmp_path / "logs")
     client = None
@@ -122,6 +122,18 @@ def test_ctrl_c_and_retrieve_cancel_stop_the_task_with_the_gripper_empty(tmp_pat
         assert f"task {task_id}: cancelling" in done.stderr, done.stderr
         st = client.wait_done(timeout=30.0, task_id=task_id)
         assert st.failure == "cancelled", st.failure
+
+        # The Python client's cancel, of this task only.
+        task_id = client.start_retrieval(algorithm="random", seed=3)
+        _wait_for_an_action(client)
+        with pytest.raises(rummage_client.RetrievalRefused) as other:
+            client.cancel(task_id="task-that-does-not-run")
+        assert "is not running" in other.value.reason
+        assert client.cancel(task_id=task_id) == task_id
+        st = client.wait_done(timeout=60.0, task_id=task_id)
+        assert st.phase == "failed" and st.failure == "cancelled", st.failure
+        kinds = [a.kind for a in st.actions if a.outcome == "executed"]
+        assert not kinds or kinds[-1] not in ("pick", "move_out_of_view"), kinds
     finally:
         for p in procs:
             if p.poll() is None:

@@ -72,7 +72,15 @@ pub fn run<C: Cell + ?Sized>(
     let mut failure = result.err().map(|h| h.0);
     if failure.is_some() {
         if let Some(why) = runner.put_down_before_stopping() {
-            failure = failure.map(|f| format!("{f}; the held object was not put down: {why}"));
+            // A task that stopped because it could not put the object
+            // down says so once.
+            failure = failure.map(|f| {
+                if f == why {
+                    f
+                } else {
+                    format!("{f}; the held object was not put down: {why}")
+                }
+            });
         }
     }
     runner.tracker.finish(failure.clone());

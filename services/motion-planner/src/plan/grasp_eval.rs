@@ -65,6 +65,24 @@ impl<'a> Ctx<'a> {
             .collect()
     }
 
+    /// The IK seed of the `k`-th alternative posture of grasp `grasp`: a
+    /// configuration drawn uniformly within the joint limits from a
+    /// stream of its own (the request's seed, the grasp, `k`), so that a
+    /// grasp check and a pick of the same request try the same postures
+    /// whatever else each has drawn before (the task planner's "grasp
+    /// blocked by" edges come from the check).
+    pub(super) fn alternative_seed(&self, grasp: u32, k: u32) -> Vec<f64> {
+        let key = ((grasp as u64) << 32 | k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let mut rng = ChaCha8Rng::seed_from_u64(self.req.seed ^ key ^ 0x616C_7473);
+        let m = self.model();
+        (0..m.dof())
+            .map(|i| {
+                let (lo, hi) = (m.lower_limits()[i], m.upper_limits()[i]);
+                lo + (hi - lo) * rng.random::<f64>()
+            })
+            .collect()
+    }
+
     /// Another arm posture for the feasible grasp `g` (first evaluated as
     /// `first`): IK from random seeds, up to `ik_alternatives` tries counted
     /// in `tries`, kept when feasible and different from the first solution.
@@ -77,7 +95,7 @@ impl<'a> Ctx<'a> {
     ) -> Option<GraspEval> {
         while *tries < self.p.cfg.ik_alternatives && Instant::now() < self.deadline {
             *tries += 1;
-            let seed = self.random_config();
+            let seed = self.alternative_seed(g.index, *tries);
             let alt = self.eval_grasp_from(obj, g, &seed);
             let differs = match (&alt.q_grasp, &first.q_grasp) {
                 (Some(a), Some(b)) => a.iter().zip(b).any(|(x, y)| (x - y).abs() > 0.3),
