@@ -1,12 +1,12 @@
 //! The map pre-flight with no ground truth: a backend that, like
 //! hardware, knows nothing of the world and executes whatever reaches it.
 
+mod common;
+use common::req;
 use rummage_geom::GridSpec;
 use rummage_msgs::map::{VoxelMap, VoxelState};
 use rummage_msgs::objects::PerceivedObjects;
-use rummage_msgs::robot::{
-    ExecuteOutcome, ExecuteRequest, JointState, JointTrajectory, TrajectoryPoint,
-};
+use rummage_msgs::robot::{ExecuteOutcome, JointState, JointTrajectory, TrajectoryPoint};
 use rummage_msgs::ObjectId;
 use rummage_robot::collision::CollisionModel;
 use rummage_robot::dynamics::min_jerk_samples;
@@ -124,15 +124,6 @@ fn map(version: u64, grid: GridSpec, around: Option<[f64; 3]>) -> (PerceivedObje
         camera_eye: Some([0.33, -0.04, 1.25]),
     };
     (objects, map)
-}
-
-fn req(id: &str, t: JointTrajectory) -> ExecuteRequest {
-    ExecuteRequest {
-        action_id: id.into(),
-        description: id.into(),
-        trajectory: t,
-        map_version: 0,
-    }
 }
 
 #[test]

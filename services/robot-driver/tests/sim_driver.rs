@@ -1,5 +1,7 @@
 //! The driver over the simulator backend.
 
+mod common;
+use common::req;
 use rummage_msgs::robot::ExecuteReply;
 use rummage_msgs::robot::{ExecuteOutcome, ExecuteRequest, JointTrajectory, TrajectoryPoint};
 use rummage_msgs::sensor::LABEL_ROBOT;
@@ -120,15 +122,6 @@ fn traj(d: &Driver<SimBackend>, to: &[f64], seconds: f64) -> JointTrajectory {
         joint_names: js.names.clone(),
         points: rest_to_rest(&[js.positions.clone(), to.to_vec()], seconds).0,
         events: vec![],
-    }
-}
-
-fn req(id: &str, t: JointTrajectory) -> ExecuteRequest {
-    ExecuteRequest {
-        action_id: id.into(),
-        description: id.into(),
-        trajectory: t,
-        map_version: 0,
     }
 }
 
