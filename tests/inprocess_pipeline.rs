@@ -315,17 +315,19 @@ fn grasp_contact_diagnostic() {
                     continue;
                 };
                 let q = sol.q;
+                // DIAG_STRICT: the own-shadow shell stays an obstacle.
+                let mut exemptions = vec![Exemption {
+                    object: o.id.0,
+                    scope: ExemptScope::Fingers,
+                }];
+                if std::env::var("DIAG_STRICT").is_err() {
+                    exemptions.push(Exemption {
+                        object: rummage_motion_planner::scene::shell_id(o.id),
+                        scope: ExemptScope::Fingers,
+                    });
+                }
                 let ex = CheckOptions {
-                    exemptions: vec![
-                        Exemption {
-                            object: o.id.0,
-                            scope: ExemptScope::Fingers,
-                        },
-                        Exemption {
-                            object: rummage_motion_planner::scene::shell_id(o.id),
-                            scope: ExemptScope::Fingers,
-                        },
-                    ],
+                    exemptions,
                     all_contacts: true,
                     ..Default::default()
                 };

@@ -96,12 +96,14 @@ pub struct PlannerConfig {
     /// How far the grasp centre lies inside the object from the face the
     /// gripper approaches (m); capped at the object's half extent. Default 0.02.
     pub grasp_depth: f64,
-    /// A second, shallower depth of the top-down grasps (m), tried after
-    /// every grasp at `grasp_depth`: the fingers then stay above what
-    /// stands close beside the object's lower part (a wall in front of a
-    /// tall object, the shadow that wall casts). `0` or a value not below
-    /// `grasp_depth` turns them off. Default 0.01.
-    pub shallow_grasp_depth: f64,
+    /// Fingertip top-down grasps, tried after every grasp at
+    /// `grasp_depth`: the finger pads overlap only this much (m) of the
+    /// object's sides, so the fingers stay above what stands close beside
+    /// the object's lower part (a wall in front of an object that rises a
+    /// little above it, the shadow that wall casts). `0` turns them off;
+    /// the simulator holds an object whose overlap is at least
+    /// `rummage_robot::sda10f::MIN_PAD_OVERLAP`. Default 0.01.
+    pub shallow_grasp_overlap: f64,
     /// Widest object side the fingers close on (m). Default
     /// `sda10f::GRIPPER_USABLE_WIDTH` (0.044).
     pub gripper_width: f64,
@@ -221,7 +223,7 @@ impl Default for PlannerConfig {
             pre_place_offset: 0.08,
             lift_height: 0.12,
             grasp_depth: 0.02,
-            shallow_grasp_depth: 0.01,
+            shallow_grasp_overlap: 0.01,
             shadow_margin: rules.shadow_margin,
             own_shadow_reach: rules.own_shadow_reach,
             own_shadow_gripper: rules.own_shadow_gripper,

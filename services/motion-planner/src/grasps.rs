@@ -11,9 +11,13 @@
 //!   half the height), at `grasp_positions` positions along the axis across
 //!   the fingers: the centre, then pairs towards both ends (a long wall can
 //!   be taken near an end, where its far finger does not meet what stands
-//!   behind the wall's middle). Then the same grasps again at
-//!   `shallow_grasp_depth` (when set): fingers that stay higher clear
-//!   what stands close beside the object's lower part.
+//!   behind the wall's middle). Then the same grasps again as **fingertip
+//!   grasps** (when `shallow_grasp_overlap` is set): the finger pads
+//!   overlap only the top `shallow_grasp_overlap` of the object's sides
+//!   (the grasp centre may then lie above the top face), so the fingers
+//!   clear what stands close beside the object's lower part: a wall in
+//!   front of an object that rises a little above it, the shadow that
+//!   wall casts.
 //! - **Side** grasps: horizontal approach directions in `side_grasp_steps`
 //!   steps over 2π (direction φ points from the gripper towards the object,
 //!   in the object's frame); kept when the width along the closing direction
@@ -80,9 +84,11 @@ pub struct GraspGeometry {
     pub gripper_width: f64,
     /// Depth of the grasp centre past the approached face (m).
     pub grasp_depth: f64,
-    /// Depth of the shallow top-down grasps, after the others (m); `0`
-    /// (or not below `grasp_depth`) = none.
-    pub shallow_grasp_depth: f64,
+    /// How far the finger pads of the fingertip top-down grasps, tried
+    /// after the others, reach down the object's sides (m); `0` = none.
+    /// Their grasp centre lies this much less
+    /// [`rummage_robot::sda10f::FINGER_REACH`] below the top.
+    pub shallow_grasp_overlap: f64,
     /// Pre-grasp offset (m).
     pub pre_grasp_offset: f64,
     /// Lift height (m).
@@ -97,7 +103,7 @@ impl GraspGeometry {
         GraspGeometry {
             gripper_width: c.gripper_width,
             grasp_depth: c.grasp_depth,
-            shallow_grasp_depth: c.shallow_grasp_depth,
+            shallow_grasp_overlap: c.shallow_grasp_overlap,
             pre_grasp_offset: c.pre_grasp_offset,
             lift_height: c.lift_height,
             pitched_steps: c.pitched_grasp_steps,
@@ -189,8 +195,9 @@ pub fn enumerate_grasps(
     let top_steps = res.top_grasp_steps.min(3600);
     let deep = geo.grasp_depth.min(h * 0.5);
     let mut depths = vec![deep];
-    if geo.shallow_grasp_depth > 0.0 && geo.shallow_grasp_depth < deep {
-        depths.push(geo.shallow_grasp_depth);
+    let fingertip = geo.shallow_grasp_overlap - rummage_robot::sda10f::FINGER_REACH;
+    if geo.shallow_grasp_overlap > 0.0 && fingertip < deep {
+        depths.push(fingertip);
     }
     for depth in depths {
         for k in 0..top_steps {
@@ -267,13 +274,13 @@ mod tests {
     fn geo() -> GraspGeometry {
         GraspGeometry {
             pitched_steps: 0,
-            shallow_grasp_depth: 0.0,
+            shallow_grasp_overlap: 0.0,
             ..GraspGeometry::from_config(&PlannerConfig::default())
         }
     }
 
     #[test]
-    fn shallow_top_grasps_repeat_the_top_grasps_higher_after_them() {
+    fn fingertip_top_grasps_repeat_the_top_grasps_higher_after_them() {
         let b = Shape::Box {
             size: [0.03, 0.03, 0.09],
         };
@@ -284,14 +291,16 @@ mod tests {
             &pose,
             &res(4, 0, 1),
             &GraspGeometry {
-                shallow_grasp_depth: 0.01,
+                shallow_grasp_overlap: 0.01,
                 ..geo()
             },
         );
         assert_eq!(both.len(), 2 * plain.len());
         let top = 0.945 + 0.045;
         for (i, g) in both.iter().enumerate() {
-            let want = if i < plain.len() { 0.02 } else { 0.01 };
+            // Fingertip grasps: the centre 5 mm above the top, the pads
+            // 10 mm down the sides.
+            let want = if i < plain.len() { 0.02 } else { -0.005 };
             assert!(
                 (top - g.grasp.translation.z - want).abs() < 1e-9,
                 "grasp {i}"

@@ -2,8 +2,10 @@
 //!
 //! Gripper events name perception's object ids, which the simulator does
 //! not know; an `Attach` grasps the true object the closing fingers
-//! enclose: the line between the finger pads passes through it and it
-//! fits between the open fingers (sticking out past neither by more than
+//! enclose: the line between the finger pads through the grasp centre
+//! passes through it, or the one [`MIN_PAD_OVERLAP`] short of the
+//! fingertips does (a fingertip grasp: at least that much pad overlaps
+//! it), and it fits between the open fingers (sticking out past neither by more than
 //! [`ENCLOSURE_TOLERANCE`]); of several, the one nearest to where the
 //! planner believes the object is (tool pose × `tool_to_object`). A
 //! `Detach` releases the held object where the gripper holds it; it
@@ -33,7 +35,9 @@ use rummage_msgs::sensor::RgbdFrame;
 use rummage_msgs::ObjectId;
 use rummage_robot::collision::{CheckOptions, CollisionModel, ExemptScope, Exemption};
 use rummage_robot::environment::{EnvObject, Environment, HeldObject, WorkspaceBox};
-use rummage_robot::sda10f::{finger_opening_for, width_between_fingers};
+use rummage_robot::sda10f::{
+    finger_opening_for, width_between_fingers, FINGER_REACH, MIN_PAD_OVERLAP,
+};
 use rummage_robot::RobotModel;
 use rummage_scene::synthetic::{self, TruthObject};
 use rummage_sim::{Renderable, Scene, World};
@@ -181,14 +185,15 @@ impl SimBackend {
             }
             let tf = tool.inverse() * pose;
             let open = finger_opening_for(&shape, &tf);
-            let pads = Segment::new(
-                Point3::new(0.0, -open / 2.0, 0.0),
-                Point3::new(0.0, open / 2.0, 0.0),
-            );
             let (ps, local) = shape.to_parry();
-            let between =
+            let between = [0.0, FINGER_REACH - MIN_PAD_OVERLAP].iter().any(|&z| {
+                let pads = Segment::new(
+                    Point3::new(0.0, -open / 2.0, z),
+                    Point3::new(0.0, open / 2.0, z),
+                );
                 intersection_test(&Isometry3::identity(), &pads, &(tf * local), ps.as_ref())
-                    .unwrap_or(false);
+                    .unwrap_or(false)
+            });
             if !between {
                 continue;
             }

@@ -436,6 +436,24 @@ mod pick_and_place {
     }
 
     #[test]
+    fn a_fingertip_grasp_holds_with_enough_pad_on_the_object() {
+        use rummage_robot::sda10f::{FINGER_REACH, MIN_PAD_OVERLAP};
+        // The grasp centre above the top face: the pads overlap the box's
+        // sides by `FINGER_REACH - above`.
+        let above = FINGER_REACH - 0.010;
+        let mut d = one_box();
+        let r = pick(&mut d, [0.0, 0.0, HEIGHT / 2.0 + above]);
+        assert_eq!(r.outcome, ExecuteOutcome::Executed, "{:?}", r.outcome);
+        assert_eq!(d.backend().joint_state().held, Some(ObjectId(1)));
+        // Less pad than `MIN_PAD_OVERLAP` on it holds nothing.
+        let above = FINGER_REACH - MIN_PAD_OVERLAP + 0.003;
+        let mut d = one_box();
+        let why = refused(&pick(&mut d, [0.0, 0.0, HEIGHT / 2.0 + above]));
+        assert!(why.contains("enclose"), "{why}");
+        assert_eq!(d.backend().joint_state().held, None);
+    }
+
+    #[test]
     fn a_release_5_mm_into_or_above_the_table_is_a_collision() {
         for dz in [-0.005, 0.005] {
             let mut d = one_box();

@@ -16,6 +16,17 @@ pub const START_CONFIG: [f64; 7] = [1.75, 0.8, 0.0, -0.66, 0.0, 0.0, 0.0];
 /// Distance from the flange to the grasp centre along the tool z axis (m).
 pub const GRASP_DEPTH: f64 = 0.135;
 
+/// How far the finger pads reach past the grasp centre along the tool z
+/// axis (m): the URDF's finger boxes end at z 0.150 beyond the flange, the
+/// grasp centre is at [`GRASP_DEPTH`].
+pub const FINGER_REACH: f64 = 0.015;
+
+/// Least length of finger pad (m, along the approach) that must overlap an
+/// object for a grasp to hold it: a grasp whose grasp centre lies outside
+/// the object (a fingertip grasp) holds it when the pads overlap it by
+/// this much.
+pub const MIN_PAD_OVERLAP: f64 = 0.008;
+
 /// Maximum finger opening of the gripper (m): the opening of the URDF's
 /// finger geometry ([`crate::collision::CollisionModel::with_opening`]
 /// checks narrower ones).
@@ -160,5 +171,26 @@ mod tests {
         assert!(m.is_finger_link(m.link_index("gripper_left_finger").unwrap()));
         assert!(!m.is_finger_link(m.link_index("gripper_base").unwrap()));
         assert!(m.is_gripper_link(m.link_index("gripper_base").unwrap()));
+    }
+
+    #[test]
+    fn finger_reach_matches_the_urdf_fingers() {
+        use crate::geometry::LinkShape;
+        let m = RobotModel::default_sda10f();
+        let tree = m.tree();
+        for name in ["gripper_left_finger", "gripper_right_finger"] {
+            let l = tree.links.iter().position(|l| l.name == name).unwrap();
+            let j = tree.parent_joint[l].unwrap();
+            let joint_z = tree.joints[j].origin.translation.z;
+            let c = &tree.links[l].collisions[0];
+            let LinkShape::Box { half_extents } = c.shape else {
+                panic!("{name}: not a box");
+            };
+            let tip = joint_z + c.origin.translation.z + half_extents.z;
+            assert!(
+                (tip - GRASP_DEPTH - FINGER_REACH).abs() < 1e-9,
+                "{name}: tip {tip}"
+            );
+        }
     }
 }
