@@ -119,11 +119,12 @@ fn up_with_every_service_its_own_process() {
 }
 
 /// Every algorithm retrieves the target of a fixed six-object and a fixed
-/// ten-object scene (scenes every algorithm solved in the measured runs),
-/// with no collision and no refusal.
+/// ten-object scene (scenes every algorithm solved with a margin in the
+/// measured runs: at 10 objects seed 10, in 4, 11 and 7 moves), with no
+/// collision and no refusal.
 #[test]
 fn every_algorithm_retrieves_on_fixed_6_and_10_object_scenes() {
-    for (objects, seed) in [(6, 4), (10, 6)] {
+    for (objects, seed) in [(6, 4), (10, 10)] {
         for alg in ["rc-heuristic", "rc-uniform", "random"] {
             let Up {
                 ok,

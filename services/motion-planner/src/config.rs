@@ -17,8 +17,8 @@ pub struct RrtConfig {
     pub attempts: u32,
     /// Random shortcut trials on the found path. Default 40.
     pub shortcut_iterations: u32,
-    /// A pick first tries the transit of each arm posture of a grasp with
-    /// one attempt of this many extensions, and only then, for the
+    /// A pick first tries the transit of every arm posture of every grasp
+    /// with one attempt of this many extensions, and only then, for the
     /// postures that ran out of it, the full budget (`attempts` ×
     /// `max_iterations`). 0: the full budget at once. Default 300.
     pub quick_iterations: u32,

@@ -7,8 +7,9 @@
 //!   IK solution at grasp and pre-grasp, a free straight approach and lift
 //!   and a transit path wins: start → pre-grasp → grasp (Attach) → lift.
 //!   A grasp's arm postures (its first IK solution, then alternatives from
-//!   random seeds) each get a quick RRT-Connect attempt first, then the
-//!   full budget ([`crate::config::RrtConfig::quick_iterations`]).
+//!   random seeds) each get a quick RRT-Connect attempt; the postures that
+//!   ran out of it get the full budget after every grasp had its quick
+//!   try ([`crate::config::RrtConfig::quick_iterations`]).
 //! - `Place`: candidates in order; the first whose placed volume is free,
 //!   with IK at place and pre-place, a free descent, a free retreat and a
 //!   transit path wins: start → pre-place → place (Detach) → pre-place.
@@ -248,6 +249,7 @@ impl Planner {
             Ok(held) => ctx.run(held),
         };
         ctx.stats.total_s = t0.elapsed().as_secs_f64();
+        tracing::debug!(goal = ?req.goal, ok = out.is_ok(), stats = ?ctx.stats, "planned");
         let outcome = match out {
             Ok(s) => PlanOutcome::Planned(s),
             Err(f) => PlanOutcome::Failed(f),

@@ -752,6 +752,44 @@ fn a_transit_that_runs_out_of_the_quick_budget_gets_the_full_one() {
     assert!(found >= 3, "only {found} picks needed RRT-Connect");
 }
 
+/// Every grasp gets its quick transit try before any posture gets the full
+/// budget. With a quick budget of one extension, the picks of a fixed
+/// 14-object scene whose grasp the default planner reached only through
+/// RRT-Connect are mostly completed by another grasp whose transit needs
+/// no RRT-Connect (at most the one quick extension per posture tried);
+/// giving the full budget to each grasp in turn completed none that way.
+#[test]
+fn a_later_grasp_with_a_quick_transit_wins_over_the_full_budget_on_an_earlier_one() {
+    let pl = planner();
+    let mut quick_cfg = PlannerConfig::default();
+    quick_cfg.rrt.quick_iterations = 1;
+    let quick = rummage_motion_planner::Planner::with_collision_model(cm(), quick_cfg);
+    let seed = 103;
+    let p = problem(seed, 14);
+    let (mut needed_rrt, mut quick_other) = (0, 0);
+    for o in p.scene.objects() {
+        let r = request(PlanGoal::Pick { object: o.id }, seed);
+        let (out, st) = pl.plan_with_stats(&p.scene, &r);
+        if !matches!(out, PlanOutcome::Planned(_)) || st.rrt_iterations < 10 {
+            continue;
+        }
+        needed_rrt += 1;
+        let first = planned(out).grasp;
+        let (out, qst) = quick.plan_with_stats(&p.scene, &r);
+        let s = planned(out);
+        truth_check(&cm(), &p.sim, &s.trajectory, None, 0.02)
+            .unwrap_or_else(|e| panic!("pick {}: {e}", o.id));
+        if qst.rrt_iterations <= qst.grasps_evaluated && s.grasp != first {
+            quick_other += 1;
+        }
+    }
+    assert!(needed_rrt >= 4, "only {needed_rrt} picks needed RRT-Connect");
+    assert!(
+        2 * quick_other >= needed_rrt,
+        "{quick_other} of {needed_rrt} picks completed by another grasp's quick transit"
+    );
+}
+
 /// A put-down that keeps another object reachable: of two free spots, the
 /// one standing where the arm reaches for the kept object is tried after
 /// the other; without `keep_reachable` the given order wins.

@@ -81,7 +81,7 @@ struct Candidate {
     pick: Result<PickPlan, String>,
     pick_planning_s: f64,
     candidates: Vec<rummage_msgs::Pose>,
-    /// Index into the place batch, when a place was requested.
+    /// Index into the place batch: set exactly when the pick planned.
     place: Option<usize>,
 }
 
@@ -96,7 +96,8 @@ fn mop_attempt(n: u64) -> u64 {
 }
 
 impl<C: Cell + ?Sized> Runner<'_, C> {
-    /// TryMoveOne: tries the sinks in `order`, k at a time. Also returns
+    /// TryMoveOne: tries the sinks in `order` that have a spot to go to,
+    /// k at a time (a sink with none is not picked). Also returns
     /// the sinks it tried and could not move (no pick plan, no valid
     /// placement, no place plan), for the stall check.
     pub(crate) fn try_move_one(
@@ -113,12 +114,43 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
         let mut picked = false;
         let mut unmovable = Vec::new();
         let order = self.place_blockers_first(scene, order, uniform_places);
-        for chunk in order.chunks(k) {
+        let mut rest = order.iter().copied();
+        loop {
+            // The next k sinks with a spot to go to. A sink with none is
+            // not picked (the pick plan would be thrown away): it is
+            // recorded as unplaceable at once, in its place in the order.
+            let mut chunk: Vec<(ObjectId, Vec<rummage_msgs::Pose>)> = Vec::with_capacity(k);
+            for o in rest.by_ref() {
+                let t0 = Instant::now();
+                let spots = self.placements(scene, o, attempt, uniform_places);
+                self.tracker.add_planning(t0.elapsed().as_secs_f64());
+                if spots.is_empty() {
+                    unmovable.push(o);
+                    self.note_why(o, "no free spot off its current one");
+                    self.tracker.record(
+                        ActionKind::Place,
+                        Some(o),
+                        ActionOutcome::Failed {
+                            reason: "no valid placement".into(),
+                        },
+                        0.0,
+                        format!("place {o}"),
+                    );
+                    continue;
+                }
+                chunk.push((o, spots));
+                if chunk.len() == k {
+                    break;
+                }
+            }
+            if chunk.is_empty() {
+                break;
+            }
             self.check_limits()?;
             let start = scene.obs.joints.positions.clone();
             let picks: Vec<_> = chunk
                 .iter()
-                .map(|&o| {
+                .map(|&(o, _)| {
                     let seed = self.seed_for(Purpose::Pick, o, attempt);
                     self.request(
                         &scene.obs,
@@ -132,34 +164,29 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
             let replies = self.plan_batch(picks);
             let mut cands: Vec<Candidate> = Vec::with_capacity(chunk.len());
             let mut places = Vec::new();
-            for (&o, reply) in chunk.iter().zip(&replies) {
+            for ((o, spots), reply) in chunk.into_iter().zip(&replies) {
                 let pick = Self::pick_plan(reply);
                 let mut c = Candidate {
                     object: o,
                     pick_planning_s: Self::planning_s(reply),
                     pick,
-                    candidates: vec![],
+                    candidates: spots,
                     place: None,
                 };
                 if let Ok(p) = &c.pick {
-                    let t0 = Instant::now();
-                    c.candidates = self.placements(scene, o, attempt, uniform_places);
-                    self.tracker.add_planning(t0.elapsed().as_secs_f64());
-                    if !c.candidates.is_empty() {
-                        let seed = self.seed_for(Purpose::Place, o, attempt);
-                        let held = HeldObject {
-                            object: o,
-                            tool_to_object: p.grasp,
-                            shape: scene.shape_and_pose(o).0,
-                        };
-                        let goal = PlanGoal::Place {
-                            object: o,
-                            candidates: c.candidates.clone(),
-                            keep_reachable: self.keep_reachable_for(o),
-                        };
-                        c.place = Some(places.len());
-                        places.push(self.request(&scene.obs, p.end(), Some(held), goal, seed));
-                    }
+                    let seed = self.seed_for(Purpose::Place, o, attempt);
+                    let held = HeldObject {
+                        object: o,
+                        tool_to_object: p.grasp,
+                        shape: scene.shape_and_pose(o).0,
+                    };
+                    let goal = PlanGoal::Place {
+                        object: o,
+                        candidates: c.candidates.clone(),
+                        keep_reachable: self.keep_reachable_for(o),
+                    };
+                    c.place = Some(places.len());
+                    places.push(self.request(&scene.obs, p.end(), Some(held), goal, seed));
                 }
                 cands.push(c);
             }
@@ -190,20 +217,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                     pick.planning_s,
                     format!("pick {o}"),
                 );
-                let Some(pi) = c.place else {
-                    unmovable.push(o);
-                    self.note_why(o, "no free spot off its current one");
-                    self.tracker.record(
-                        ActionKind::Place,
-                        Some(o),
-                        ActionOutcome::Failed {
-                            reason: "no valid placement".into(),
-                        },
-                        0.0,
-                        format!("place {o}"),
-                    );
-                    continue;
-                };
+                let pi = c.place.expect("every planned pick has a place request");
                 let reply = &place_replies[pi];
                 let (traj, idx) = match Self::motion_plan(reply) {
                     Ok((t, i, _)) => (t, i),

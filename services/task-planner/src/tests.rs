@@ -351,6 +351,14 @@ fn no_free_placement_fails_with_no_object_can_be_placed() {
     // Each level tried MoveOrPlaceback: pick, lift out of view, put back.
     let kinds = executed_kinds(&out);
     assert_eq!(kinds, ["pick", "move_out_of_view", "place_back"].repeat(3));
+    // TryMoveOne planned no pick of an object with nowhere to go: the
+    // only pick plans are MoveOrPlaceback's, one per level.
+    let picks = cell
+        .plan_log
+        .iter()
+        .filter(|(_, goal)| goal.starts_with("Pick"))
+        .count();
+    assert_eq!(picks, 3, "{:?}", cell.plan_log);
     // The object ends where it started.
     assert_eq!(cell.objects[0].pose, cell.objects[0].initial);
 }

@@ -12,6 +12,7 @@
 //! - [`synthetic`] turns known object poses into perception and mapping
 //!   messages, for tests and benchmarks.
 
+pub mod cell_boxes;
 pub mod robot_space;
 pub mod rules;
 pub mod scene;

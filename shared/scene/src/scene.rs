@@ -43,7 +43,7 @@
 //!   `X`'s shell: the strip of its own shadow the far finger of a grasp of
 //!   `X` must pass through (a camera that is not straight overhead cannot
 //!   see it). [`PlanningScene::pick_environment`] turns the shell into
-//!   1-voxel boxes with id [`shell_id`]`(X)`, so a plan that picks `X` can
+//!   boxes of whole voxels (exactly its voxels) with id [`shell_id`]`(X)`, so a plan that picks `X` can
 //!   let the **fingers alone** enter them; every other link, the held
 //!   object, and every plan that does not pick `X` still treat them as
 //!   blocked. A voxel holding a partially seen object's points is never
@@ -204,7 +204,8 @@ pub struct PickEnvironment {
     pub full: PreparedEnvironment,
     /// The voxel obstacles without the shell.
     pub voxels: Environment,
-    /// The shell as 1-voxel boxes.
+    /// The shell as boxes of whole voxels (exactly its voxels,
+    /// [`crate::cell_boxes::merge_cells`]).
     pub shell: Vec<EnvObject>,
     /// Their environment id.
     pub shell_id: u32,
@@ -639,7 +640,7 @@ impl PlanningScene {
     }
 
     /// The environments of a plan that picks `id`: `id`'s own-shadow shell
-    /// leaves the voxel obstacles and becomes 1-voxel boxes with id
+    /// leaves the voxel obstacles and becomes boxes of whole voxels with id
     /// [`shell_id`]`(id)` that an exemption can let the fingers enter
     /// (module docs). `None` when `id` has no shell.
     pub fn pick_environment(&self, id: ObjectId) -> Option<Arc<PickEnvironment>> {
@@ -660,17 +661,21 @@ impl PlanningScene {
         }
         let g = self.grid?;
         let mut blocked = self.blocked.clone();
-        let size = [g.resolution; 3];
-        let mut shell = Vec::with_capacity(cells.len());
         for &idx in cells {
             blocked[idx] = false;
-            let c = g.center(g.ijk(idx));
-            shell.push(EnvObject {
-                id: shell_id(id),
-                shape: Shape::Box { size },
-                pose: Isometry3::translation(c.x, c.y, c.z),
-            });
         }
+        // Exactly the shell's voxels, as few boxes as runs allow.
+        let shell: Vec<EnvObject> = crate::cell_boxes::merge_cells(&g, cells)
+            .iter()
+            .map(|b| {
+                let (c, size) = b.center_and_size(&g);
+                EnvObject {
+                    id: shell_id(id),
+                    shape: Shape::Box { size },
+                    pose: Isometry3::translation(c[0], c[1], c[2]),
+                }
+            })
+            .collect();
         // The shell is taken out of the scene's blocked voxels: its
         // distance field and counts still bound the rest.
         let mut voxels = Environment::new();

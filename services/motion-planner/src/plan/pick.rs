@@ -377,6 +377,10 @@ impl<'a> Ctx<'a> {
         // wrist would meet it) come after every other: they can only put
         // it back.
         let mut deferred = Vec::new();
+        // Postures whose transit ran out of the quick RRT budget, retried
+        // with the full one after every grasp had its quick try (the
+        // deferred ones after the others).
+        let mut again = Vec::new();
         for (i, g) in grasps.iter().enumerate() {
             let ev = self.eval_grasp(&obj, g);
             if ev.feasible()
@@ -390,7 +394,7 @@ impl<'a> Ctx<'a> {
                 );
                 deferred.push(i);
             } else if ev.feasible() {
-                if let Some(done) = self.try_complete(&obj, g, &ev, &mut last_failure) {
+                if let Some(done) = self.try_postures(&obj, g, &ev, &mut last_failure, &mut again) {
                     evals.push(ev);
                     return Ok(self.picked(done, &obj, &grasps, &mut evals));
                 }
@@ -400,14 +404,22 @@ impl<'a> Ctx<'a> {
                 break;
             }
         }
+        if let Some(done) = self.retry_full(&obj, &mut again, &mut last_failure) {
+            return Ok(self.picked(done, &obj, &grasps, &mut evals));
+        }
         for i in deferred {
             if Instant::now() >= self.deadline {
                 break;
             }
             let ev = evals[i].clone();
-            if let Some(done) = self.try_complete(&obj, &grasps[i], &ev, &mut last_failure) {
+            if let Some(done) =
+                self.try_postures(&obj, &grasps[i], &ev, &mut last_failure, &mut again)
+            {
                 return Ok(self.picked(done, &obj, &grasps, &mut evals));
             }
+        }
+        if let Some(done) = self.retry_full(&obj, &mut again, &mut last_failure) {
+            return Ok(self.picked(done, &obj, &grasps, &mut evals));
         }
         let report = self.report(&obj, &grasps, &mut evals);
         if report.with_ik == 0 {
@@ -428,37 +440,39 @@ impl<'a> Ctx<'a> {
     }
 
     /// Completes the feasible grasp `g` (its evaluation `ev`, then IK
-    /// alternatives): the motion and the object's pose in the tool frame,
-    /// or `None` (the reason in `last_failure`).
-    pub(super) fn try_complete(
+    /// alternatives) with the quick transit budget: the motion and the
+    /// object's pose in the tool frame, or `None` (the reason in
+    /// `last_failure`). A posture whose transit goal lies in a pocket that
+    /// RRT-Connect takes thousands of extensions to enter should not hold
+    /// up another grasp that it reaches in a few: postures whose transit
+    /// only ran out of the quick budget are pushed to `again` (with `g`'s
+    /// index) for [`Ctx::retry_full`]. Without a quick budget every
+    /// posture gets the full one here.
+    pub(super) fn try_postures(
         &mut self,
         obj: &SceneObject,
         g: &Grasp,
         ev: &GraspEval,
         last_failure: &mut String,
+        again: &mut Vec<(Grasp, GraspEval)>,
     ) -> Option<(PlannedMotion, Isometry3<f64>)> {
-        // First every posture with the quick transit budget: a posture
-        // whose transit goal lies in a pocket that RRT-Connect takes
-        // thousands of extensions to enter should not hold up another
-        // posture that it reaches in a few. Then, with the full budget,
-        // those whose transit only ran out of the quick one.
         self.rrt_quick = self.p.cfg.rrt.quick_iterations > 0;
-        let mut again = Vec::new();
         let mut tries = 0;
         let mut alt: Option<GraspEval> = None;
+        let mut done = None;
         loop {
             let cand = alt.as_ref().unwrap_or(ev);
             self.open = cand.open;
             self.rrt_cut_short = false;
             match self.complete_pick(obj, g, cand) {
-                Ok(done) => {
-                    self.rrt_quick = false;
-                    return Some(done);
+                Ok(d) => {
+                    done = Some(d);
+                    break;
                 }
                 Err(e) => *last_failure = e,
             }
             if self.rrt_cut_short {
-                again.push(alt.clone().unwrap_or_else(|| ev.clone()));
+                again.push((g.clone(), cand.clone()));
             }
             alt = self.alternative(obj, g, ev, &mut tries);
             if alt.is_none() {
@@ -466,12 +480,23 @@ impl<'a> Ctx<'a> {
             }
         }
         self.rrt_quick = false;
-        for cand in again {
+        done
+    }
+
+    /// The postures of `again` (grasp, evaluation) with the full transit
+    /// budget, in order, until one completes; `again` is emptied.
+    pub(super) fn retry_full(
+        &mut self,
+        obj: &SceneObject,
+        again: &mut Vec<(Grasp, GraspEval)>,
+        last_failure: &mut String,
+    ) -> Option<(PlannedMotion, Isometry3<f64>)> {
+        for (g, cand) in std::mem::take(again) {
             if Instant::now() >= self.deadline {
                 break;
             }
             self.open = cand.open;
-            match self.complete_pick(obj, g, &cand) {
+            match self.complete_pick(obj, &g, &cand) {
                 Ok(done) => return Some(done),
                 Err(e) => *last_failure = e,
             }

@@ -308,16 +308,19 @@ fn the_own_shadow_shell_is_only_for_a_pick_of_its_object() {
     assert_eq!(s.shell_voxels(ObjectId(99)), 0);
     assert!(s.pick_environment(ObjectId(99)).is_none());
     let pick = s.pick_environment(X).unwrap();
-    assert_eq!(pick.shell.len(), n);
+    // The shell's boxes hold exactly its voxels, in fewer boxes.
+    assert_eq!(shell_box_voxels(&pick, &g), n);
+    assert!(
+        pick.shell.len() < n,
+        "{} boxes of {n} voxels",
+        pick.shell.len()
+    );
     assert!(pick.shell.iter().all(|b| b.id == shell_id(X)));
-    // The shadow voxel behind the box is a shell box, not a voxel, in the
-    // pick environment, and still a voxel obstacle in the scene's.
+    // The shadow voxel behind the box is in a shell box, not a voxel, in
+    // the pick environment, and still a voxel obstacle in the scene's.
     let back = g.locate(&Point3::new(0.8, 0.035, 0.925)).unwrap();
     let c = g.center(back);
-    assert!(pick
-        .shell
-        .iter()
-        .any(|b| (b.pose.translation.vector - c.coords).norm() < 1e-9));
+    assert!(pick.shell.iter().any(|b| box_holds(b, &c)));
     let field = |env: &Environment| env.voxels.as_ref().unwrap().blocked()[g.linear(back)];
     assert!(!field(&pick.voxels) && !field(pick.full.env()));
     assert!(field(s.environment()));
@@ -353,7 +356,7 @@ fn a_pick_environment_is_built_once_per_scene_and_again_for_changed_voxels() {
     assert!(n >= 1);
     let b = cleared.pick_environment(X).unwrap();
     assert!(!Arc::ptr_eq(&a, &b));
-    assert_eq!(b.shell.len() + n, a.shell.len());
+    assert_eq!(shell_box_voxels(&b, &g) + n, shell_box_voxels(&a, &g));
     // A clone shares nothing either (its cache starts empty).
     assert!(!Arc::ptr_eq(&a, &s.clone().pick_environment(X).unwrap()));
 }
@@ -374,4 +377,27 @@ fn a_derived_scene_is_remembered_for_its_key_only() {
     assert!(Arc::ptr_eq(&a, &again));
     assert!(!Arc::ptr_eq(&a, &b));
     assert_eq!(calls, 2);
+}
+
+/// Voxels in the shell boxes of a pick environment.
+fn shell_box_voxels(p: &PickEnvironment, g: &GridSpec) -> usize {
+    p.shell
+        .iter()
+        .map(|b| match b.shape {
+            Shape::Box { size } => size
+                .iter()
+                .map(|s| (s / g.resolution).round() as usize)
+                .product::<usize>(),
+            _ => panic!("a shell box is a box: {b:?}"),
+        })
+        .sum()
+}
+
+/// Whether the point `c` lies inside the (axis-aligned) shell box `b`.
+fn box_holds(b: &EnvObject, c: &Point3<f64>) -> bool {
+    let Shape::Box { size } = b.shape else {
+        return false;
+    };
+    let d = c.coords - b.pose.translation.vector;
+    (0..3).all(|a| d[a].abs() < 0.5 * size[a])
 }
