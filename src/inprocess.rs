@@ -124,9 +124,21 @@ impl Cell for InProcessCell {
             .backend_mut()
             .capture(true)
             .ok_or_else(|| CellError::Sense("no camera".into()))?;
+        // As the perception service does: what the gripper holds is
+        // masked like the robot.
+        let holding = joints.held.map(|h| {
+            let t = self
+                .planner
+                .collision_model()
+                .model()
+                .tool_pose(&joints.positions)
+                .translation
+                .vector;
+            (h, [t.x, t.y, t.z])
+        });
         let out = self
             .perception
-            .process(&frame, None)
+            .process_holding(&frame, None, holding)
             .map_err(|e| CellError::Sense(e.to_string()))?;
         self.map
             .update(&out.labelled)

@@ -89,11 +89,11 @@ pub async fn run(bus: Bus, cfg: PerceptionService, mut shutdown: Shutdown) -> Re
             frame = newer;
         }
         let t = std::time::Instant::now();
-        let (q, release) = joints
+        let (q, release, held) = joints
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .as_ref()
-            .map(|j| (Some(j.positions.clone()), j.last_release))
+            .map(|j| (Some(j.positions.clone()), j.last_release, j.held))
             .unwrap_or_default();
         // The driver publishes the joint state before the frame of an
         // action, so a release is known before the frame that follows it.
@@ -109,7 +109,14 @@ pub async fn run(bus: Bus, cfg: PerceptionService, mut shutdown: Shutdown) -> Re
                 }
                 _ => None,
             };
-            perception.process(&frame, mask.as_deref())
+            // What the gripper holds is masked like the robot.
+            let holding = held
+                .zip(q.as_ref().filter(|q| q.len() == robot.dof()))
+                .map(|(h, q)| {
+                    let t = robot.tool_pose(q).translation.vector;
+                    (h, [t.x, t.y, t.z])
+                });
+            perception.process_holding(&frame, mask.as_deref(), holding)
         });
         match out {
             Ok(out) => {

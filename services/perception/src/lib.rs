@@ -27,6 +27,7 @@ pub mod cloud;
 pub mod config;
 pub mod error;
 pub mod fit;
+pub mod held;
 pub mod pipeline;
 pub mod plane;
 pub mod recognise;

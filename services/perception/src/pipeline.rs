@@ -57,6 +57,11 @@ impl Perception {
         &self.tracker
     }
 
+    /// The model library.
+    pub fn library(&self) -> &ModelLibrary {
+        &self.library
+    }
+
     /// The robot let `object` go at `pose` (see [`Tracker::released`]);
     /// false for an object the belief does not know.
     pub fn released(&mut self, object: rummage_msgs::ObjectId, pose: rummage_geom::Pose) -> bool {
@@ -146,6 +151,19 @@ impl Perception {
         frame: &RgbdFrame,
         robot_mask: Option<&[bool]>,
     ) -> Result<PerceptionOutput, PerceptionError> {
+        self.process_holding(frame, robot_mask, None)
+    }
+
+    /// [`Perception::process`] while the robot reports holding an object:
+    /// `held` is the object and the tool position (world) at the frame's
+    /// joint state; the pixels within the object's reach of the tool are
+    /// masked like the robot ([`crate::held`]).
+    pub fn process_holding(
+        &mut self,
+        frame: &RgbdFrame,
+        robot_mask: Option<&[bool]>,
+        held: Option<(rummage_msgs::ObjectId, [f64; 3])>,
+    ) -> Result<PerceptionOutput, PerceptionError> {
         frame.validate()?;
         let n = frame.intrinsics.pixel_count();
         if let Some(m) = robot_mask {
@@ -157,6 +175,14 @@ impl Perception {
             }
         }
         let cloud = Cloud::new(frame);
+        let with_held: Option<Vec<bool>> = held.map(|(object, tool)| {
+            let near = crate::held::near_tool_mask(&cloud, tool, self.held_reach(object));
+            match robot_mask {
+                Some(m) => m.iter().zip(near).map(|(&a, b)| a || b).collect(),
+                None => near,
+            }
+        });
+        let robot_mask = with_held.as_deref().or(robot_mask);
         let seg = self.segment(frame, &cloud, robot_mask);
         let dets = recognise(&seg.segments, &self.library, frame, &self.config);
         let dets = self.merge_split(frame, seg.segments, dets);

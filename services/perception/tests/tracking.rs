@@ -384,3 +384,79 @@ fn a_look_alike_detection_where_a_track_stands_is_that_track() {
     assert_ne!(other[1], ids[0]);
     assert_eq!(o.discovered, vec![other[1]]);
 }
+
+/// The frame after a pick shows the held object in the air. Told what the
+/// robot holds and where the tool is, perception masks it like the robot;
+/// not told, it takes it for a new object floating above the table.
+#[test]
+fn an_object_held_in_the_air_is_not_a_new_object() {
+    for mask in [true, false] {
+        held_in_the_air(mask);
+    }
+}
+
+fn held_in_the_air(mask: bool) {
+    let (s, world) = (0..40u64)
+        .map(|seed| {
+            let s = generate(&GenerateOptions {
+                objects: 8,
+                seed,
+                ..Default::default()
+            })
+            .unwrap();
+            let w = World::new(s.clone());
+            (s, w)
+        })
+        .find(|(_, w)| w.supported_by(ObjectId(2)).is_empty())
+        .expect("some scene has a free wall");
+    let lib = s.library();
+    let mut told = Perception::new(PerceptionConfig::default(), lib.clone()).unwrap();
+    let first = told.process(&frame(&world, 1, mask), None).unwrap().objects;
+    let mut untold = told.clone();
+    let wall_model = s.object(ObjectId(2)).unwrap().model;
+    let wall = first
+        .objects
+        .iter()
+        .find(|o| o.model == Some(wall_model))
+        .map(|o| o.id)
+        .expect("the wall is recognised");
+    // Grasped at its centre and lifted 25 cm, in the camera's view.
+    let mut lifted = world.clone();
+    let at = lifted.pose(ObjectId(2)).unwrap();
+    lifted.attach(ObjectId(2), Isometry3::identity()).unwrap();
+    let tool = Isometry3::translation(0.0, 0.0, 0.25) * at;
+    lifted.move_held(&tool);
+    let f = frame(&lifted, 2, mask);
+    // Lifting the wall may reveal what it hid; only what floats is wrong.
+    let floating = |o: &rummage_msgs::objects::PerceivedObjects| -> Vec<ObjectId> {
+        o.objects
+            .iter()
+            .filter(|x| x.pose.position[2] > at.translation.z + 0.18)
+            .map(|x| x.id)
+            .collect()
+    };
+    let phantom = untold.process(&f, None).unwrap().objects;
+    let ghosts = floating(&phantom);
+    // With the instance mask the held wall's pixels form a segment of
+    // their own (from depth alone they did not here: nothing to compare).
+    if mask {
+        assert!(
+            ghosts.iter().any(|g| phantom.discovered.contains(g)),
+            "without the robot's word the held wall looks new: {ghosts:?}"
+        );
+    }
+    let t = tool.translation.vector;
+    let out = told
+        .process_holding(&f, None, Some((wall, [t.x, t.y, t.z])))
+        .unwrap()
+        .objects;
+    assert!(
+        floating(&out).is_empty(),
+        "mask={mask}: wall {wall} at {:?}: {:?}",
+        at.translation,
+        out.objects
+            .iter()
+            .map(|o| (o.id, o.model, o.pose.position, o.status))
+            .collect::<Vec<_>>()
+    );
+}
