@@ -783,7 +783,10 @@ fn a_later_grasp_with_a_quick_transit_wins_over_the_full_budget_on_an_earlier_on
             quick_other += 1;
         }
     }
-    assert!(needed_rrt >= 4, "only {needed_rrt} picks needed RRT-Connect");
+    assert!(
+        needed_rrt >= 4,
+        "only {needed_rrt} picks needed RRT-Connect"
+    );
     assert!(
         2 * quick_other >= needed_rrt,
         "{quick_other} of {needed_rrt} picks completed by another grasp's quick transit"

@@ -14,23 +14,27 @@ fn frame(world: &World, seq: u64, mask: bool) -> rummage_msgs::sensor::RgbdFrame
         .to_frame(&s.camera, seq, seq, true, mask)
 }
 
+/// An 8-object scene whose hiding wall (object 2) supports nothing.
+fn free_wall_scene() -> (rummage_sim::Scene, World) {
+    (0..40u64)
+        .map(|seed| {
+            let s = generate(&GenerateOptions {
+                objects: 8,
+                seed,
+                ..Default::default()
+            })
+            .unwrap();
+            let w = World::new(s.clone());
+            (s, w)
+        })
+        .find(|(_, w)| w.supported_by(ObjectId(2)).is_empty())
+        .expect("some scene has a free wall")
+}
+
 #[test]
 fn ids_are_stable_and_removal_reveals_the_target() {
     for mask in [true, false] {
-        // A scene whose hiding wall (object 2) supports nothing.
-        let (s, mut world) = (0..40u64)
-            .map(|seed| {
-                let s = generate(&GenerateOptions {
-                    objects: 8,
-                    seed,
-                    ..Default::default()
-                })
-                .unwrap();
-                let w = World::new(s.clone());
-                (s, w)
-            })
-            .find(|(_, w)| w.supported_by(ObjectId(2)).is_empty())
-            .expect("some scene has a free wall");
+        let (s, mut world) = free_wall_scene();
         let lib = s.library();
         let target_model = lib.by_name(TARGET_MODEL_NAME).unwrap().id;
         let mut p = Perception::new(PerceptionConfig::default(), lib.clone()).unwrap();
@@ -396,19 +400,7 @@ fn an_object_held_in_the_air_is_not_a_new_object() {
 }
 
 fn held_in_the_air(mask: bool) {
-    let (s, world) = (0..40u64)
-        .map(|seed| {
-            let s = generate(&GenerateOptions {
-                objects: 8,
-                seed,
-                ..Default::default()
-            })
-            .unwrap();
-            let w = World::new(s.clone());
-            (s, w)
-        })
-        .find(|(_, w)| w.supported_by(ObjectId(2)).is_empty())
-        .expect("some scene has a free wall");
+    let (s, world) = free_wall_scene();
     let lib = s.library();
     let mut told = Perception::new(PerceptionConfig::default(), lib.clone()).unwrap();
     let first = told.process(&frame(&world, 1, mask), None).unwrap().objects;
