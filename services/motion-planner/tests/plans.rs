@@ -714,6 +714,14 @@ fn the_final_check_refuses_motions_into_scene_objects_and_into_what_they_release
     assert_eq!(checked.segments, 2);
 }
 
+/// The default planner with a quick RRT budget of one extension: every
+/// transit that needs RRT-Connect runs out of it.
+fn one_extension_quick_planner() -> rummage_motion_planner::Planner {
+    let mut cfg = PlannerConfig::default();
+    cfg.rrt.quick_iterations = 1;
+    rummage_motion_planner::Planner::with_collision_model(cm(), cfg)
+}
+
 /// A pick tries each arm posture's transit with the quick RRT budget
 /// first, then gives the full budget to the postures that ran out of it:
 /// with a quick budget of one extension, the picks whose transit needs
@@ -721,9 +729,7 @@ fn the_final_check_refuses_motions_into_scene_objects_and_into_what_they_release
 #[test]
 fn a_transit_that_runs_out_of_the_quick_budget_gets_the_full_one() {
     let pl = planner();
-    let mut quick_cfg = PlannerConfig::default();
-    quick_cfg.rrt.quick_iterations = 1;
-    let quick = rummage_motion_planner::Planner::with_collision_model(cm(), quick_cfg);
+    let quick = one_extension_quick_planner();
     let mut found = 0;
     for seed in 101..111 {
         let p = problem(seed, 14);
@@ -761,9 +767,7 @@ fn a_transit_that_runs_out_of_the_quick_budget_gets_the_full_one() {
 #[test]
 fn a_later_grasp_with_a_quick_transit_wins_over_the_full_budget_on_an_earlier_one() {
     let pl = planner();
-    let mut quick_cfg = PlannerConfig::default();
-    quick_cfg.rrt.quick_iterations = 1;
-    let quick = rummage_motion_planner::Planner::with_collision_model(cm(), quick_cfg);
+    let quick = one_extension_quick_planner();
     let seed = 103;
     let p = problem(seed, 14);
     let (mut needed_rrt, mut quick_other) = (0, 0);
