@@ -236,6 +236,16 @@ pub struct PlannerConfig {
     /// paper, whose `rank³ + 0.001` prefers a sink that hides nothing to
     /// one of rank 0.05); default `true`.
     pub value_first: bool,
+    /// RC heuristic: a sink that TryMoveOne cannot move for want of a spot
+    /// (or a place plan) is lifted out of view (MoveOrPlaceback) before a
+    /// sink later in the order moves, unless it was lifted before and the
+    /// space it hides is the same since ([`crate::runner::behind_signature`]):
+    /// the lift shows what it hides (more than the later sinks, by rank)
+    /// and, with it gone, the space in its own shadow where it may be put
+    /// down, while moving the later ones fills the few free spots it needs.
+    /// Nothing is dropped, only the order changes (beyond the paper);
+    /// default `true`.
+    pub look_before_moving_others: bool,
     /// Resolution escalation levels after the first; default `2`.
     pub max_escalations: u32,
     /// Iterations after a failed place during which TryMoveOne tries that
@@ -318,6 +328,7 @@ impl Default for PlannerConfig {
             avoid_current_spot: true,
             place_blockers_first: true,
             value_first: true,
+            look_before_moving_others: true,
             max_escalations: 2,
             stall_iterations: 6,
             juggle_moves: 2,

@@ -61,6 +61,10 @@ pub(crate) enum MoveResult {
         /// Some sink had a pick plan.
         picked: bool,
     },
+    /// This sink, earlier in the order than any that could move, has no
+    /// spot to go to (or no place plan): lift it out of view first
+    /// (only with a `look` list; nothing was executed).
+    LookFirst(ObjectId),
 }
 
 /// What MoveOrPlaceback did.
@@ -71,8 +75,9 @@ enum MopResult {
     Disturbed,
     /// A new object (or the target) was discovered; the object is down.
     Discovered,
-    /// Nothing new; the object is down again; the fresh scene.
-    PutDown(Box<Scene>),
+    /// Nothing new; the object is down again; the fresh scene, and
+    /// whether it went down at a new spot (not back where it was).
+    PutDown(Box<Scene>, bool),
 }
 
 /// One TryMoveOne candidate in flight.
@@ -97,7 +102,11 @@ fn mop_attempt(n: u64) -> u64 {
 
 impl<C: Cell + ?Sized> Runner<'_, C> {
     /// TryMoveOne: tries the sinks in `order` that have a spot to go to,
-    /// k at a time (a sink with none is not picked). Also returns
+    /// k at a time (a sink with none is not picked). With `look` (the
+    /// sinks lifted already), the first sink that cannot move for want of
+    /// a spot or a place plan, is not in `look` and was not lifted before
+    /// while the space behind it stayed the same, ends the call with
+    /// [`MoveResult::LookFirst`] before any later sink moves. Also returns
     /// the sinks it tried and could not move (no pick plan, no valid
     /// placement, no place plan), for the stall check.
     pub(crate) fn try_move_one(
@@ -106,6 +115,7 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
         order: &[ObjectId],
         call: u64,
         uniform_places: bool,
+        look: Option<&[ObjectId]>,
     ) -> Result<(MoveResult, Vec<ObjectId>), Halt> {
         self.tracker
             .phase(Phase::TryMoveOne, "trying to move one object");
@@ -114,6 +124,9 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
         let mut picked = false;
         let mut unmovable = Vec::new();
         let order = self.place_blockers_first(scene, order, uniform_places);
+        let may_look = |r: &Self, o: ObjectId| {
+            look.is_some_and(|l| !l.contains(&o) && !r.looked_unchanged(scene, o))
+        };
         let mut rest = order.iter().copied();
         loop {
             // The next k sinks with a spot to go to. A sink with none is
@@ -136,6 +149,9 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                         0.0,
                         format!("place {o}"),
                     );
+                    if may_look(self, o) {
+                        return Ok((MoveResult::LookFirst(o), unmovable));
+                    }
                     continue;
                 }
                 chunk.push((o, spots));
@@ -235,6 +251,9 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
                             Self::planning_s(reply),
                             format!("place {o}"),
                         );
+                        if may_look(self, o) {
+                            return Ok((MoveResult::LookFirst(o), unmovable));
+                        }
                         continue;
                     }
                 };
@@ -391,6 +410,14 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
         self.opening_tried.retain(|&(s, _)| s != moved);
     }
 
+    /// True when `o` was lifted before with nothing new behind it and the
+    /// space it hides is the same as after that look.
+    fn looked_unchanged(&self, scene: &Scene, o: ObjectId) -> bool {
+        self.looked
+            .get(&o)
+            .is_some_and(|&sig| sig == crate::runner::behind_signature(&scene.states, o))
+    }
+
     /// MoveOrPlaceback(sink): pick it, lift it out of the camera's view,
     /// re-sense, and put it down at a new spot or back where it was.
     fn move_or_placeback(
@@ -520,7 +547,6 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
             (Err(e), _) => tracing::warn!("no way back for {sink}: {e}"),
             _ => {}
         }
-        let behind = crate::runner::behind_signature(&scene.states, sink);
         let lifted = self.sense()?;
         let discovered = !lifted.obs.objects.discovered.is_empty()
             || (lifted.target.is_some() && scene.target.is_none());
@@ -542,18 +568,24 @@ impl<C: Cell + ?Sized> Runner<'_, C> {
         if discovered {
             return Ok(MopResult::Discovered);
         }
-        self.looked.insert(sink, behind);
         let fresh = self.sense()?;
+        // What it still hides now was hidden from the lifted view too:
+        // lifting it again shows nothing new while that stays the same.
+        self.looked
+            .insert(sink, crate::runner::behind_signature(&fresh.states, sink));
+        let back = match (fresh.xy_of(sink), scene.xy_of(sink)) {
+            (Some(a), Some(b)) => (a[0] - b[0]).hypot(a[1] - b[1]) < 0.005,
+            _ => false,
+        };
         self.note_why(
             sink,
-            match (fresh.xy_of(sink), scene.xy_of(sink)) {
-                (Some(a), Some(b)) if (a[0] - b[0]).hypot(a[1] - b[1]) < 0.005 => {
-                    "lifted: nothing new behind it; put back".to_string()
-                }
-                _ => "lifted: nothing new behind it; put down elsewhere".to_string(),
+            if back {
+                "lifted: nothing new behind it; put back"
+            } else {
+                "lifted: nothing new behind it; put down elsewhere"
             },
         );
-        Ok(MopResult::PutDown(Box::new(fresh)))
+        Ok(MopResult::PutDown(Box::new(fresh), !back))
     }
 }
 
@@ -716,30 +748,25 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             &juggled,
         );
         r.why_not.clear();
-        let (moved, unmovable) = r.try_move_one(&scene, &order, 0, false)?;
-        progress.could_not_move(unmovable);
-        let mut any_pick = match moved {
-            MoveResult::Moved(o) => {
-                progress.moved(o);
-                continue;
-            }
-            MoveResult::Disturbed => continue,
-            MoveResult::NotMoved { picked } => picked,
+        let look_first = value_applies && r.cfg.look_before_moving_others;
+        let Tried::Nothing {
+            mut any_pick,
+            lifted,
+            mut now,
+        } = try_move_or_look(r, &scene, &order, look_first, &mut progress)?
+        else {
+            continue;
         };
         let mut failure = true;
-        // The scene after the last put-down: each lift and put-down
-        // changes the map, and plans must name the latest one.
-        let mut now: Option<Box<Scene>> = None;
         // A sink lifted before with nothing new behind it, while that
-        // space is unchanged, is lifted after every other (nothing dropped).
-        let mop_order = demote(order.clone(), |o| {
-            r.looked
-                .get(o)
-                .is_some_and(|&sig| sig == crate::runner::behind_signature(&scene.states, *o))
-        });
-        for (n, &sink) in mop_order.iter().enumerate() {
+        // space is unchanged, is lifted after every other (nothing dropped);
+        // one lifted above, in this iteration, is not lifted again.
+        let mop_order = demote(order.clone(), |o| r.looked_unchanged(&scene, *o));
+        let mop_order = mop_order.into_iter().filter(|o| !lifted.contains(o));
+        for (j, sink) in mop_order.enumerate() {
+            let n = (lifted.len() + j) as u64;
             let current = now.as_deref().unwrap_or(&scene);
-            match r.move_or_placeback(current, sink, n as u64)? {
+            match r.move_or_placeback(current, sink, n)? {
                 MopResult::Failed { picked } => {
                     any_pick |= picked;
                 }
@@ -747,18 +774,16 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
                     failure = false;
                     break;
                 }
-                MopResult::PutDown(fresh) => {
+                MopResult::PutDown(fresh, _) => {
                     any_pick = true;
-                    let present: BTreeMap<ObjectId, f64> = order
-                        .iter()
-                        .filter(|s| fresh.obs.objects.objects.iter().any(|o| o.id == **s))
-                        .map(|s| (*s, 1.0))
+                    let present: BTreeMap<ObjectId, f64> = present_in(&order, &fresh)
+                        .into_iter()
+                        .map(|s| (s, 1.0))
                         .collect();
-                    let mut rng =
-                        seeds::rng(r.seed, Purpose::SinkOrder, r.iteration, 0, 1 + n as u64);
+                    let mut rng = seeds::rng(r.seed, Purpose::SinkOrder, r.iteration, 0, 1 + n);
                     let uniform = sample_order(&present, RankMode::Uniform, &mut rng);
                     let (moved, unmovable) =
-                        r.try_move_one(&fresh, &uniform, 1 + n as u64, false)?;
+                        r.try_move_one(&fresh, &uniform, 1 + n, false, None)?;
                     progress.could_not_move(unmovable);
                     match moved {
                         MoveResult::Moved(o) => {
@@ -770,7 +795,7 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
                             failure = false;
                             break;
                         }
-                        MoveResult::NotMoved { .. } => now = Some(fresh),
+                        MoveResult::NotMoved { .. } | MoveResult::LookFirst(_) => now = Some(fresh),
                     }
                 }
             }
@@ -796,6 +821,86 @@ pub(crate) fn run_rc<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), Halt
             progress.reset();
         }
     }
+}
+
+/// What [`try_move_or_look`] did.
+enum Tried {
+    /// Something moved, was discovered or broke off: next iteration.
+    Progress,
+    /// Nothing moved: whether any pick planned, the sinks lifted, and the
+    /// scene after the last put-back (each lift and put-down changes the
+    /// map, and plans must name the latest one).
+    Nothing {
+        any_pick: bool,
+        lifted: Vec<ObjectId>,
+        now: Option<Box<Scene>>,
+    },
+}
+
+/// TryMoveOne over `order`; with `look_first` (rc-heuristic,
+/// `look_before_moving_others`), a sink that cannot move for want of a
+/// spot is lifted out of view (MoveOrPlaceback) before a later one moves,
+/// and TryMoveOne goes on in the map after the put-back. Attempt numbers:
+/// TryMoveOne `0..=L`, MoveOrPlaceback `0..L` for `L` lifts.
+fn try_move_or_look<C: Cell + ?Sized>(
+    r: &mut Runner<'_, C>,
+    scene: &Scene,
+    order: &[ObjectId],
+    look_first: bool,
+    progress: &mut Progress,
+) -> Result<Tried, Halt> {
+    let mut lifted: Vec<ObjectId> = Vec::new();
+    let mut now: Option<Box<Scene>> = None;
+    let mut any_pick = false;
+    loop {
+        let current = now.as_deref().unwrap_or(scene);
+        let sinks_now = present_in(order, current);
+        let call = lifted.len() as u64;
+        let look = look_first.then_some(&lifted[..]);
+        let (moved, unmovable) = r.try_move_one(current, &sinks_now, call, false, look)?;
+        progress.could_not_move(unmovable);
+        let sink = match moved {
+            MoveResult::Moved(o) => {
+                progress.moved(o);
+                return Ok(Tried::Progress);
+            }
+            MoveResult::Disturbed => return Ok(Tried::Progress),
+            MoveResult::NotMoved { picked } => {
+                return Ok(Tried::Nothing {
+                    any_pick: any_pick || picked,
+                    lifted,
+                    now,
+                })
+            }
+            MoveResult::LookFirst(o) => o,
+        };
+        r.tracker.event(&format!(
+            "{sink} cannot be moved for want of a place: looking behind it \
+             before moving objects ranked after it"
+        ));
+        lifted.push(sink);
+        match r.move_or_placeback(current, sink, call)? {
+            MopResult::Failed { picked } => any_pick |= picked,
+            MopResult::Disturbed | MopResult::Discovered => return Ok(Tried::Progress),
+            MopResult::PutDown(_, true) => {
+                progress.moved(sink);
+                return Ok(Tried::Progress);
+            }
+            MopResult::PutDown(fresh, false) => {
+                any_pick = true;
+                now = Some(fresh);
+            }
+        }
+    }
+}
+
+/// The objects of `order` that `scene` still has, in order.
+fn present_in(order: &[ObjectId], scene: &Scene) -> Vec<ObjectId> {
+    order
+        .iter()
+        .copied()
+        .filter(|s| scene.obs.objects.objects.iter().any(|o| o.id == *s))
+        .collect()
 }
 
 /// Moves to the next resolution level (the caller checks there is one).

@@ -45,8 +45,11 @@ pub(crate) fn run_random<C: Cell + ?Sized>(r: &mut Runner<'_, C>) -> Result<(), 
         let chosen = candidates[rng.random_range(0..candidates.len())];
         // One candidate: plan its pick, then a uniformly shuffled placement list.
         // RAND-ACT has no stall check: what could not be moved is not kept.
-        match r.try_move_one(&scene, &[chosen], 0, true)?.0 {
-            MoveResult::Moved(_) | MoveResult::Disturbed | MoveResult::NotMoved { .. } => {}
+        match r.try_move_one(&scene, &[chosen], 0, true, None)?.0 {
+            MoveResult::Moved(_)
+            | MoveResult::Disturbed
+            | MoveResult::NotMoved { .. }
+            | MoveResult::LookFirst(_) => {}
         }
     }
 }

@@ -225,16 +225,20 @@ pub fn reached_from(graph: &DependencyGraph, from: ObjectId) -> Vec<ObjectId> {
 const MAX_BLOCKING_SPOTS: usize = 16;
 
 /// A hash of the unseen voxels `object` directly hides in `states` (their
-/// indices and occluder sets): equal signatures mean the space behind it
-/// has not changed.
+/// indices): equal signatures mean the space behind it has not changed.
+/// After a look behind it, what it still hides directly was hidden from
+/// the lifted view by others too; a voxel joins only when the nearer
+/// object that hid it leaves, so only then would another look show more.
+/// (The occluder set indices are left out: the map numbers its sets in
+/// scan order, so they change whenever any object elsewhere moves.)
 pub fn behind_signature(states: &[VoxelState], object: ObjectId) -> u64 {
     use std::hash::{Hash, Hasher};
     let mut h = std::collections::hash_map::DefaultHasher::new();
     object.0.hash(&mut h);
     for (i, s) in states.iter().enumerate() {
-        if let VoxelState::Occluded { direct, set } = s {
+        if let VoxelState::Occluded { direct, .. } = s {
             if *direct == object {
-                (i, *set).hash(&mut h);
+                i.hash(&mut h);
             }
         }
     }
@@ -1161,6 +1165,22 @@ mod demote_tests {
         );
         assert_eq!(demote_recent(order.clone(), &failed, 8, 2), order);
         assert_eq!(demote_recent(order.clone(), &failed, 6, 0), order);
+    }
+
+    #[test]
+    fn behind_signature_names_the_hidden_voxels_not_the_set_numbering() {
+        let (x, y) = (ObjectId(1), ObjectId(2));
+        let occ = |direct, set| VoxelState::Occluded { direct, set };
+        let a = [occ(x, 0), VoxelState::Free, occ(y, 1), occ(x, 1)];
+        // The map renumbered its occluder sets (something moved elsewhere).
+        let renumbered = [occ(x, 3), VoxelState::Free, occ(y, 0), occ(x, 2)];
+        assert_eq!(behind_signature(&a, x), behind_signature(&renumbered, x));
+        // A voxel y hid is hidden by x now (y left): x hides more.
+        let more = [occ(x, 0), VoxelState::Free, occ(x, 1), occ(x, 1)];
+        assert_ne!(behind_signature(&a, x), behind_signature(&more, x));
+        // Seen free now: x hides less.
+        let less = [VoxelState::Free, VoxelState::Free, occ(y, 1), occ(x, 1)];
+        assert_ne!(behind_signature(&a, x), behind_signature(&less, x));
     }
 }
 

@@ -828,13 +828,15 @@ fn first_moves(out: &TaskOutcome) -> Vec<ObjectId> {
 #[test]
 fn the_object_whose_shadow_holds_the_only_place_of_an_unplaceable_wall_moves_next() {
     let (wall, cube2) = (ObjectId(1), ObjectId(2));
+    // Without the look behind the wall first (which finds the target
+    // there and ends the task before anything is placed).
+    let base = PlannerConfig {
+        look_before_moving_others: false,
+        ..PlannerConfig::default()
+    };
     for seed in 0..8 {
         let mut cell = wall_fits_behind_cube_2();
-        let out = go(
-            &mut cell,
-            &request(Algorithm::RcHeuristic, seed),
-            &PlannerConfig::default(),
-        );
+        let out = go(&mut cell, &request(Algorithm::RcHeuristic, seed), &base);
         let log = action_log(&out);
         assert!(out.success, "seed {seed}: {:?} {log:#?}", out.failure);
         // The wall was tried first and fitted nowhere; cube 2 moved next,
@@ -859,7 +861,7 @@ fn the_object_whose_shadow_holds_the_only_place_of_an_unplaceable_wall_moves_nex
         let cfg = PlannerConfig {
             place_blockers_first: false,
             time_limit_s: 60.0,
-            ..PlannerConfig::default()
+            ..base.clone()
         };
         let out = go(&mut cell, &request(Algorithm::RcHeuristic, seed), &cfg);
         first_moves(&out).first().is_some_and(|&o| o != cube2)
@@ -976,4 +978,74 @@ fn a_sink_that_hides_something_is_moved_before_one_that_hides_nothing() {
     assert!(seeds
         .clone()
         .any(|s| first(&off, s).as_deref() == Some("o3")));
+}
+
+/// The wall (1) hides the target and fits nowhere: the only free places
+/// are two squares in the front row, cube 2's own and one more, too short
+/// for the wall.
+fn only_cubes_fit() -> MockCell {
+    let mut m = MockCell::new();
+    m.add(1, 2, 0.82, 0.0, TABLE_Z)
+        .add(9, 0, 0.92, 0.0, TABLE_Z)
+        .add(2, 1, 0.75, -0.29, TABLE_Z);
+    let slab = |x: [f64; 2], y: [f64; 2]| Region {
+        by: None,
+        min: [x[0], y[0], 0.90],
+        max: [x[1], y[1], 0.905],
+    };
+    m.regions.push(slab([0.67, 0.80], [-0.22, 0.35]));
+    m.regions.push(slab([0.84, 1.07], [-0.22, 0.35]));
+    // Around the wall's own spot (a gap too small for anything).
+    m.regions.push(slab([0.80, 0.84], [-0.22, -0.08]));
+    m.regions.push(slab([0.80, 0.84], [0.08, 0.35]));
+    m.regions.push(slab([0.67, 0.69], [-0.35, -0.22]));
+    m.regions.push(slab([0.81, 0.95], [-0.35, -0.22]));
+    m.regions.push(Region {
+        by: Some(ObjectId(1)),
+        min: [0.84, -0.09, 0.90],
+        max: [1.07, 0.09, 1.06],
+    });
+    m
+}
+
+#[test]
+fn a_sink_with_nowhere_to_go_is_looked_behind_before_others_move() {
+    let (wall, cube) = (ObjectId(1), ObjectId(2));
+    let cfg = PlannerConfig {
+        time_limit_s: 60.0,
+        ..PlannerConfig::default()
+    };
+    for seed in 0..8 {
+        let mut cell = only_cubes_fit();
+        let out = go(&mut cell, &request(Algorithm::RcHeuristic, seed), &cfg);
+        let log = action_log(&out);
+        assert!(out.success, "seed {seed}: {:?} {log:#?}", out.failure);
+        // The wall is lifted, the target seen behind it, the wall put
+        // down, the target retrieved: cube 2 never moves.
+        let kinds = executed_kinds(&out);
+        assert_eq!(kinds[1], "move_out_of_view", "seed {seed}: {log:#?}");
+        assert_eq!(kinds.len(), 4, "seed {seed}: {log:#?}");
+        let lifted = out
+            .state
+            .actions
+            .iter()
+            .find(|a| a.kind == "move_out_of_view")
+            .and_then(|a| a.object);
+        assert_eq!(lifted, Some(wall), "seed {seed}");
+        assert!(!first_moves(&out).contains(&cube), "seed {seed}: {log:#?}");
+    }
+    // Without the rule, TryMoveOne moves the cube (the only sink with a
+    // spot) first.
+    let off = PlannerConfig {
+        look_before_moving_others: false,
+        ..cfg
+    };
+    let mut cell = only_cubes_fit();
+    let out = go(&mut cell, &request(Algorithm::RcHeuristic, 0), &off);
+    assert_eq!(
+        first_moves(&out).first(),
+        Some(&cube),
+        "{:#?}",
+        action_log(&out)
+    );
 }
