@@ -27,6 +27,11 @@
 //! every sink (DEP-ACT) until the graph changes, and the pipeline goes on
 //! (until the time limit, as the paper's loop would).
 //!
+//! Also beyond the paper (rc-heuristic, `look_before_moving_others`): a
+//! sink TryMoveOne cannot move for want of a spot is lifted out of view
+//! (MoveOrPlaceback) before any sink later in the order moves, and
+//! TryMoveOne goes on in the map after the put-back (`try_move_or_look`).
+//!
 //! TryMoveOne plans the top-k sinks at once (k = live workers): a batch
 //! of picks, then a batch of places for the picks that succeeded, and
 //! executes the best-ranked candidate whose pick and place both planned.
